@@ -1,0 +1,1 @@
+"""One module per ``servonav`` subcommand: each exposes ``run(args) -> int``."""

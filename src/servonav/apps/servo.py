@@ -1,0 +1,34 @@
+"""``servonav servo TASK.toml --out DIR [--config virtual|hybrid|real]``: one positioning task."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import write_json
+from ..mission import load_mission
+from ..servo import make_target, positioning_task
+from ..worlds.factory import make_robot, make_world
+from ..worlds.world import World
+
+
+def run(args) -> int:
+    m = load_mission(args.mission, need="task")
+    config = args.config
+    model = World(m.scene, m.camera)  # the model: ideal camera on the scene texture
+    world = make_world(m) if config in ("hybrid", "real") else model
+    # Desired image: from the model (virtual, hybrid) or from the world (real).
+    source = world if config == "real" else model
+    img, mask = source.view(m.desired)
+    target = make_target(m.settings, m.camera, img, mask, m.desired)
+    robot = make_robot(m, world, m.initial)
+    res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose)
+    out = Path(args.out)
+    data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve())}
+    write_json(out / "servo.json", data)
+    state = "converged" if res.converged else "did not converge"
+    print(f"{state} after {res.iterations} iterations ({res.reason}); "
+          f"position error {res.position_error * 1e3:.3f} mm; {res.ms_per_iteration:.2f} ms/iteration")
+    print(f"wrote {out / 'servo.json'}")
+    return 0
+
+

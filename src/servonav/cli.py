@@ -1,0 +1,104 @@
+"""The ``servonav`` command line. Each subcommand lives in ``servonav.apps.<name>``.
+
+Exit codes: 0 success (a mission that ran but failed says so in its JSON), 2 bad input (one line on
+stderr naming file, key and reason), 1 internal error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import traceback
+
+from . import __version__
+from .mission import MissionError
+
+COMMANDS: dict[str, str] = {
+    "demo": "Run the whole PNS mission (plan, then hybrid navigation) on the shipped demo scene.",
+    "servo": "Run one positioning task (virtual, hybrid or real configuration).",
+    "domain": "Evaluate the convergence domain around the centre of the first two goals.",
+    "plan": "SNA path-planning stage: A* over the kinggraph, verified edges, visual memory.",
+    "navigate": "SNA navigation stage: servo through the visual memory in the world.",
+    "teach": "PT&R teach: straight-line visual memory with the GZN selection criterion.",
+    "repeat": "PT&R repeat: hybrid GZN navigation with the update criterion (round trips).",
+    "report": "Gather the figures and JSON of an output folder into one report.html.",
+}
+
+
+def _mission_arg(p: argparse.ArgumentParser, what: str = "MISSION") -> None:
+    p.add_argument("mission", metavar=f"{what}.toml", help=f"{what.lower()} file (TOML, see INTERFACE.md)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="servonav",
+        description="Localization-free visual navigation from a prior model of the scene (SNA/PNS/PT&R).",
+    )
+    parser.add_argument("--version", action="version", version=f"servonav {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    def add(name: str) -> argparse.ArgumentParser:
+        return sub.add_parser(name, help=COMMANDS[name], description=COMMANDS[name])
+
+    p = add("demo")
+    p.add_argument("--out", required=True, help="output folder (created)")
+    p.add_argument("--quick", action="store_true", help="smaller mission, for a smoke test")
+
+    p = add("servo")
+    _mission_arg(p, "TASK")
+    p.add_argument("--out", required=True, help="output folder; servo.json is written there")
+    p.add_argument("--config", choices=("virtual", "hybrid", "real"), default="virtual",
+                   help="virtual: model only; hybrid: world images to a model target; real: both world")
+
+    p = add("domain")
+    _mission_arg(p)
+    p.add_argument("--out", required=True, help="output folder; domain.json is written there")
+    p.add_argument("--config", choices=("virtual", "hybrid"), default="virtual")
+    p.add_argument("--dof", default=None, help="override [servo] dof (2, 4, 6 or names)")
+
+    p = add("plan")
+    _mission_arg(p)
+    p.add_argument("--out", required=True, help="output folder; memory/ and plan.json are written there")
+
+    p = add("navigate")
+    _mission_arg(p)
+    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
+
+    p = add("teach")
+    _mission_arg(p)
+    p.add_argument("--out", required=True, help="output folder; memory/ and teach.json are written there")
+
+    p = add("repeat")
+    _mission_arg(p)
+    p.add_argument("--memory", required=True, help="visual memory folder written by teach")
+    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
+    p.add_argument("--round-trip", action="store_true", help="go to the last goal and come back")
+
+    p = add("report")
+    p.add_argument("dir", help="an output folder of demo/plan/navigate/servo/teach/repeat")
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        module = importlib.import_module(f"servonav.apps.{args.command}")
+        return int(module.run(args) or 0)
+    except MissionError as exc:
+        print(f"servonav {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"servonav {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # an internal error: say so, keep the trace for developers
+        if os.environ.get("SERVONAV_DEBUG"):
+            traceback.print_exc()
+        print(f"servonav {args.command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

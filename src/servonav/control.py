@@ -1,0 +1,108 @@
+"""Control laws of the servo task (thesis Eq. 2.16-2.20) and degree-of-freedom selection.
+
+All laws use the interaction matrix at the desired feature, computed once (Eq. 2.19, the thesis'
+choice): ``H = Lᵀ L`` is a constant 6x6 (or k x k), so an iteration costs one ``Lᵀ e`` product.
+
+* ``gauss-newton``: ``u = -λ H⁻¹ Lᵀ e = -λ L⁺ e``;
+* ``levenberg-marquardt``: ``u = -λ (H + μ diag H)⁻¹ Lᵀ e``;
+* ``gradient``: ``u = -λ Lᵀ e / ‖H‖₂`` (steepest descent with the step normalised by the largest
+  eigenvalue of H, so that λ = 1 is stable whatever the image size or texture contrast).
+
+Pixels that are valid at the desired pose but not in the current image are removed from both
+``Lᵀ e`` and ``H`` (``H_S = H - L_oᵀ L_o``): the least-squares problem is solved on the common support.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+DOF_NAMES = ("vx", "vy", "vz", "wx", "wy", "wz")
+LAWS = ("gauss-newton", "levenberg-marquardt", "gradient")
+_DOF_PRESETS = {1: ("vx",), 2: ("vx", "vy"), 3: ("vx", "vy", "vz"), 4: ("vx", "vy", "vz", "wz"),
+                6: DOF_NAMES}
+
+
+class SingularTask(RuntimeError):
+    """The interaction matrix is (numerically) singular: a textureless view or a degenerate DoF set."""
+
+
+def dof_indices(dof: int | str | Sequence[str]) -> tuple[int, ...]:
+    """Column indices of the controlled DoF: 2 = vx vy; 4 = vx vy vz wz; 6 = all; or names."""
+    if isinstance(dof, (int, np.integer)) and not isinstance(dof, bool):
+        if int(dof) not in _DOF_PRESETS:
+            raise ValueError(f"dof must be one of {sorted(_DOF_PRESETS)} or a list of names, got {dof}")
+        names = _DOF_PRESETS[int(dof)]
+    elif isinstance(dof, str):
+        names = tuple(n.strip() for n in dof.replace(",", " ").split())
+    else:
+        names = tuple(dof)
+    bad = [n for n in names if n not in DOF_NAMES]
+    if bad or not names:
+        raise ValueError(f"unknown DoF name(s) {bad or names}; expected a subset of {', '.join(DOF_NAMES)}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"repeated DoF names in {list(names)}")
+    return tuple(sorted(DOF_NAMES.index(n) for n in names))
+
+
+class ControlLaw:
+    """A control law bound to one desired feature: its interaction matrix ``L`` (N x 6) and support.
+
+    ``velocity(e, valid)`` returns the 6-vector twist (zeros on uncontrolled DoF).
+    """
+
+    def __init__(
+        self,
+        L: np.ndarray,
+        support: np.ndarray,
+        dof: Sequence[int],
+        law: str = "gauss-newton",
+        gain: float = 1.0,
+        mu: float = 0.01,
+        max_condition: float = 1e9,
+    ) -> None:
+        if law not in LAWS:
+            raise ValueError(f"unknown control law {law!r}; expected one of {', '.join(LAWS)}")
+        self.law, self.gain, self.mu = law, float(gain), float(mu)
+        self.dof = np.asarray(dof, dtype=int)
+        self.support = support
+        self.n_support = int(support.sum())
+        self.Ls = np.ascontiguousarray(L[:, self.dof], dtype=np.float32)
+        Lv = self.Ls[support].astype(np.float64)
+        self.H = Lv.T @ Lv
+        self._check(self.H, max_condition)
+        self.max_condition = max_condition
+        self._solver = self._factor(self.H)
+
+    @staticmethod
+    def _check(H: np.ndarray, max_condition: float) -> None:
+        d = np.sqrt(np.clip(np.diag(H), 0.0, None))
+        if d.size == 0 or d.min() <= 1e-12 * max(d.max(), 1e-300) or d.max() <= 1e-12:
+            raise SingularTask("interaction matrix has a null column (textureless view?)")
+        Hn = H / np.outer(d, d)
+        cond = np.linalg.cond(Hn)
+        if not np.isfinite(cond) or cond > max_condition:
+            raise SingularTask(f"interaction matrix is ill-conditioned (cond {cond:.3g})")
+
+    def _factor(self, H: np.ndarray) -> np.ndarray:
+        if self.law == "gauss-newton":
+            return np.linalg.inv(H)
+        if self.law == "levenberg-marquardt":
+            return np.linalg.inv(H + self.mu * np.diag(np.diag(H)))
+        return np.eye(len(H)) / np.linalg.eigvalsh(H)[-1]
+
+    def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        """Twist ``u`` (6,) for the error ``e`` (N,), zero outside ``valid`` (default: the support)."""
+        g = (self.Ls.T @ e).astype(np.float64)
+        solver = self._solver
+        if valid is not None:
+            lost = self.support & ~valid
+            if lost.any():
+                Lo = self.Ls[lost].astype(np.float64)
+                H = self.H - Lo.T @ Lo
+                self._check(H, self.max_condition)
+                solver = self._factor(H)
+        u = np.zeros(6)
+        u[self.dof] = -self.gain * (solver @ g)
+        return u

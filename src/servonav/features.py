@@ -1,0 +1,163 @@
+"""Photometric features, costs and interaction matrices (thesis Eq. 2.21-2.24, 3.2-3.4, 5.1-5.2).
+
+Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
+
+* ``luminance``: ``I`` itself (Eq. 2.21);
+* ``zn``: zero-mean, **unit standard deviation** luminance ``Ĩ = (I - mean) / std`` over the valid
+  pixels (Eq. 5.1): invariant to an affine illumination change ``a I + b``;
+* ``gzn``: Gaussian filter of ``sigma`` pixels, then ZN (Eq. 3.2-3.3).
+
+Features are flattened row-major to ``(N,)`` float32, with a boolean mask of the same length; masked
+entries hold 0 and never take part in a cost, a mean or a control law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+
+FEATURES = ("luminance", "zn", "gzn")
+
+
+@dataclass(frozen=True)
+class FeatureSpec:
+    """Which photometric feature, and its Gaussian ``sigma`` (pixels) for ``gzn``."""
+
+    kind: str = "zn"
+    sigma: float = 1.0
+
+    def __post_init__(self) -> None:
+        if self.kind not in FEATURES:
+            raise ValueError(f"unknown feature {self.kind!r}; expected one of {', '.join(FEATURES)}")
+        if self.kind == "gzn" and not self.sigma > 0:
+            raise ValueError(f"gzn needs sigma > 0, got {self.sigma}")
+
+    @property
+    def normalized(self) -> bool:
+        return self.kind in ("zn", "gzn")
+
+
+def smooth(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """Gaussian filter that ignores masked pixels (normalized convolution); keeps the mask."""
+    filled = np.where(mask, image, 0.0).astype(np.float32)
+    if mask.all():
+        return cv2.GaussianBlur(filled, (0, 0), sigma), mask
+    weight = cv2.GaussianBlur(mask.astype(np.float32), (0, 0), sigma)
+    num = cv2.GaussianBlur(filled, (0, 0), sigma)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(mask, num / np.maximum(weight, 1e-6), np.nan).astype(np.float32)
+    return out, mask
+
+
+def preprocess(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
+    """The image the feature is taken on (Gaussian-filtered for ``gzn``) and its mask."""
+    if mask is None:
+        mask = np.isfinite(image)
+    if spec.kind == "gzn":
+        return smooth(image, mask, spec.sigma)
+    return image, mask
+
+
+def normalize(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float, float]:
+    """Zero mean, unit std over ``mask``; returns ``(feature, mean, std)``, masked entries 0."""
+    v = values[mask]
+    if v.size == 0:
+        return np.zeros_like(values, dtype=np.float32), 0.0, 0.0
+    mean = float(v.mean(dtype=np.float64))
+    std = float(v.std(dtype=np.float64))
+    out = np.zeros(values.shape, dtype=np.float32)
+    if std > 1e-9:
+        out[mask] = (v - mean) / std
+    return out, mean, std
+
+
+def feature(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
+    """Feature vector ``(N,)`` float32 and mask ``(N,)`` bool of an image (see module docstring)."""
+    img, m = preprocess(spec, image, mask)
+    flat, fm = img.reshape(-1), m.reshape(-1)
+    if spec.normalized:
+        s, _, _ = normalize(flat, fm)
+        return s, fm
+    return np.where(fm, flat, 0.0).astype(np.float32), fm
+
+
+def cost(s: np.ndarray, s_star: np.ndarray, mask: np.ndarray) -> float:
+    """Sum of squared differences over ``mask``, divided by the number of pixels (per-pixel SSD).
+
+    With ``luminance`` it is SSD, with ``zn`` ZNSSD and with ``gzn`` GZNSSD (Eq. 2.22, 3.4, 5.2), each
+    divided by N so that images of different sizes compare.
+    """
+    n = int(mask.sum())
+    if n == 0:
+        return float("inf")
+    d = (s - s_star)[mask]
+    return float(np.dot(d, d) / n)
+
+
+def image_cost(spec: FeatureSpec, image: np.ndarray, desired: np.ndarray) -> float:
+    """Cost between two images under a feature, over the pixels valid in both."""
+    s, m = feature(spec, image)
+    sd, md = feature(spec, desired)
+    both = m & md
+    if spec.normalized:  # normalize over the common support so both use the same pixels
+        s, _, _ = normalize(preprocess(spec, image)[0].reshape(-1), both)
+        sd, _, _ = normalize(preprocess(spec, desired)[0].reshape(-1), both)
+    return cost(s, sd, both)
+
+
+def gradients(image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Image gradients ``dI/du, dI/dv`` (grey levels per pixel) and the mask where they are valid.
+
+    A 3x3 Sobel pair scaled by 1/8; pixels next to no-data are invalid.
+    """
+    filled = np.where(mask, image, 0.0).astype(np.float32)
+    gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+    gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+    valid = mask.copy()
+    if not mask.all():
+        valid = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+    # The outermost ring has a one-sided stencil: do not trust it.
+    valid[0, :] = valid[-1, :] = valid[:, 0] = valid[:, -1] = False
+    return gu, gv, valid
+
+
+def luminance_interaction(
+    camera: Camera, gu: np.ndarray, gv: np.ndarray, inv_depth: np.ndarray | float
+) -> np.ndarray:
+    """Interaction matrix ``L_I = -∇I^T L_x`` (Eq. 2.24), ``(N, 6)`` float32, columns vx..wz.
+
+    ``gu, gv`` are pixel gradients; ``inv_depth`` is ``1/Z`` per pixel (array) or a constant.
+    """
+    x, y = camera.normalized_grid
+    Ix = gu.astype(np.float64) * camera.fx
+    Iy = gv.astype(np.float64) * camera.fy
+    iz = np.broadcast_to(np.asarray(inv_depth, dtype=np.float64), x.shape)
+    L = np.empty(x.shape + (6,), dtype=np.float64)
+    L[..., 0] = Ix * iz
+    L[..., 1] = Iy * iz
+    L[..., 2] = -(x * Ix + y * Iy) * iz
+    L[..., 3] = -Ix * x * y - Iy * (1.0 + y * y)
+    L[..., 4] = Ix * (1.0 + x * x) + Iy * x * y
+    L[..., 5] = -Ix * y + Iy * x
+    return L.reshape(-1, 6).astype(np.float32)
+
+
+def zn_interaction(L_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: float) -> np.ndarray:
+    """Exact interaction matrix of the ZN feature from that of the luminance.
+
+    With ``Ĩ = (I - μ) / σ``: ``dĨ = (dI - dμ - Ĩ dσ) / σ``, ``dμ = mean(dI)``, ``dσ = mean(Ĩ dI)``
+    over the valid pixels, so ``L_Ĩ = (L_I - mean(L_I) - Ĩ mean(Ĩ L_I)) / σ``.
+    """
+    if std <= 1e-9:
+        return np.zeros_like(L_I)
+    Lv = L_I[mask].astype(np.float64)
+    sv = s_zn[mask].astype(np.float64)
+    mean_L = Lv.mean(axis=0)
+    mean_sL = (sv[:, None] * Lv).mean(axis=0)
+    out = np.zeros_like(L_I)
+    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)
+    return out

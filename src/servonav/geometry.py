@@ -1,0 +1,141 @@
+"""Rigid-body geometry: poses, homogeneous matrices, twists and the SE(3) exponential map.
+
+Conventions (thesis ch. 2.1, ViSP naming):
+
+* ``aMb`` is a 4x4 homogeneous matrix: the pose of frame *b* expressed in frame *a*, so that
+  ``wMo = wMc @ cMo`` chains frames.
+* A *pose vector* is ``[X, Y, Z, rx, ry, rz]``: position (metres) plus rotation vector θu (radians).
+* A *twist* (velocity) is ``[vx, vy, vz, wx, wy, wz]`` expressed in the moving (camera) frame.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+_EPS = 1e-12
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """Skew-symmetric matrix ``[w]x`` of a 3-vector, so that ``skew(a) @ b == cross(a, b)``."""
+    wx, wy, wz = np.asarray(w, dtype=float)
+    return np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
+
+
+def rotation_from_thetau(thetau: np.ndarray) -> np.ndarray:
+    """Rotation matrix (3x3) from a rotation vector θu (Rodrigues' formula)."""
+    tu = np.asarray(thetau, dtype=float)
+    theta = float(np.linalg.norm(tu))
+    if theta < _EPS:
+        return np.eye(3) + skew(tu)
+    k = skew(tu / theta)
+    return np.eye(3) + np.sin(theta) * k + (1.0 - np.cos(theta)) * (k @ k)
+
+
+def thetau_from_rotation(R: np.ndarray) -> np.ndarray:
+    """Rotation vector θu (3,) of a rotation matrix, θ in [0, π]. Robust near 0 and π."""
+    R = np.asarray(R, dtype=float)
+    cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
+    theta = float(np.arccos(cos_t))
+    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    if theta < 1e-6:
+        return 0.5 * vee
+    if np.pi - theta > 1e-4:
+        return theta / (2.0 * np.sin(theta)) * vee
+    # Near π: axis from the symmetric part, sign from the skew part.
+    B = (R + np.eye(3)) / 2.0
+    axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
+    i = int(np.argmax(axis))
+    axis = B[:, i] / max(axis[i], _EPS)
+    axis /= np.linalg.norm(axis)
+    if np.dot(axis, vee) < 0:
+        axis = -axis
+    return theta * axis
+
+
+def homogeneous(R: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """4x4 homogeneous matrix from a rotation (3x3) and a translation (3,)."""
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = t
+    return M
+
+
+def pose_to_matrix(pose: np.ndarray) -> np.ndarray:
+    """Pose vector ``[X, Y, Z, rx, ry, rz]`` -> homogeneous matrix (4x4)."""
+    p = np.asarray(pose, dtype=float).reshape(6)
+    return homogeneous(rotation_from_thetau(p[3:]), p[:3])
+
+
+def matrix_to_pose(M: np.ndarray) -> np.ndarray:
+    """Homogeneous matrix (4x4) -> pose vector ``[X, Y, Z, rx, ry, rz]``."""
+    M = np.asarray(M, dtype=float)
+    return np.concatenate([M[:3, 3], thetau_from_rotation(M[:3, :3])])
+
+
+def inverse(M: np.ndarray) -> np.ndarray:
+    """Inverse of a rigid transform, ``bMa`` from ``aMb``, without a general matrix inverse."""
+    R = M[:3, :3]
+    return homogeneous(R.T, -R.T @ M[:3, 3])
+
+
+def velocity_twist_matrix(aMb: np.ndarray) -> np.ndarray:
+    """Velocity twist transformation ``aVb`` (6x6, Eq. 2.6): maps a twist in *b* to one in *a*."""
+    R, t = aMb[:3, :3], aMb[:3, 3]
+    V = np.zeros((6, 6))
+    V[:3, :3] = R
+    V[:3, 3:] = skew(t) @ R
+    V[3:, 3:] = R
+    return V
+
+
+def exponential_map(twist: np.ndarray, dt: float = 1.0) -> np.ndarray:
+    """Displacement ``c(t)Mc(t+dt)`` produced by a constant twist held for ``dt`` seconds.
+
+    The SE(3) exponential of ``twist * dt`` (as ViSP's ``vpExponentialMap::direct``).
+    """
+    xi = np.asarray(twist, dtype=float).reshape(6) * dt
+    v, w = xi[:3], xi[3:]
+    theta = float(np.linalg.norm(w))
+    R = rotation_from_thetau(w)
+    if theta < 1e-9:
+        Vm = np.eye(3) + 0.5 * skew(w)
+    else:
+        k = skew(w)
+        Vm = (
+            np.eye(3)
+            + (1.0 - np.cos(theta)) / theta**2 * k
+            + (theta - np.sin(theta)) / theta**3 * (k @ k)
+        )
+    return homogeneous(R, Vm @ v)
+
+
+def integrate(wMc: np.ndarray, twist: np.ndarray, dt: float = 1.0) -> np.ndarray:
+    """New camera pose after applying a camera-frame twist for ``dt``: ``wMc @ exp(twist dt)``."""
+    return wMc @ exponential_map(twist, dt)
+
+
+def pose_error(wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, np.ndarray]:
+    """Position error (metres) and per-axis rotation error ``|θu|`` (radians) of *a* w.r.t. *b*.
+
+    The rotation error is the rotation vector of ``bRa`` (absolute value per component), which is what
+    the evaluation criterion ε_o bounds "each angle error".
+    """
+    dpos = float(np.linalg.norm(wMa[:3, 3] - wMb[:3, 3]))
+    dR = wMb[:3, :3].T @ wMa[:3, :3]
+    return dpos, np.abs(thetau_from_rotation(dR))
+
+
+def interpolate_poses(pa: np.ndarray, pb: np.ndarray, s: float) -> np.ndarray:
+    """Pose vector at fraction ``s`` from ``pa`` to ``pb``: linear in position, geodesic in rotation."""
+    Ma, Mb = pose_to_matrix(pa), pose_to_matrix(pb)
+    dR = Ma[:3, :3].T @ Mb[:3, :3]
+    R = Ma[:3, :3] @ rotation_from_thetau(s * thetau_from_rotation(dR))
+    t = (1.0 - s) * Ma[:3, 3] + s * Mb[:3, 3]
+    return matrix_to_pose(homogeneous(R, t))
+
+
+def nadir(x: float = 0.0, y: float = 0.0, z: float = 0.25, yaw: float = 0.0) -> np.ndarray:
+    """``wMc`` of a camera at ``(x, y, z)`` looking straight down, image top to the north when
+    ``yaw = 0``; ``yaw`` (radians) turns the camera counter-clockwise about the world Z axis."""
+    R = rotation_from_thetau([np.pi, 0.0, 0.0]) @ rotation_from_thetau([0.0, 0.0, -yaw])
+    return homogeneous(R, [x, y, z])

@@ -1,0 +1,348 @@
+"""Mission and task files (TOML): parse, validate, explain errors, build the run-time objects.
+
+Every problem is reported as one :class:`MissionError` line ``FILE: KEY: REASON`` before any work
+starts (the command line turns it into exit code 2). The schema is the one of ``INTERFACE.md``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+import tomllib
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+
+from .camera import Camera
+from .control import DOF_NAMES, dof_indices
+from .features import FeatureSpec
+from .geometry import pose_to_matrix
+from .scene import PlanarScene, SceneError
+
+
+class MissionError(ValueError):
+    """Bad input: names the file, the key and the reason."""
+
+    def __init__(self, path: str | Path, key: str, reason: str) -> None:
+        self.path, self.key, self.reason = str(path), key, reason
+        super().__init__(f"{path}: {key}: {reason}" if key else f"{path}: {reason}")
+
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+Rect = tuple[Finite, Finite, Finite, Finite]
+Pose = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=False)
+
+
+def _check_rects(rects: list[Rect]) -> list[Rect]:
+    for r in rects:
+        if r[0] == r[2] or r[1] == r[3]:
+            raise ValueError(f"rectangle {list(r)} has zero area")
+    return rects
+
+
+class SceneTable(_Strict):
+    texture: str
+    size_m: tuple[Positive, Positive] | None = None
+    gsd_m: Positive | None = None
+    textureless: list[Rect] = []
+
+    _rects = field_validator("textureless")(_check_rects)
+
+    @model_validator(mode="after")
+    def _one_size(self):
+        if self.size_m is not None and self.gsd_m is not None:
+            raise ValueError("give size_m or gsd_m, not both")
+        return self
+
+
+class OccluderTable(_Strict):
+    """A moving uniform patch (a 'pedestrian') crossing the view, in world metres."""
+
+    size_m: tuple[Positive, Positive] = (0.5, 0.5)
+    start: tuple[Finite, Finite] = (0.0, 0.0)
+    velocity: tuple[Finite, Finite] = (0.0, 0.0)  # m/s on the ground
+    value: Annotated[float, Field(ge=0, le=255)] = 0.0
+
+
+class WorldTable(_Strict):
+    texture: str | None = None
+    size_m: tuple[Positive, Positive] | None = None
+    gsd_m: Positive | None = None
+    gain: Positive = 1.0
+    offset: Finite = 0.0
+    gamma: Positive = 1.0
+    noise_std: NonNegative = 0.0
+    blur_sigma: NonNegative = 0.0
+    textureless: list[Rect] = []
+    robot: str = "kinematic"
+    seed: int = 0
+    drop_rate: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    occluders: list[OccluderTable] = []
+    reach_m: Positive | None = None  # kinematic arm workspace: radius around base
+    base: tuple[Finite, Finite, Finite] | None = None
+    latency_s: NonNegative | None = None
+    latency_std_s: NonNegative | None = None
+    wind_std: NonNegative | None = None
+    lighting: dict[str, Any] = {}
+
+    _rects = field_validator("textureless")(_check_rects)
+
+    @field_validator("robot")
+    @classmethod
+    def _robot(cls, v: str) -> str:
+        known = ("kinematic", "quadrotor", "mujoco-arm", "mujoco-drone")
+        if v not in known:
+            raise ValueError(f"unknown robot {v!r}; expected one of {', '.join(known)}")
+        return v
+
+
+class CameraTable(_Strict):
+    width: Annotated[int, Field(gt=0, le=8192)]
+    height: Annotated[int, Field(gt=0, le=8192)]
+    fx: Positive | None = None
+    fy: Positive | None = None
+    cx: Finite | None = None
+    cy: Finite | None = None
+    focal_mm: Positive | None = None
+    pixel_um: Positive | None = None
+
+    @model_validator(mode="after")
+    def _focal(self):
+        if self.fx is None and self.focal_mm is None:
+            raise ValueError("give fx (and fy) in pixels, or focal_mm and pixel_um")
+        if self.focal_mm is not None and self.pixel_um is None:
+            raise ValueError("focal_mm needs pixel_um")
+        return self
+
+
+class ServoTable(_Strict):
+    feature: Literal["luminance", "zn", "gzn"] = "zn"
+    sigma: Positive = 1.0
+    law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = "gauss-newton"
+    gain: Positive = 1.0
+    mu: NonNegative = 0.01
+    dof: int | list[str] = 2
+    eps_d: Positive = 5e-4
+    eps_o: Positive = 1.74e-6
+    eps_t: Annotated[int, Field(gt=0)] = 500
+    eps_v: Positive = 1e-4
+    dt: Positive = 1.0
+    depth: Literal["plane", "constant"] = "plane"
+    constant_z: Positive | None = None
+    switching: Literal["velocity", "cost", "blend"] = "velocity"
+
+    @field_validator("dof")
+    @classmethod
+    def _dof(cls, v):
+        try:
+            dof_indices(v)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (names: {', '.join(DOF_NAMES)})") from None
+        return v
+
+
+class PlanningTable(_Strict):
+    graph_dim: Literal[1, 2, 3] = 2
+    domain: Literal["virtual", "hybrid"] | Positive = "virtual"
+    delta: Positive = 0.002
+    margin: NonNegative = 0.5  # lattice half-width across the segment, as a fraction of its length
+    workers: Annotated[int, Field(ge=0)] = 0  # 0 = all cores
+    max_reinit: Annotated[int, Field(ge=0)] = 20
+    max_extent_steps: Annotated[int, Field(gt=0)] = 200
+
+
+class PoseTable(_Strict):
+    pose: Pose
+
+
+class PTRTable(_Strict):
+    """Photometric Teach & Repeat parameters (thesis ch. 3)."""
+
+    step: Positive = 0.01  # Δ, metres between candidate images on the line
+    eps_d: Positive = 1e-3  # selection: threshold on the numerical derivative of the cost
+    eps_e: Positive = 0.1  # update: GZN error threshold (per-pixel cost)
+
+
+class MissionFile(_Strict):
+    scene: SceneTable
+    world: WorldTable | None = None
+    camera: CameraTable
+    servo: ServoTable = ServoTable()
+    planning: PlanningTable = PlanningTable()
+    ptr: PTRTable = PTRTable()
+    goals: list[PoseTable] = []
+    start: PoseTable | None = None
+    initial: PoseTable | None = None
+    desired: PoseTable | None = None
+
+
+@dataclass
+class Mission:
+    """A validated mission (or single positioning task) with its run-time objects built."""
+
+    path: Path
+    raw: MissionFile
+    scene: PlanarScene
+    camera: Camera
+    settings: Any  # servo.ServoSettings
+    goals: list[np.ndarray] = field(default_factory=list)  # 4x4 wMc
+    start: np.ndarray | None = None
+    initial: np.ndarray | None = None
+    desired: np.ndarray | None = None
+    world_scene: PlanarScene | None = None
+
+    @property
+    def planning(self) -> PlanningTable:
+        return self.raw.planning
+
+    @property
+    def world(self) -> WorldTable:
+        return self.raw.world or WorldTable()
+
+    def error(self, key: str, reason: str) -> MissionError:
+        return MissionError(self.path, key, reason)
+
+    def digest(self) -> str:
+        """SHA-256 of what determines a plan: the scene texture and every setting (not the world)."""
+        h = hashlib.sha256()
+        h.update(np.ascontiguousarray(self.scene.texture).tobytes())
+        d = self.raw.model_dump(exclude={"world", "start", "initial", "desired"})
+        h.update(json.dumps(d, sort_keys=True, default=str).encode())
+        return h.hexdigest()
+
+
+def _format_loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("function-after", "function-before", "tagged-union") or str(part).startswith(
+            ("int", "float", "str", "list", "tuple", "literal")
+        ) and out:
+            continue
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def _first_error(path: Path, exc: ValidationError) -> MissionError:
+    err = exc.errors()[0]
+    key = _format_loc(err["loc"])
+    msg = err["msg"].removeprefix("Value error, ")
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "missing":
+        msg = "missing required key"
+    elif "input" in err and err["type"] not in ("missing",):
+        msg = f"{msg} (got {err['input']!r})"
+    return MissionError(path, key, msg)
+
+
+def read_toml(path: str | Path) -> dict:
+    path = Path(path)
+    if not path.is_file():
+        raise MissionError(path, "", "file not found")
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(path, "", f"not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise MissionError(path, "", "not a text (UTF-8) file") from None
+
+
+def _scene(path: Path, table: str, tex: str, size_m, gsd_m, rects) -> PlanarScene:
+    tex_path = (path.parent / tex).resolve()
+    if not tex_path.is_file():
+        raise MissionError(path, f"{table}.texture", f"file not found: {tex_path}")
+    try:
+        return PlanarScene.from_file(tex_path, size_m, gsd_m, rects)
+    except SceneError as exc:
+        raise MissionError(path, f"{table}.texture", str(exc)) from None
+
+
+def load_mission(path: str | Path, need: str = "mission") -> Mission:
+    """Read and validate a mission (``need="mission"``: goals required) or a task (``need="task"``)."""
+    from .servo import ServoSettings
+
+    path = Path(path)
+    data = read_toml(path)
+    try:
+        raw = MissionFile.model_validate(data)
+    except ValidationError as exc:
+        raise _first_error(path, exc) from None
+    sc = raw.scene
+    scene = _scene(path, "scene", sc.texture, sc.size_m, sc.gsd_m, sc.textureless)
+    c = raw.camera
+    if c.fx is not None:
+        camera = Camera(c.width, c.height, c.fx, c.fy or c.fx, c.cx, c.cy)
+    else:
+        camera = Camera.from_focal_mm(c.focal_mm, c.pixel_um, c.width, c.height)
+        if c.cx is not None or c.cy is not None:
+            camera = Camera(c.width, c.height, camera.fx, camera.fy, c.cx, c.cy)
+    s = raw.servo
+    settings = ServoSettings.make(
+        dof=s.dof, feature=FeatureSpec(s.feature, s.sigma), law=s.law, gain=s.gain, mu=s.mu,
+        eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
+        constant_z=s.constant_z,
+    )
+    m = Mission(path, raw, scene, camera, settings)
+    w = raw.world
+    if w is not None and (w.texture or w.size_m or w.gsd_m or w.textureless):
+        tex = w.texture or sc.texture
+        size = w.size_m if (w.size_m or w.gsd_m) else (scene.size_m if w.texture is None else None)
+        gsd = w.gsd_m if w.size_m is None else None
+        if w.texture is not None and size is None and gsd is None:
+            size = scene.size_m  # a newer image of the same place: same extent unless told
+        m.world_scene = _scene(path, "world", tex, size, gsd, w.textureless)
+    for i, g in enumerate(raw.goals):
+        m.goals.append(_pose(path, f"goals[{i}].pose", g.pose, scene, camera))
+    if raw.start is not None:
+        m.start = _pose(path, "start.pose", raw.start.pose, scene, camera, strict=False)
+    if raw.initial is not None:
+        m.initial = _pose(path, "initial.pose", raw.initial.pose, scene, camera, strict=False)
+    if raw.desired is not None:
+        m.desired = _pose(path, "desired.pose", raw.desired.pose, scene, camera)
+    if need == "mission" and len(m.goals) < 2:
+        raise MissionError(path, "goals", f"a mission needs at least two [[goals]], got {len(m.goals)}")
+    if need == "task" and (m.initial is None or m.desired is None):
+        key = "initial" if m.initial is None else "desired"
+        raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
+    return m
+
+
+def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = True) -> np.ndarray:
+    """Pose vector -> wMc, refusing a view that falls outside the scene (``strict``)."""
+    from .render import ground_point
+
+    wMc = pose_to_matrix(np.array(pose, dtype=float))
+    if wMc[2, 3] <= 0:
+        raise MissionError(path, key, f"camera is not above the scene plane (Z = {pose[2]})")
+    if strict:
+        corners = [(0, 0), (camera.width - 1, 0), (0, camera.height - 1),
+                   (camera.width - 1, camera.height - 1)]
+        for u, v in corners:
+            p = ground_point(camera, wMc, u, v)
+            if p is None or not scene.contains(float(p[0]), float(p[1])):
+                where = "above the horizon" if p is None else f"at ({p[0]:.3g}, {p[1]:.3g}) m"
+                w, h = scene.size_m
+                raise MissionError(
+                    path, key,
+                    f"view falls outside the scene (image corner {where}; scene is "
+                    f"{w:.4g} x {h:.4g} m centred on the origin)",
+                )
+    return wMc
+
+
+def finite_or_none(v: float | None) -> float | None:
+    return None if v is None or not math.isfinite(v) else float(v)

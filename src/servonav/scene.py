@@ -1,0 +1,186 @@
+"""Planar textured scene: an orthophoto draped on the plane Z = 0 of the world frame.
+
+The texture is centred on the world origin; texture columns run along +X (east) and texture rows along
+-Y (image top = north). Texels are squares of the ground sampling distance (GSD) when the metric size
+keeps the aspect ratio; they may be rectangles otherwise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+Rect = tuple[float, float, float, float]
+
+
+class SceneError(ValueError):
+    """A texture that cannot be used as a scene (missing, unreadable, wrong shape)."""
+
+
+def to_grey(image: np.ndarray) -> np.ndarray:
+    """Grey levels in [0, 255] as float32 from a grey, RGB, RGBA or multi-band image (8/16 bit/float).
+
+    Multi-band images keep their first three bands as RGB (e.g. NAIP R, G, B, NIR).
+    """
+    img = np.asarray(image)
+    if img.ndim == 3:
+        if img.shape[2] == 1:
+            img = img[:, :, 0]
+        elif img.shape[2] >= 3:
+            img = img[:, :, :3]
+        else:
+            raise SceneError(f"unsupported number of bands: {img.shape[2]}")
+    if img.dtype == np.uint8:
+        scale = 1.0
+    elif img.dtype == np.uint16:
+        scale = 255.0 / 65535.0
+    elif np.issubdtype(img.dtype, np.floating):
+        finite = img[np.isfinite(img)]
+        hi = float(finite.max()) if finite.size else 1.0
+        scale = 255.0 if hi <= 1.0 else 1.0
+    else:
+        scale = 255.0 / float(np.iinfo(img.dtype).max)
+    img = img.astype(np.float32) * np.float32(scale)
+    if img.ndim == 3:  # ITU-R BT.601 luma, as OpenCV's RGB->grey
+        img = img @ np.array([0.299, 0.587, 0.114], dtype=np.float32)
+    return np.ascontiguousarray(img, dtype=np.float32)
+
+
+def read_texture(path: str | Path) -> tuple[np.ndarray, float | None]:
+    """Read an image file as grey float32 and, for a GeoTIFF, its ground sampling distance (m/px).
+
+    Returns ``(grey, gsd)`` where ``gsd`` is ``None`` when the file carries no georeferencing.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SceneError(f"{path}: texture file not found")
+    gsd = None
+    if path.suffix.lower() in (".tif", ".tiff"):
+        import tifffile
+
+        try:
+            with tifffile.TiffFile(path) as tif:
+                page = tif.pages[0]
+                data = page.asarray()
+                tag = page.tags.get("ModelPixelScaleTag")
+                if tag is not None:
+                    sx, sy = float(tag.value[0]), float(tag.value[1])
+                    if sx > 0 and sy > 0:
+                        gsd = (sx, sy)
+        except Exception as exc:  # tifffile raises many types on bad files
+            raise SceneError(f"{path}: cannot read TIFF ({exc})") from exc
+        if data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[2] > 4:  # planar bands
+            data = np.moveaxis(data, 0, -1)
+    else:
+        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if data is None:
+            raise SceneError(f"{path}: not a readable image (PNG/JPEG/TIFF expected)")
+        if data.ndim == 3:
+            data = cv2.cvtColor(data, cv2.COLOR_BGRA2RGBA if data.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+    if data.ndim not in (2, 3) or min(data.shape[:2]) < 2:
+        raise SceneError(f"{path}: image of shape {data.shape} is not a 2-D texture")
+    return to_grey(data), (None if gsd is None else float(np.sqrt(gsd[0] * gsd[1])))
+
+
+@dataclass
+class PlanarScene:
+    """A textured plane Z = 0 of metric size ``size_m = (width, height)`` centred on the origin.
+
+    ``texture`` is grey float32, rows x cols. ``textureless`` rectangles ``(x0, y0, x1, y1)`` in metres
+    are painted with a uniform grey (the mean of the texture, or ``fill``).
+    """
+
+    texture: np.ndarray
+    size_m: tuple[float, float]
+    textureless: list[Rect] = field(default_factory=list)
+    fill: float | None = None
+    name: str = "scene"
+
+    def __post_init__(self) -> None:
+        tex = np.asarray(self.texture, dtype=np.float32)
+        if tex.ndim != 2:
+            tex = to_grey(tex)
+        w, h = (float(v) for v in self.size_m)
+        if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
+            raise SceneError(f"scene size must be positive and finite, got {self.size_m}")
+        self.size_m = (w, h)
+        tex = np.ascontiguousarray(tex.copy())
+        if self.textureless:
+            value = float(np.mean(tex)) if self.fill is None else float(self.fill)
+            for rect in self.textureless:
+                r0, r1, c0, c1 = self.rect_to_texels(rect)
+                tex[r0:r1, c0:c1] = value
+        self.texture = tex
+        self._pyramid: list[np.ndarray] = [tex]
+
+    # -- construction -------------------------------------------------------------------------------
+    @classmethod
+    def from_file(
+        cls,
+        path: str | Path,
+        size_m: tuple[float, float] | None = None,
+        gsd_m: float | None = None,
+        textureless: list[Rect] | None = None,
+    ) -> PlanarScene:
+        """Load a texture; the metric size comes from ``size_m``, ``gsd_m`` or the GeoTIFF tags."""
+        grey, file_gsd = read_texture(path)
+        rows, cols = grey.shape
+        if size_m is None:
+            gsd = gsd_m if gsd_m is not None else file_gsd
+            if gsd is None:
+                raise SceneError(f"{path}: no metric size: give size_m or gsd_m (not a GeoTIFF)")
+            size_m = (cols * gsd, rows * gsd)
+        return cls(grey, tuple(size_m), list(textureless or []), name=Path(path).stem)
+
+    # -- coordinates --------------------------------------------------------------------------------
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.texture.shape  # type: ignore[return-value]
+
+    @property
+    def gsd(self) -> tuple[float, float]:
+        """Metres per texel along X and along Y."""
+        rows, cols = self.shape
+        return self.size_m[0] / cols, self.size_m[1] / rows
+
+    @property
+    def world_to_texel(self) -> np.ndarray:
+        """3x3 affine map from world ``(X, Y, 1)`` on the plane to texel ``(col, row, 1)``.
+
+        Texel centres are at integer coordinates (OpenCV's convention).
+        """
+        rows, cols = self.shape
+        sx, sy = cols / self.size_m[0], rows / self.size_m[1]
+        return np.array([[sx, 0.0, cols / 2.0 - 0.5], [0.0, -sy, rows / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+
+    def rect_to_texels(self, rect: Rect) -> tuple[int, int, int, int]:
+        """Texel slice bounds ``(r0, r1, c0, c1)`` covering a metric rectangle ``(x0, y0, x1, y1)``."""
+        x0, x1 = sorted(rect[0::2])
+        y0, y1 = sorted(rect[1::2])
+        (w, h), (rows, cols) = self.size_m, self.shape
+        c0 = int(np.clip(np.floor((x0 + w / 2) / w * cols), 0, cols))
+        c1 = int(np.clip(np.ceil((x1 + w / 2) / w * cols), 0, cols))
+        r0 = int(np.clip(np.floor((h / 2 - y1) / h * rows), 0, rows))
+        r1 = int(np.clip(np.ceil((h / 2 - y0) / h * rows), 0, rows))
+        return r0, r1, c0, c1
+
+    def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
+        """Whether the world point ``(x, y)`` lies on the texture, ``margin`` metres inside its edge."""
+        w, h = self.size_m
+        return abs(x) <= w / 2 - margin and abs(y) <= h / 2 - margin
+
+    def level(self, k: int) -> np.ndarray:
+        """Texture pyramid level ``k`` (0 = full resolution), built on first use."""
+        while len(self._pyramid) <= k:
+            prev = self._pyramid[-1]
+            if min(prev.shape) < 4:
+                break
+            self._pyramid.append(cv2.pyrDown(prev))
+        return self._pyramid[min(k, len(self._pyramid) - 1)]
+
+    def with_texture(self, texture: np.ndarray) -> PlanarScene:
+        """A scene of the same size and textureless zones with another texture."""
+        return PlanarScene(texture, self.size_m, list(self.textureless), self.fill, self.name)

@@ -1,0 +1,1 @@
+"""Simulated worlds and robots: where the current images of a hybrid or real task come from."""

@@ -1,0 +1,86 @@
+import numpy as np
+import pytest
+
+from servonav.features import FeatureSpec, image_cost
+from servonav.geometry import integrate, nadir, pose_to_matrix
+from servonav.render import render
+from servonav.servo import ServoSettings, current_error, make_target, positioning_task
+from servonav.worlds.kinematic import KinematicRobot
+
+
+def run(scene, camera, start, goal, dof=2, feature="zn", law="gauss-newton", **kw):
+    st = ServoSettings.make(dof=dof, feature=FeatureSpec(feature), law=law, eps_o=1e-3, **kw)
+    view = lambda M: render(scene, camera, M)  # noqa: E731
+    target = make_target(st, camera, *view(goal), goal)
+    robot = KinematicRobot(view, start)
+    return positioning_task(robot, target, st, "evaluation", goal, robot.true_pose)
+
+
+@pytest.mark.parametrize("feature", ["luminance", "zn", "gzn"])
+def test_interaction_matrix_matches_finite_differences(scene, camera, feature):
+    st = ServoSettings.make(dof=6, feature=FeatureSpec(feature, 1.5))
+    goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
+    view = lambda M: render(scene, camera, M)  # noqa: E731
+    target = make_target(st, camera, *view(goal), goal)
+    for j in range(6):
+        tw = np.zeros(6)
+        tw[j] = 2e-5
+        e1, c1 = current_error(target, *view(integrate(goal, tw)))
+        e0, c0 = current_error(target, *view(integrate(goal, -tw)))
+        fd = (e1 - e0) / 4e-5
+        sup = target.support & c1 & c0
+        corr = np.corrcoef(fd[sup], target.L[sup, j])[0, 1]
+        assert corr > 0.9, (j, corr)
+
+
+@pytest.mark.parametrize("dof,offset", [
+    (2, [0.015, -0.01, 0, 0, 0, 0]),
+    (4, [0.01, 0.008, 0.02, 0, 0, 0.08]),
+    (6, [0.01, -0.008, 0.015, 0.03, -0.02, 0.05]),
+])
+def test_converges_from_centimetres(scene, camera, dof, offset):
+    goal = nadir(0.05, 0.02, 0.25)
+    start = goal @ pose_to_matrix(np.array([0, 0, 0, 0, 0, 0]) + offset)
+    res = run(scene, camera, start, goal, dof=dof)
+    assert res.converged, res.reason
+    assert res.position_error < 5e-4
+
+
+@pytest.mark.parametrize("law", ["levenberg-marquardt", "gradient"])
+def test_other_laws_converge(scene, camera, law):
+    goal = nadir(0.0, 0.0, 0.25)
+    res = run(scene, camera, nadir(0.008, -0.006, 0.25), goal, law=law, eps_t=800)
+    assert res.converged, res.reason
+
+
+def test_fails_when_view_leaves_texture(scene, camera):
+    goal = nadir(0.0, 0.0, 0.25)
+    res = run(scene, camera, nadir(0.42, 0.0, 0.25), goal)
+    assert not res.converged
+    assert "texture" in res.reason
+
+
+def test_textureless_view_is_singular(camera):
+    from servonav.scene import PlanarScene
+
+    flat = PlanarScene(np.full((300, 400), 90.0, np.float32), (0.8, 0.6))
+    res = run(flat, camera, nadir(0.01, 0, 0.25), nadir(0, 0, 0.25))
+    assert not res.converged and "singular" in res.reason
+
+
+def test_navigability_criterion_without_ground_truth(scene, camera):
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    goal = nadir(0.0, 0.0, 0.25)
+    view = lambda M: render(scene, camera, M)  # noqa: E731
+    target = make_target(st, camera, *view(goal), goal)
+    robot = KinematicRobot(view, nadir(0.01, 0.01, 0.25))
+    res = positioning_task(robot, target, st, "navigability")
+    assert res.converged and res.final_wMc is None
+    assert np.linalg.norm(robot.wMc[:3, 3] - goal[:3, 3]) < 1e-3
+
+
+def test_zn_invariant_to_affine_illumination(scene, camera):
+    img, _ = render(scene, camera, nadir())
+    spec = FeatureSpec("zn")
+    assert image_cost(spec, 1.3 * img - 20, img) < 1e-6
+    assert image_cost(FeatureSpec("luminance"), 1.3 * img - 20, img) > 100
