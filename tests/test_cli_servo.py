@@ -1,0 +1,69 @@
+import json
+import subprocess
+import sys
+
+import cv2
+import pytest
+
+from servonav.cli import main
+from servonav.synth import aerial_texture
+
+TASK = """
+[scene]
+texture = "tex.png"
+size_m = [0.8, 0.6]
+
+[world]
+gain = 1.2
+offset = -10.0
+noise_std = 1.0
+
+[camera]
+width = 160
+height = 120
+fx = 200.0
+fy = 200.0
+
+[servo]
+feature = "zn"
+dof = 2
+eps_o = 0.001
+
+[initial]
+pose = [0.012, -0.008, 0.25, 3.141592653589793, 0.0, 0.0]
+
+[desired]
+pose = [0.0, 0.0, 0.25, 3.141592653589793, 0.0, 0.0]
+"""
+
+
+@pytest.fixture()
+def task(tmp_path):
+    cv2.imwrite(str(tmp_path / "tex.png"), aerial_texture(640, 480, seed=3))
+    p = tmp_path / "task.toml"
+    p.write_text(TASK)
+    return p
+
+
+@pytest.mark.parametrize("config", ["virtual", "hybrid", "real"])
+def test_servo_command_writes_json(task, tmp_path, config):
+    out = tmp_path / f"out-{config}"
+    assert main(["servo", str(task), "--out", str(out), "--config", config]) == 0
+    res = json.loads((out / "servo.json").read_text())
+    for key in ("converged", "iterations", "final_pose", "position_error_m", "rotation_error_rad",
+                "seconds", "ms_per_iteration"):
+        assert key in res
+    if config == "virtual":
+        assert res["converged"] and res["position_error_m"] < 5e-4
+
+
+def test_bad_task_exit_code_2(task, tmp_path, capsys):
+    task.write_text(TASK.replace("fx = 200.0", "fx = -3.0"))
+    assert main(["servo", str(task), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "task.toml" in err and "camera.fx" in err and "Traceback" not in err
+
+
+def test_console_script_help():
+    r = subprocess.run([sys.executable, "-m", "servonav.cli", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0 and "servo" in r.stdout and "plan" in r.stdout
