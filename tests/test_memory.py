@@ -62,7 +62,7 @@ def test_atomic_save_keeps_old_memory_on_failure(tmp_path):
     make_memory(2).save(tmp_path / "m")
     bad = make_memory(2)
     bad.measurements[1] = object()  # cannot be saved
-    with pytest.raises(Exception):
+    with pytest.raises((TypeError, ValueError)):
         bad.save(tmp_path / "m")
     assert len(SensoryMemory.load(tmp_path / "m")) == 2
     assert [p.name for p in tmp_path.iterdir()] == ["m"]  # no temporary left behind
