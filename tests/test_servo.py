@@ -17,7 +17,12 @@ def run(scene, camera, start, goal, dof=2, feature="zn", law="gauss-newton", **k
 
 
 @pytest.mark.parametrize("feature", ["luminance", "zn", "gzn"])
-def test_interaction_matrix_matches_finite_differences(scene, camera, feature):
+def test_interaction_matrix_matches_finite_differences(camera, feature):
+    """On a smooth texture the analytic L (exact ZN terms included) matches numerical derivatives."""
+    from servonav.scene import PlanarScene
+    from servonav.synth import smooth_texture
+
+    scene = PlanarScene(smooth_texture(640, 480, seed=2), (0.8, 0.6))
     st = ServoSettings.make(dof=6, feature=FeatureSpec(feature, 1.5))
     goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
     view = lambda M: render(scene, camera, M)  # noqa: E731
@@ -30,7 +35,7 @@ def test_interaction_matrix_matches_finite_differences(scene, camera, feature):
         fd = (e1 - e0) / 4e-5
         sup = target.support & c1 & c0
         corr = np.corrcoef(fd[sup], target.L[sup, j])[0, 1]
-        assert corr > 0.9, (j, corr)
+        assert corr > 0.98, (j, corr)
 
 
 @pytest.mark.parametrize("dof,offset", [

@@ -61,6 +61,9 @@ int main(int argc, char **argv) {
     sim.getImage(I, cam);
     sI.buildFrom(I);
     sI.error(sId, error);
+    if (iter + 1 > 90) mu = 0.0001;  // the example switches to (almost) Gauss-Newton after 90 iterations
+    double sse = error.sumSquare();
+    if (getenv("TRACE") && iter % 50 == 0) std::fprintf(stderr, "it %d sse %.1f\n", iter, sse);
     vpMatrix H = ((mu * diagHsd) + Hsd).inverseByLU();
     v = -lambda * (H * Lsd.t() * error);
     robot.setVelocity(vpRobot::CAMERA_FRAME, v);

@@ -109,19 +109,33 @@ def image_cost(spec: FeatureSpec, image: np.ndarray, desired: np.ndarray) -> flo
     return cost(s, sd, both)
 
 
-def gradients(image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+# Derivative-of-Gaussian-like 7-tap filter (the one ViSP's vpImageFilter::derivativeFilter uses):
+# smoother than a central difference, so the interaction matrix holds over a wider basin.
+_DERIVATIVE = np.array([-112, -913, -2047, 0, 2047, 913, 112], dtype=np.float32) / 8418.0
+
+
+def border_width(shape: tuple[int, int]) -> int:
+    """Default image border left out of the features: 1/20 of the smaller side, at least 3 pixels."""
+    return max(3, round(min(shape) / 20))
+
+
+def gradients(
+    image: np.ndarray, mask: np.ndarray, border: int | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Image gradients ``dI/du, dI/dv`` (grey levels per pixel) and the mask where they are valid.
 
-    A 3x3 Sobel pair scaled by 1/8; pixels next to no-data are invalid.
+    The 7-tap derivative filter above; pixels within 3 of no-data and the image ``border`` (default
+    :func:`border_width`) are invalid: pixels there enter and leave the view as the camera moves.
     """
     filled = np.where(mask, image, 0.0).astype(np.float32)
-    gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
-    gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3, scale=0.125, borderType=cv2.BORDER_REPLICATE)
+    gu = cv2.filter2D(filled, cv2.CV_32F, _DERIVATIVE[None, :], borderType=cv2.BORDER_REPLICATE)
+    gv = cv2.filter2D(filled, cv2.CV_32F, _DERIVATIVE[:, None], borderType=cv2.BORDER_REPLICATE)
     valid = mask.copy()
     if not mask.all():
-        valid = cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    # The outermost ring has a one-sided stencil: do not trust it.
-    valid[0, :] = valid[-1, :] = valid[:, 0] = valid[:, -1] = False
+        valid = cv2.erode(mask.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool)
+    b = border_width(mask.shape) if border is None else int(border)
+    if b > 0:
+        valid[:b, :] = valid[-b:, :] = valid[:, :b] = valid[:, -b:] = False
     return gu, gv, valid
 
 
