@@ -181,10 +181,14 @@ def positioning_task(
     log: bool = True,
     law: ControlLaw | None = None,
     on_iteration: Callable[[int, float, np.ndarray], None] | None = None,
+    stop: Callable[[int, float, np.ndarray], str | None] | None = None,
 ) -> ServoResult:
     """Servo ``robot`` to ``target`` until ``criterion`` holds or the task fails (see module doc).
 
     ``criterion="evaluation"`` needs ``goal_wMc`` and ``truth``; ``"navigability"`` needs neither.
+    ``stop(k, cost, u)``, called on every iteration that had an image, may end the task as a success:
+    it returns the reason (a str) or None; the command ``u`` of that iteration is still executed (the
+    navigation stage uses it to switch memory elements without stopping the robot).
     """
     if criterion not in ("evaluation", "navigability"):
         raise ValueError(f"unknown criterion {criterion!r}")
@@ -243,9 +247,13 @@ def positioning_task(
             if stalled >= 5:
                 res.reason = f"stalled {dpos * 1e3:.2f} mm from the goal (local minimum)"
                 break
+        why = stop(k, prev_cost, u) if stop is not None and frame is not None else None
         robot.command(u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
+        if why:
+            res.converged, res.reason = True, why
+            break
     return _finish(res, truth, goal_wMc, t0)
 
 

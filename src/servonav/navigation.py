@@ -1,0 +1,317 @@
+"""SNA navigation stage (thesis ch. 4.4.2): sensory-memory access + hybrid servo navigation.
+
+The robot servos to memory element ``l`` with the one positioning-task loop of :mod:`servonav.servo`
+(hybrid configuration, Eq. 4.1 / 5.4: current image from the robot's camera, desired feature from the
+memory, rendered from the model) and *memory access* decides when to move on to ``l + 1``:
+
+* ``"velocity"`` — the thesis' criterion (Eq. 4.5): switch when ``‖u‖ < ε_v``; the mission is complete
+  when the last element satisfies it. The robot stops at every element (an open problem, ch. 8).
+* ``"error"`` — PT&R's update criterion (ch. 3): switch when the per-pixel feature cost falls below
+  ``eps_e`` (the last element still ends on ``‖u‖ < ε_v`` or on ``eps_e``).
+* ``"cost"`` — beyond the thesis, a look-ahead switch that keeps the robot moving: on every image the
+  cost to the *next* element is also computed, and the task switches as soon as
+  ``cost(current) < ρ · cost(next)`` (ρ = :data:`COST_RATIO`), i.e. when the robot is well inside the
+  current element's basin but still moving; the command of that iteration is executed.
+* ``"blend"`` — the same look-ahead with a continuous command: ``u = (1 − α) u_l + α u_{l+1}`` with α
+  rising from 0 at ``cost(current) = ρ_hi · cost(next)`` to 1 at ``ρ_lo · cost(next)`` where the switch
+  happens, so the velocity has no jump at the switch.
+
+Only the memory, the camera model and the robot's images drive the robot: the true pose is read only
+through ``truth`` for the log (trajectory, distance travelled, final error).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .camera import Camera
+from .control import SingularTask
+from .geometry import matrix_to_pose, pose_error, pose_to_matrix
+from .memory import SensoryMemory
+from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
+
+SWITCHING = ("velocity", "error", "cost", "blend")
+COST_RATIO = 0.3  # "cost": switch when cost(current) < COST_RATIO * cost(next)
+BLEND_RATIOS = (0.6, 0.15)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
+
+
+@dataclass
+class NavigationResult:
+    """Outcome of a navigation through a sensory memory. Per-iteration lists are aligned.
+
+    ``trajectory`` holds the true camera poses (6-vectors) at the start of every iteration plus the
+    final one (empty without ``truth``); ``final_position_error`` is the distance (m) of the final
+    true position to ``goal_wMc`` (None without both).
+    """
+
+    reached_goal: bool
+    reason: str
+    iterations: int = 0
+    memory_updates: int = 0
+    switch_iterations: list[int] = field(default_factory=list)
+    costs: list[float] = field(default_factory=list)
+    velocity_norms: list[float] = field(default_factory=list)
+    memory_index: list[int] = field(default_factory=list)
+    trajectory: list[np.ndarray] = field(default_factory=list)
+    final_wMc: np.ndarray | None = None
+    final_position_error: float | None = None
+    final_rotation_error: float | None = None
+    seconds: float = 0.0
+    distance_travelled: float | None = None
+    completed: bool = False  # memory access reached the end of the memory (no ground truth needed)
+    switching: str = "velocity"
+    time_s: float = 0.0  # robot time (iterations x dt, or the robot's own clock)
+    memory_poses: list[np.ndarray] = field(default_factory=list)
+    goal_poses: list[np.ndarray] = field(default_factory=list)
+
+    @property
+    def mean_speed(self) -> float | None:
+        """Mean speed over the mission (m/s of robot time), from the logged trajectory."""
+        if self.distance_travelled is None or self.time_s <= 0:
+            return None
+        return self.distance_travelled / self.time_s
+
+    def to_json(self) -> dict:
+        def vec(p):
+            return np.asarray(p, dtype=float).tolist()
+
+        return {
+            "reached_goal": bool(self.reached_goal),
+            "completed": bool(self.completed),
+            "reason": self.reason,
+            "final_pose": None if self.final_wMc is None else vec(matrix_to_pose(self.final_wMc)),
+            "final_position_error_m": self.final_position_error,
+            "final_rotation_error_rad": self.final_rotation_error,
+            "memory_updates": int(self.memory_updates),
+            "iterations": int(self.iterations),
+            "trajectory": [vec(p) for p in self.trajectory],
+            "seconds": self.seconds,
+            "robot_time_s": self.time_s,
+            "mean_speed_m_s": self.mean_speed,
+            "costs": [float(c) for c in self.costs],
+            "velocity_norms": [float(v) for v in self.velocity_norms],
+            "memory_index": [int(i) for i in self.memory_index],
+            "switch_iterations": [int(i) for i in self.switch_iterations],
+            "memory_poses": [vec(p) for p in self.memory_poses],
+            "goal_poses": [vec(p) for p in self.goal_poses],
+            "distance_travelled_m": self.distance_travelled,
+            "switching": self.switching,
+        }
+
+
+class _Camera:
+    """Wraps a robot: remembers the last frame (for look-ahead costs); forwards commands and faults.
+
+    It deliberately has no ``true_pose``: the navigation stage cannot read the ground truth."""
+
+    def __init__(self, robot: Robot, logger: Callable[[], None] | None = None) -> None:
+        self.robot, self.logger = robot, logger
+        self.frame: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def fault(self) -> str | None:
+        return getattr(self.robot, "fault", None)
+
+    def image(self):
+        self.frame = self.robot.image()
+        return self.frame
+
+    def command(self, twist: np.ndarray, dt: float) -> None:
+        self.robot.command(twist, dt)
+        if self.logger is not None:
+            self.logger()
+
+
+class _LookAhead:
+    """A control law for element ``l`` that also measures the cost to element ``l + 1``.
+
+    Duck-types :class:`~servonav.control.ControlLaw` (``velocity``, ``n_support``) so that the one
+    positioning-task loop can run it; ``ratio`` = cost(current) / cost(next) of the last image and,
+    with ``blend``, the command mixes both laws (see the module doc)."""
+
+    def __init__(self, cur: Target, nxt: Target, settings: ServoSettings, cam: _Camera, blend: bool):
+        self.base = cur.law(settings)
+        self.n_support = self.base.n_support
+        self.next, self.cam, self.blend = nxt, cam, blend
+        try:
+            self.next_law = nxt.law(settings)
+        except SingularTask:
+            self.next_law = None
+        self.ratio = np.inf
+
+    def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        u = self.base.velocity(e, valid)
+        self.ratio = np.inf
+        if self.next_law is None or self.cam.frame is None:
+            return u
+        n_cur = int(valid.sum()) if valid is not None else self.n_support
+        c_cur = float(np.dot(e, e)) / max(n_cur, 1)
+        e_n, common = current_error(self.next, *self.cam.frame)
+        n_next = int(common.sum())
+        if n_next < 0.5 * self.next_law.n_support:
+            return u
+        c_next = float(np.dot(e_n, e_n)) / n_next
+        self.ratio = c_cur / max(c_next, 1e-30)
+        if not self.blend:
+            return u
+        hi, lo = BLEND_RATIOS
+        alpha = float(np.clip((hi - self.ratio) / (hi - lo), 0.0, 1.0))
+        if alpha <= 0.0:
+            return u
+        try:
+            u_next = self.next_law.velocity(e_n, common if n_next < self.next_law.n_support else None)
+        except SingularTask:
+            return u
+        return (1.0 - alpha) * u + alpha * u_next
+
+
+def memory_targets(memory: SensoryMemory, camera: Camera, settings: ServoSettings) -> Callable[[int], Target]:
+    """Lazy, cached ``k -> Target`` of memory element ``k`` (feature + interaction matrix).
+
+    The plane depth at the memory pose comes from the model (the pose the image was rendered from)."""
+    cache: dict[int, Target] = {}
+
+    def get(k: int) -> Target:
+        if k not in cache:
+            img = np.asarray(memory.measurements[k], dtype=np.float32)
+            cache[k] = make_target(settings, camera, img, np.isfinite(img), pose_to_matrix(memory.poses[k]))
+            for old in [i for i in cache if i < k - 1]:  # keep memory use bounded on long missions
+                del cache[old]
+        return cache[k]
+
+    return get
+
+
+def hybrid_servo_navigation(
+    robot: Robot,
+    memory: SensoryMemory,
+    camera: Camera,
+    settings: ServoSettings,
+    *,
+    switching: str = "velocity",
+    eps_e: float | None = None,
+    truth: Callable[[], np.ndarray] | None = None,
+    goal_wMc: np.ndarray | None = None,
+    max_iterations: int | None = None,
+    on_iteration: Callable[[int, int, float, np.ndarray], None] | None = None,
+    start_index: int = 0,
+) -> NavigationResult:
+    """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
+
+    Args:
+        robot: ``image() -> (img, mask) | None``, ``command(twist (6,), dt)``, optional ``fault``.
+        memory: the sensory memory; element ``k`` = image rendered from the model at ``memory.poses[k]``.
+        camera: the camera model the memory was rendered with (interaction matrices).
+        settings: servo settings; ``eps_t`` bounds each element's task, ``eps_v`` is ε_v of Eq. 4.5.
+        switching: memory-access criterion, one of :data:`SWITCHING` (see the module doc).
+        eps_e: per-pixel cost threshold of the ``"error"`` criterion (needed there).
+        truth: ``() -> wMc`` ground truth, for the log only (trajectory, distance, final error).
+        goal_wMc: the last goal, to report the final error (with ``truth``).
+        max_iterations: bound on the iterations of the whole mission (default ``eps_t`` per element).
+        on_iteration: ``(iteration, memory_index, cost, u)`` after every iteration.
+        start_index: first memory element to servo to.
+
+    Returns:
+        :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
+        ``reached_goal`` is set by the caller from the true pose (see :func:`evaluate_arrival`); here
+        it equals ``completed``.
+    """
+    if switching not in SWITCHING:
+        raise ValueError(f"unknown switching criterion {switching!r}; expected one of {SWITCHING}")
+    if switching == "error" and eps_e is None:
+        raise ValueError('switching="error" needs eps_e (the per-pixel feature cost threshold)')
+    if len(memory) == 0:
+        raise ValueError("empty sensory memory")
+    t0 = time.perf_counter()
+    n = len(memory)
+    res = NavigationResult(False, "not started", switching=switching,
+                           memory_poses=[np.asarray(p, dtype=float) for p in memory.poses])
+    if goal_wMc is not None:
+        res.goal_poses = [matrix_to_pose(goal_wMc)]
+    target = memory_targets(memory, camera, settings)
+    def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
+        res.trajectory.append(matrix_to_pose(truth()))
+
+    cam = _Camera(robot, log_pose if truth is not None else None)
+    if truth is not None:
+        log_pose()
+    budget = max_iterations
+    index = start_index
+    while True:
+        last = index == n - 1
+        st = settings
+        if budget is not None:
+            if budget <= 0:
+                res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
+                break
+            st = dataclasses.replace(settings, eps_t=min(settings.eps_t, budget))
+        law = None
+        stop = None
+        if not last and switching in ("cost", "blend"):
+            try:
+                law = _LookAhead(target(index), target(index + 1), st, cam, switching == "blend")
+            except SingularTask:
+                law = None  # positioning_task reports the singular element
+            if law is not None:
+                ratio = BLEND_RATIOS[1] if switching == "blend" else COST_RATIO
+                look = law
+
+                def stop(k, c, u, look=look, ratio=ratio):
+                    return "look-ahead switch" if look.ratio < ratio else None
+        elif switching == "error":
+            def stop(k, c, u):
+                return "update criterion (cost < eps_e)" if c < eps_e else None
+
+        def log(k, c, u, index=index):
+            res.costs.append(float(c))
+            res.velocity_norms.append(float(np.linalg.norm(u)))
+            res.memory_index.append(index)
+            if on_iteration is not None:
+                on_iteration(res.iterations + k, index, c, u)
+
+        r = positioning_task(cam, target(index), st, "navigability", log=False, law=law,
+                             on_iteration=log, stop=stop)
+        res.iterations += r.iterations
+        res.time_s += r.iterations * st.dt
+        if budget is not None:
+            budget -= r.iterations
+        if not r.converged:
+            res.reason = f"element {index}/{n - 1}: {r.reason}"
+            break
+        if last:
+            res.completed = True
+            res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
+            break
+        index += 1
+        res.memory_updates += 1
+        res.switch_iterations.append(res.iterations)
+    res.seconds = time.perf_counter() - t0
+    res.reached_goal = res.completed
+    if truth is not None:
+        res.final_wMc = np.array(truth(), dtype=float)
+        if goal_wMc is not None:
+            dpos, drot = pose_error(res.final_wMc, goal_wMc)
+            res.final_position_error = float(dpos)
+            res.final_rotation_error = float(np.max(drot))
+        res.distance_travelled = path_length(res.trajectory)
+    return res
+
+
+def evaluate_arrival(res: NavigationResult, tolerance: float) -> NavigationResult:
+    """Experiment logger: ``reached_goal`` = memory completed and final true error < ``tolerance`` (m)."""
+    err = res.final_position_error
+    res.reached_goal = bool(res.completed and err is not None and err < tolerance)
+    return res
+
+
+def path_length(poses: list[np.ndarray]) -> float:
+    """Length (m) of the polyline through the positions of 6-vector poses."""
+    if len(poses) < 2:
+        return 0.0
+    p = np.asarray([q[:3] for q in poses], dtype=float)
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
