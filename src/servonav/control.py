@@ -68,8 +68,9 @@ class ControlLaw:
         self.dof = np.asarray(dof, dtype=int)
         self.support = support
         self.n_support = int(support.sum())
-        self.Ls = np.ascontiguousarray(L[:, self.dof], dtype=np.float32)
-        Lv = self.Ls[support].astype(np.float64)
+        # Stored transposed (k x N, C order): Lᵀ e is then a row-major matvec, 4x faster than L.T @ e.
+        self.LsT = np.ascontiguousarray(L[:, self.dof].T, dtype=np.float32)
+        Lv = self.LsT[:, support].T.astype(np.float64)
         self.H = Lv.T @ Lv
         self._check(self.H, max_condition)
         self.max_condition = max_condition
@@ -92,14 +93,19 @@ class ControlLaw:
             return np.linalg.inv(H + self.mu * np.diag(np.diag(H)))
         return np.eye(len(H)) / np.linalg.eigvalsh(H)[-1]
 
+    def set_mu(self, mu: float) -> None:
+        """Change the Levenberg-Marquardt damping (e.g. towards Gauss-Newton once near the goal)."""
+        self.mu = float(mu)
+        self._solver = self._factor(self.H)
+
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Twist ``u`` (6,) for the error ``e`` (N,), zero outside ``valid`` (default: the support)."""
-        g = (self.Ls.T @ e).astype(np.float64)
+        g = (self.LsT @ e).astype(np.float64)
         solver = self._solver
         if valid is not None:
             lost = self.support & ~valid
             if lost.any():
-                Lo = self.Ls[lost].astype(np.float64)
+                Lo = self.LsT[:, lost].T.astype(np.float64)
                 H = self.H - Lo.T @ Lo
                 self._check(H, self.max_condition)
                 solver = self._factor(H)

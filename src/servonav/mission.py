@@ -131,6 +131,8 @@ class ServoTable(_Strict):
     law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = "gauss-newton"
     gain: Positive = 1.0
     mu: NonNegative = 0.01
+    mu_switch: Annotated[int, Field(ge=0)] | None = None  # LM: iterations before mu becomes mu_final
+    mu_final: NonNegative = 1e-4
     dof: int | list[str] = 2
     eps_d: Positive = 5e-4
     eps_o: Positive = 1.74e-6
@@ -169,8 +171,10 @@ class PTRTable(_Strict):
     """Photometric Teach & Repeat parameters (thesis ch. 3)."""
 
     step: Positive = 0.01  # Δ, metres between candidate images on the line
-    eps_d: Positive = 1e-3  # selection: threshold on the numerical derivative of the cost
+    eps_d: Positive = 1.0  # selection: threshold on dC/ds, C = RMS GZN difference, per metre
     eps_e: Positive = 0.1  # update: GZN error threshold (per-pixel cost)
+    eps_min: Positive = 0.02  # positioning (3.6.1): hover while the per-pixel cost C <= eps_min
+    eps_max: Positive = 1.5  # ... servo while eps_min < C < eps_max; C >= eps_max: failed
 
 
 class MissionFile(_Strict):
@@ -293,6 +297,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     s = raw.servo
     settings = ServoSettings.make(
         dof=s.dof, feature=FeatureSpec(s.feature, s.sigma), law=s.law, gain=s.gain, mu=s.mu,
+        mu_switch=s.mu_switch, mu_final=s.mu_final,
         eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
         constant_z=s.constant_z,
     )

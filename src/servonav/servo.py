@@ -63,6 +63,8 @@ class ServoSettings:
     constant_z: float | None = None
     patience: int = 100  # consecutive iterations of rising cost that count as divergence
     min_overlap: float = 0.5  # fraction of the desired support that must stay visible
+    mu_switch: int | None = None  # LM: after this many iterations use mu_final (ViSP's schedule)
+    mu_final: float = 1e-4
     stall: float = 0.01  # evaluation mode: ‖u dt‖ < stall * eps_d for 5 iterations = stuck
 
     @classmethod
@@ -205,6 +207,8 @@ def positioning_task(
     u = np.zeros(6)
     need_overlap = settings.min_overlap * law.n_support
     for k in range(settings.eps_t):
+        if k == settings.mu_switch and settings.law == "levenberg-marquardt":
+            law.set_mu(settings.mu_final)
         fault = getattr(robot, "fault", None)
         if fault:
             res.reason = f"robot fault: {fault}"
