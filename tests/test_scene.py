@@ -20,7 +20,8 @@ def test_formats_agree(tmp_path, rgb):
     cv2.imwrite(str(tmp_path / "c.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(tmp_path / "g16.png"), (grey.astype(np.uint16) * 257))
     tifffile.imwrite(tmp_path / "c.tif", rgb)
-    cv2.imwrite(str(tmp_path / "c.jpg"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 100])
+    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    cv2.imwrite(str(tmp_path / "c.jpg"), bgr, [cv2.IMWRITE_JPEG_QUALITY, 100])
     for name, tol in (("c.png", 0.6), ("g16.png", 1.0), ("c.tif", 0.6), ("c.jpg", 12.0)):
         img, gsd = read_texture(tmp_path / name)
         assert img.dtype == np.float32 and img.shape == (60, 80) and gsd is None
