@@ -5,14 +5,17 @@ from __future__ import annotations
 import numpy as np
 
 from .kinematic import KinematicRobot
-from .world import World
+from .quadrotor import LATENCY_S, LATENCY_STD_S, QuadrotorRobot
+from .world import Occluder, PoseHistory, World
 
 
 def make_world(mission) -> World:
     """The simulated world of a mission: its own texture (default: the model's) and effects."""
     w = mission.world
     scene = mission.world_scene or mission.scene
-    return World(scene, mission.camera, w.gain, w.offset, w.gamma, w.noise_std, w.blur_sigma, w.seed)
+    occluders = [Occluder(tuple(o.size_m), tuple(o.start), tuple(o.velocity), o.value) for o in w.occluders]
+    return World(scene, mission.camera, w.gain, w.offset, w.gamma, w.noise_std, w.blur_sigma, w.seed,
+                 drop_rate=w.drop_rate, occluders=occluders)
 
 
 def make_robot(mission, world: World, wMc: np.ndarray):
@@ -20,5 +23,13 @@ def make_robot(mission, world: World, wMc: np.ndarray):
     w = mission.world
     if w.robot == "kinematic":
         base = None if w.base is None else np.asarray(w.base, dtype=float)
-        return KinematicRobot(world.view, wMc, reach=w.reach_m, base=base)
+        latency = None
+        if w.latency_s:
+            latency = PoseHistory(w.latency_s, w.latency_std_s or 0.0, world.rng)
+        return KinematicRobot(world.view, wMc, reach=w.reach_m, base=base, sense=world.frame,
+                              latency=latency, tilt_limit=w.tilt_limit_rad)
+    if w.robot == "quadrotor":
+        lat = LATENCY_S if w.latency_s is None else w.latency_s
+        std = (LATENCY_STD_S if w.latency_s is None else 0.0) if w.latency_std_s is None else w.latency_std_s
+        return QuadrotorRobot(world, wMc, latency_s=lat, latency_std_s=std, wind_std=w.wind_std or 0.0)
     raise mission.error("world.robot", f"robot {w.robot!r} is not available in this build")
