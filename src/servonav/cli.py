@@ -66,6 +66,9 @@ def build_parser() -> argparse.ArgumentParser:
     _mission_arg(p)
     p.add_argument("--memory", required=True, help="visual memory folder written by plan")
     p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
+    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None,
+                   help="memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
+                        "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
 
     p = add("teach")
     _mission_arg(p)

@@ -142,7 +142,7 @@ class ServoTable(_Strict):
     dt: Positive = 1.0
     depth: Literal["plane", "constant"] = "plane"
     constant_z: Positive | None = None
-    switching: Literal["velocity", "cost", "blend"] = "velocity"
+    switching: Literal["velocity", "error", "cost", "blend"] = "velocity"
 
     @field_validator("dof")
     @classmethod

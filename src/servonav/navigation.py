@@ -315,3 +315,43 @@ def path_length(poses: list[np.ndarray]) -> float:
         return 0.0
     p = np.asarray([q[:3] for q in poses], dtype=float)
     return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+
+
+def goal_tolerance(settings: ServoSettings) -> float:
+    """Distance (m) of the final true position to the last goal under which a mission counts as
+    having reached it: ``10 ε_d`` (ε_d is the planner's per-edge accuracy; the navigation's
+    ``‖u‖ < ε_v`` stop, noise and latency leave a residual of a few ε_d)."""
+    return 10.0 * settings.eps_d
+
+
+def navigate_mission(mission, memory: SensoryMemory, switching: str | None = None,
+                     max_iterations: int | None = None, on_iteration=None) -> tuple[NavigationResult, dict]:
+    """Experiment harness: the robot of ``[world]`` at ``mission.start`` (default: the first goal)
+    navigates through ``memory``; returns the result and its navigation.json dictionary.
+
+    The harness, not the navigation stage, reads the ground truth (trajectory, final error)."""
+    from .worlds.factory import make_robot, make_world
+
+    switching = switching or mission.raw.servo.switching
+    world = make_world(mission)
+    start = mission.start if mission.start is not None else mission.goals[0]
+    robot = make_robot(mission, world, start)
+    st = mission.settings
+    goal = mission.goals[-1]
+    budget = max_iterations or st.eps_t * len(memory)
+    eps_e = mission.raw.ptr.eps_e if switching == "error" else None
+    res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=switching, eps_e=eps_e,
+                                  truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
+                                  on_iteration=on_iteration)
+    tol = goal_tolerance(st)
+    res.reached_goal = bool(res.final_position_error is not None and res.final_position_error < tol)
+    res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
+    out = res.to_json() | {
+        "mission": str(mission.path.resolve()),
+        "goal_tolerance_m": tol,
+        "robot": mission.world.robot,
+        "memory_size": len(memory),
+        "frames_dropped": getattr(world, "dropped", 0),
+        "goal_distance_m": float(np.linalg.norm(goal[:3, 3] - start[:3, 3])),
+    }
+    return res, out

@@ -1,0 +1,40 @@
+"""``servonav navigate MISSION.toml --memory DIR/memory --out DIR2``: the SNA navigation stage.
+
+Loads the memory (refused if it was planned for another mission, camera or feature), puts the robot
+of ``[world]`` at ``[start]`` (default: the first goal) and runs hybrid servo navigation through the
+memory; writes ``DIR2/navigation.json``. A mission that runs but misses its goal exits 0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import write_json
+from ..memory import SensoryMemory, camera_sensor, feature_info
+from ..mission import load_mission
+from ..navigation import navigate_mission
+from ..progress import progress
+
+
+def run(args) -> int:
+    m = load_mission(args.mission, need="mission")
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+                                feature=feature_info(m.settings.feature))
+    switching = getattr(args, "switching", None)
+    with progress("navigating", total=len(memory)) as update:
+        state = {"index": 0}
+
+        def tick(k, index, cost, u):
+            if index != state["index"]:
+                update(index - state["index"], info=f"element {index}/{len(memory) - 1}")
+                state["index"] = index
+
+        res, data = navigate_mission(m, memory, switching=switching, on_iteration=tick)
+    out = Path(args.out)
+    write_json(out / "navigation.json", data)
+    verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
+    err = res.final_position_error
+    print(f"{verdict}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} iterations, "
+          f"final error {err * 1e3:.3f} mm, travelled {res.distance_travelled:.4f} m in {res.seconds:.2f} s")
+    print(f"wrote {out / 'navigation.json'}")
+    return 0
