@@ -86,3 +86,31 @@ def smooth_texture(width: int = 256, height: int = 256, seed: int = 0) -> np.nda
     rng = np.random.default_rng(seed)
     img = 128 + 40 * _noise(rng, (height, width), 24) + 15 * _noise(rng, (height, width), 10)
     return np.clip(img, 0, 255).astype(np.float32)
+
+
+#: The shipped demo scene: texture size (px), metric size (m) and generator seed.
+DEMO_TEXTURE = {"width": 1000, "height": 750, "seed": 7}
+
+
+def demo_textures() -> tuple[np.ndarray, np.ndarray]:
+    """The demo model texture and its "newer" survey (uint8, 750 x 1000, 1 mm per pixel).
+
+    The shipped ``servonav/data/demo.png`` and ``demo_newer.png`` are these arrays written as PNG.
+    """
+    t = DEMO_TEXTURE
+    return (aerial_texture(t["width"], t["height"], t["seed"]),
+            aerial_texture(t["width"], t["height"], t["seed"], newer=True))
+
+
+def write_demo_data(folder) -> list:
+    """Write the demo textures as ``demo.png`` and ``demo_newer.png`` into ``folder``."""
+    from pathlib import Path
+
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    out = []
+    for name, img in zip(("demo.png", "demo_newer.png"), demo_textures(), strict=True):
+        p = folder / name
+        cv2.imwrite(str(p), img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        out.append(p)
+    return out
