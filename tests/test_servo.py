@@ -89,3 +89,19 @@ def test_zn_invariant_to_affine_illumination(scene, camera):
     spec = FeatureSpec("zn")
     assert image_cost(spec, 1.3 * img - 20, img) < 1e-6
     assert image_cost(FeatureSpec("luminance"), 1.3 * img - 20, img) > 100
+
+
+def test_visp_photometric_scenario():
+    """ViSP's photometricVisualServoing scenario converges in fewer iterations than ViSP (250 here)."""
+    import sys
+    from pathlib import Path
+
+    klimt = Path("/usr/share/visp-images-data/ViSP-images/Klimt/Klimt.pgm")
+    if not klimt.is_file():
+        pytest.skip("visp-images-data not installed")
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_servo import ours
+
+    r = ours("zn")
+    assert r["converged"] and r["iterations"] <= 250
+    assert r["position_error_m"] < 5e-4 and r["rotation_error_rad"] < 5e-4

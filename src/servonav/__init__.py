@@ -12,5 +12,10 @@ import os as _os
 # yourself before importing servonav (or NumPy) to override.
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     _os.environ.setdefault(_var, "1")
+if "numpy" in __import__("sys").modules and _os.environ.get("OPENBLAS_NUM_THREADS") == "1":
+    # NumPy came first and already started its BLAS threads: limit them now.
+    from threadpoolctl import threadpool_limits as _limits
+
+    _limits(1, user_api="blas")
 
 __version__ = "0.1.0"
