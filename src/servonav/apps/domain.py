@@ -1,0 +1,40 @@
+"""``servonav domain MISSION.toml --out DIR [--config virtual|hybrid] [--dof N]``: the convergence
+domain around the centre of the first two goals -> ``DIR/domain.json``."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+from ..control import dof_indices
+from ..io import write_json
+from ..mission import MissionError, load_mission
+from ..planning import mission_domain
+
+
+def parse_dof(text: str | None):
+    """``--dof`` as 2 | 4 | 6 or DoF names ("vx,vy,wz"); None = keep the mission's."""
+    if text is None:
+        return None
+    try:
+        return dof_indices(int(text) if text.strip().isdigit() else text)
+    except ValueError as exc:
+        raise MissionError("--dof", "", str(exc)) from None
+
+
+def run(args) -> int:
+    m = load_mission(args.mission)
+    settings = m.settings
+    dof = parse_dof(args.dof)
+    if dof is not None:
+        settings = dataclasses.replace(settings, dof=dof)
+    if args.config == "hybrid" and m.raw.world is None:
+        print("note: no [world] table; the hybrid world is the ideal model")
+    res = mission_domain(m, args.config, settings)
+    out = Path(args.out)
+    write_json(out / "domain.json", res.to_json() | {"mission": str(Path(args.mission).resolve())})
+    ext = " ".join(f"{e * 1e3:.1f}" for e in res.extents)
+    print(f"{args.config} {len(settings.dof)} DoF: extents (mm, direction 0 = +X, counter-clockwise): "
+          f"{ext}; d_min {res.d_min * 1e3:.1f} mm; {res.tasks} tasks in {res.seconds:.1f} s")
+    print(f"wrote {out / 'domain.json'}")
+    return 0

@@ -1,0 +1,36 @@
+"""``servonav plan MISSION.toml --out DIR``: SNA path-planning stage -> ``DIR/memory/`` (the visual
+memory) and ``DIR/plan.json``."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import write_json
+from ..mission import load_mission
+from ..planning import plan_mission
+from ..planning.stage import BLOCKS
+from ..progress import progress
+
+
+def run(args) -> int:
+    m = load_mission(args.mission)
+    out = Path(args.out)
+    with progress("planning") as update:
+        res, memory = plan_mission(m, update)
+    data = res.to_json()
+    if memory is not None:
+        memory.save(out / "memory")
+        data["memory"] = str((out / "memory").resolve())
+    write_json(out / "plan.json", data)
+    split = ", ".join(f"{b} {res.time_split[b]:.2f}" for b in BLOCKS)
+    print(f"d_min {res.d_min:.4g} m; {data['nodes_initial']} nodes initially, "
+          f"{data['reinitializations']} re-initializations; {data['edges_evaluated']} edges judged, "
+          f"{data['edges_rejected']} rejected; memory of {data['memory_size']} elements; "
+          f"{res.seconds:.1f} s on {res.workers} workers")
+    print(f"time split (s): {split}")
+    if not res.success:
+        print(f"planning failed: {res.reason}")
+    else:
+        print(f"wrote {out / 'memory'}")
+    print(f"wrote {out / 'plan.json'}")
+    return 0

@@ -1,0 +1,24 @@
+"""SNA path-planning stage (thesis ch. 4, fig. 4.2), one module per block.
+
+The planner is sensor-agnostic (OMPL-like): it talks to a :class:`~.interfaces.SensorModel` (a
+measurement at a pose) and a :class:`~.interfaces.NavigabilityChecker` (is the edge a -> b navigable
+by a positioning task?). PNS is one set of plug-ins (:mod:`servonav.sensors.camera`), the range
+profile over a height map another (:mod:`servonav.sensors.altimeter`).
+
+Blocks: :mod:`.convergence_domain`, :mod:`.tessellate`, :mod:`.kinggraph`, :mod:`.astar`,
+:mod:`.sensory_memory`, :mod:`.navigability`, :mod:`.graph_update`; :mod:`.stage` chains them.
+"""
+
+from .astar import astar
+from .convergence_domain import DomainResult, convergence_domain, lattice_directions
+from .interfaces import NavigabilityChecker, SensorModel, Verdict
+from .kinggraph import KingGraph
+from .navigability import ServoNavigability
+from .stage import Planner, PlanParams, PlanResult, mission_domain, plan_mission
+from .tessellate import Lattice, nodes_per_side, tessellate
+
+__all__ = [
+    "astar", "DomainResult", "convergence_domain", "lattice_directions", "NavigabilityChecker",
+    "SensorModel", "Verdict", "KingGraph", "ServoNavigability", "PlanParams", "PlanResult", "Planner",
+    "mission_domain", "plan_mission", "Lattice", "nodes_per_side", "tessellate",
+]

@@ -1,0 +1,139 @@
+"""Convergence-domain evaluation (fig. 4.2, planning initialization; thesis Table 6.1).
+
+Around the centre pose ξ_C of a goal pair, for each of the 3^m − 1 lattice directions j, positioning
+tasks start at δ, 2δ, 3δ, … from ξ_C towards the measurement of ξ_C, until one fails (or the cap
+``max_steps``); the extent d_j is the last successful distance and d_min = min_j d_j.
+
+Directions (unit vectors in the world frame, the orientation of ξ_C kept):
+
+* m = 2: the 8 directions of the horizontal plane, j = 0 along +X (east), then counter-clockwise
+  every 45° (thesis fig. 6.4, Table 6.1, INTERFACE.md). The lattice itself is aligned with the
+  start -> goal segment; d_min bounds its spacing in every direction, so the two frames need not
+  coincide (for a mission along +X they do).
+* m = 3: the same ring (z = 0) first, then +Z followed by the ring of the upper layer
+  ((ring_j + Z) normalized), then −Z and the lower layer: the 26 offsets of {−1, 0, 1}³ \\ 0.
+* m = 1: along the start -> goal segment (j = 0) and against it (j = 1).
+
+Distances are Euclidean along each direction (diagonals too). In the virtual configuration the robot
+renders the model; in the hybrid one it is a robot in the world (see :mod:`.navigability`).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..geometry import matrix_to_pose
+from .interfaces import NavigabilityChecker
+from .parallel import Workers
+
+RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
+
+
+def lattice_directions(m: int, segment: np.ndarray | None = None) -> np.ndarray:
+    """The 3^m − 1 unit direction vectors ``(3^m − 1, 3)`` in the world frame (module doc order)."""
+    if m == 1:
+        if segment is None or np.linalg.norm(segment) == 0:
+            d = np.array([1.0, 0.0, 0.0])
+        else:
+            d = np.asarray(segment, float) / np.linalg.norm(segment)
+        return np.stack([d, -d])
+    ring = [(a, b, 0) for a, b in RING]
+    if m == 2:
+        offs = ring
+    elif m == 3:
+        offs = ring + [(0, 0, 1)] + [(a, b, 1) for a, b in RING] + [(0, 0, -1)] + \
+            [(a, b, -1) for a, b in RING]
+    else:
+        raise ValueError(f"graph dimension m must be 1, 2 or 3, got {m}")
+    v = np.array(offs, dtype=float)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+@dataclass
+class DomainResult:
+    """Extents d_j (metres) per direction, d_min = min_j d_j, and how they were obtained."""
+
+    extents: list[float]
+    d_min: float
+    seconds: float
+    directions: np.ndarray
+    center_wMc: np.ndarray
+    delta: float
+    config: str = "virtual"
+    dof: tuple[int, ...] = ()
+    tasks: int = 0
+    iterations: int = 0
+    capped: list[bool] = field(default_factory=list)
+    reasons: list[str] = field(default_factory=list)  # why the first failing task failed
+
+    def to_json(self) -> dict:
+        return {
+            "extents_m": [float(e) for e in self.extents],
+            "d_min_m": float(self.d_min),
+            "seconds": self.seconds,
+            "config": self.config,
+            "dof": list(self.dof),
+            "directions": np.asarray(self.directions).tolist(),
+            "center_pose": matrix_to_pose(self.center_wMc).tolist(),
+            "delta_m": self.delta,
+            "tasks": self.tasks,
+            "iterations": self.iterations,
+            "capped": self.capped,
+            "failure_reasons": self.reasons,
+        }
+
+
+def _sweep(checker: NavigabilityChecker, item) -> tuple[float, int, int, bool, str]:
+    """One direction: tasks at δ, 2δ, … until the first failure. Returns
+    ``(extent, tasks, iterations, capped, reason)``."""
+    center, direction, delta, max_steps = item
+    target = checker.target(center)
+    extent, tasks, iters = 0.0, 0, 0
+    for k in range(1, max_steps + 1):
+        start = center.copy()
+        start[:3, 3] += k * delta * direction
+        v = checker.judge(start, target, center)
+        tasks += 1
+        iters += v.iterations
+        if not v.navigable:
+            return extent, tasks, iters, False, v.reason
+        extent = k * delta
+    return extent, tasks, iters, True, "cap (max_extent_steps)"
+
+
+def convergence_domain(
+    checker: NavigabilityChecker,
+    center_wMc: np.ndarray,
+    directions: np.ndarray,
+    delta: float,
+    max_steps: int = 200,
+    workers: Workers | int = 1,
+    config: str = "virtual",
+    dof: tuple[int, ...] = (),
+) -> DomainResult:
+    """Evaluate the convergence domain around ``center_wMc`` (4x4) along ``directions`` (k, 3).
+
+    ``delta`` is the step δ (metres); ``workers`` a :class:`Workers` pool (whose context must be
+    ``checker``) or a number of processes. Directions run in parallel, steps within one in order.
+    """
+    if delta <= 0:
+        raise ValueError(f"delta must be positive, got {delta}")
+    t0 = time.perf_counter()
+    own = not isinstance(workers, Workers)
+    pool = Workers(checker, workers) if own else workers
+    try:
+        items = [(np.asarray(center_wMc, float), np.asarray(d, float), float(delta), int(max_steps))
+                 for d in directions]
+        out = pool.map(_sweep, items)
+    finally:
+        if own:
+            pool.close()
+    extents = [o[0] for o in out]
+    return DomainResult(
+        extents, float(min(extents)), time.perf_counter() - t0, np.asarray(directions),
+        np.asarray(center_wMc, float), float(delta), config, tuple(dof),
+        sum(o[1] for o in out), sum(o[2] for o in out), [o[3] for o in out], [o[4] for o in out],
+    )

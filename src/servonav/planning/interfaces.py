@@ -1,0 +1,59 @@
+"""What the SNA planner needs from a sensor and a servo task — and nothing else (OMPL-like).
+
+The planner never sees images: it asks a :class:`SensorModel` for the measurement at a pose (the
+sensor function F applied to the model M of the scene) and a :class:`NavigabilityChecker` whether a
+positioning task from pose a reaches the measurement taken at pose b.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Protocol
+
+import numpy as np
+
+
+class SensorModel(Protocol):
+    """A sensor over a scene model.
+
+    ``measure(wMc)`` returns ``(measurement, mask)``: an array (for a camera an image
+    ``(height, width)`` float32, NaN = no data) and its boolean validity mask. ``valid(wMc)`` says
+    whether a pose sees the model at all (lattice nodes that do not are left out of the graph).
+    ``target(settings, measurement, mask, wMc)`` builds the servo target (desired feature and
+    interaction matrix, a :class:`servonav.servo.Target`) of a measurement taken at ``wMc``.
+    """
+
+    def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def valid(self, wMc: np.ndarray) -> bool: ...
+
+    def target(self, settings: Any, measurement: np.ndarray, mask: np.ndarray, wMc: np.ndarray): ...
+
+    def description(self) -> dict[str, Any]: ...
+
+    def feature_description(self, settings: Any) -> dict[str, Any]: ...
+
+
+@dataclass
+class Verdict:
+    """Outcome of one positioning task judged by the evaluation criteria (ε_d, ε_o, ε_t).
+
+    ``target_unusable`` is True when the desired measurement itself cannot be servoed to (singular
+    interaction matrix, e.g. a textureless view): then no edge into that pose can be navigable.
+    """
+
+    navigable: bool
+    reason: str
+    iterations: int
+    position_error: float | None = None
+    seconds: float = 0.0
+    target_unusable: bool = False
+
+
+class NavigabilityChecker(Protocol):
+    """Positioning-task factory: ``target(wMc_b)`` prepares the desired measurement at b,
+    ``judge(wMc_a, target, wMc_b)`` runs the task from a and applies the evaluation criteria."""
+
+    def target(self, wMc_b: np.ndarray) -> Any: ...
+
+    def judge(self, wMc_a: np.ndarray, target: Any, wMc_b: np.ndarray) -> Verdict: ...

@@ -1,0 +1,55 @@
+"""Navigability evaluation (fig. 4.2): an edge a -> b is navigable when a virtual positioning task
+started at pose a converges to the measurement of pose b under the virtual evaluation criteria
+(position error < ε_d, each angle error < ε_o, within ε_t iterations).
+
+One implementation for every sensor: the task is :func:`servonav.servo.positioning_task` (the one
+servo loop) on a robot whose measurements come from the sensor model (virtual configuration) or
+from a robot factory (hybrid configuration: a robot in the simulated world).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from ..servo import ServoSettings, positioning_task
+from ..worlds.kinematic import KinematicRobot
+from .interfaces import SensorModel, Verdict
+
+
+class ServoNavigability:
+    """:class:`~.interfaces.NavigabilityChecker` by positioning tasks.
+
+    ``robot_factory(wMc) -> robot`` gives the robot of a hybrid task (default: a kinematic robot
+    whose view is ``sensor.measure``, i.e. the virtual configuration). The robot must expose
+    ``true_pose()`` (ground truth of the simulation) for the evaluation criteria.
+    """
+
+    def __init__(
+        self,
+        sensor: SensorModel,
+        settings: ServoSettings,
+        robot_factory: Callable[[np.ndarray], Any] | None = None,
+    ) -> None:
+        self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
+
+    def target(self, wMc_b: np.ndarray):
+        meas, mask = self.sensor.measure(wMc_b)
+        return self.sensor.target(self.settings, meas, mask, wMc_b)
+
+    def judge(self, wMc_a: np.ndarray, target, wMc_b: np.ndarray) -> Verdict:
+        if self.robot_factory is None:
+            robot = KinematicRobot(self.sensor.measure, wMc_a)
+        else:
+            robot = self.robot_factory(wMc_a)
+        res = positioning_task(robot, target, self.settings, "evaluation", wMc_b, robot.true_pose,
+                               log=False)
+        unusable = (not res.converged and res.iterations == 0 and res.reason.startswith("singular"))
+        return Verdict(bool(res.converged), res.reason, res.iterations, res.position_error,
+                       res.seconds, unusable)
+
+    def judge_edge(self, wMc_a: np.ndarray, wMc_b: np.ndarray) -> Verdict:
+        """Judge a -> b from scratch (target rendered at b)."""
+        return self.judge(wMc_a, self.target(wMc_b), wMc_b)

@@ -1,0 +1,352 @@
+"""The SNA path-planning stage (fig. 4.2), block after block, for every consecutive goal pair:
+
+planning initialization (convergence domain -> d_min, tessellation, kinggraph) -> A* path search ->
+virtual sensory memory along the proposed path -> navigability of its consecutive pairs (in parallel,
+each edge simulated at most once) -> graph update (remove rejected edges; re-initialize with one more
+node per side when start and goal disconnect) -> ... until a proposed path is navigable end to end.
+The paths of all pairs are concatenated into the sensory memory.
+
+:class:`Planner` is sensor-agnostic; :func:`plan_mission` instantiates it for PNS from a mission file.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..geometry import interpolate_poses, matrix_to_pose, pose_to_matrix
+from ..memory import SensoryMemory
+from .astar import astar
+from .convergence_domain import DomainResult, convergence_domain, lattice_directions
+from .graph_update import edge_positions, reinitialize, remove_rejected
+from .interfaces import NavigabilityChecker, SensorModel, Verdict
+from .kinggraph import KingGraph
+from .parallel import Workers
+from .sensory_memory import MeasurementCache, build_memory, concatenate, pose_key
+from .tessellate import tessellate
+
+BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
+
+
+class PlanningError(RuntimeError):
+    """The stage cannot proceed: ``key`` names the setting to change."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        self.key, self.reason = key, reason
+        super().__init__(f"{key}: {reason}")
+
+
+@dataclass
+class PlanParams:
+    """Planning settings (the ``[planning]`` table). ``domain`` = "virtual" | "hybrid" | d_min (m)."""
+
+    graph_dim: int = 2
+    domain: str | float = "virtual"
+    delta: float = 0.002
+    margin: float = 0.5
+    workers: int = 0
+    max_reinit: int = 20
+    max_extent_steps: int = 200
+
+    @classmethod
+    def from_table(cls, t) -> PlanParams:
+        return cls(t.graph_dim, t.domain, t.delta, t.margin, t.workers, t.max_reinit, t.max_extent_steps)
+
+
+@dataclass
+class PairPlan:
+    """The plan of one goal pair."""
+
+    path: list[np.ndarray]
+    d_min: float
+    nodes_initial: int
+    nodes_final: int
+    reinitializations: int
+    searches: int
+    edges_evaluated: int
+    edges_rejected: int
+    rejected_edges: list
+    lattice_positions: np.ndarray
+    domain: DomainResult | None = None
+    success: bool = True
+    reason: str = "navigable path found"
+
+
+@dataclass
+class PlanResult:
+    """What ``servonav plan`` reports (``to_json()`` = plan.json)."""
+
+    success: bool
+    reason: str
+    pairs: list[PairPlan]
+    path_poses: list[np.ndarray]
+    goal_indices: list[int]
+    goal_poses: list[np.ndarray]
+    seconds: float
+    time_split: dict[str, float]
+    workers: int
+    mission: str = ""
+    extra: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def d_min(self) -> float:
+        return min(p.d_min for p in self.pairs)
+
+    def to_json(self, max_lattice_points: int = 4000) -> dict:
+        lat = []
+        per = max(1, max_lattice_points // max(len(self.pairs), 1))
+        for p in self.pairs:
+            pts = p.lattice_positions
+            step = int(np.ceil(len(pts) / per)) if len(pts) > per else 1
+            lat.extend(np.round(pts[::step], 9).tolist())
+        return {
+            "success": self.success,
+            "reason": self.reason,
+            "mission": self.mission,
+            "d_min_m": self.d_min,
+            "nodes_initial": sum(p.nodes_initial for p in self.pairs),
+            "nodes_final": sum(p.nodes_final for p in self.pairs),
+            "reinitializations": sum(p.reinitializations for p in self.pairs),
+            "searches": sum(p.searches for p in self.pairs),
+            "edges_evaluated": sum(p.edges_evaluated for p in self.pairs),
+            "edges_rejected": sum(p.edges_rejected for p in self.pairs),
+            "memory_size": len(self.path_poses),
+            "path_poses": [matrix_to_pose(M).tolist() for M in self.path_poses],
+            "goal_indices": self.goal_indices,
+            "goal_poses": [matrix_to_pose(M).tolist() for M in self.goal_poses],
+            "seconds": self.seconds,
+            "time_split_s": dict(self.time_split),
+            "workers": self.workers,
+            "rejected_edges": [e for p in self.pairs for e in p.rejected_edges],
+            "lattice_positions": lat,
+            "pairs": [{
+                "d_min_m": p.d_min, "nodes_initial": p.nodes_initial, "nodes_final": p.nodes_final,
+                "reinitializations": p.reinitializations, "searches": p.searches,
+                "edges_evaluated": p.edges_evaluated, "edges_rejected": p.edges_rejected,
+                "path_length": len(p.path), "success": p.success, "reason": p.reason,
+                "domain": None if p.domain is None else p.domain.to_json(),
+            } for p in self.pairs],
+        } | self.extra
+
+
+def _judge_edge(checker: NavigabilityChecker, item) -> Verdict:
+    wMa, wMb = item
+    return checker.judge(wMa, checker.target(wMb), wMb)
+
+
+class Planner:
+    """SNA path planner over a sensor model and a navigability checker (module doc).
+
+    ``domain_checker`` runs the convergence-domain tasks (default ``checker``: virtual; give a hybrid
+    checker for the in-situ evaluation). ``progress(advance, info=...)`` receives status lines.
+    """
+
+    def __init__(
+        self,
+        sensor: SensorModel,
+        checker: NavigabilityChecker,
+        params: PlanParams,
+        domain_checker: NavigabilityChecker | None = None,
+        progress: Callable[..., Any] | None = None,
+    ) -> None:
+        self.sensor, self.checker, self.params = sensor, checker, params
+        self.domain_checker = domain_checker or checker
+        self.progress = progress or (lambda *a, **k: None)
+        self.cache: dict[tuple, Verdict] = {}  # edge cache: (pose_key(a), pose_key(b)) -> verdict
+        self.unusable: set[tuple] = set()  # pose keys whose measurement cannot be servoed to
+        self.measurements = MeasurementCache(sensor)
+        self.times = dict.fromkeys(BLOCKS, 0.0)
+        self._pool: Workers | None = None
+        self._t0 = time.perf_counter()
+        self.judged = self.rejected = 0
+
+    # -- helpers ------------------------------------------------------------------------------------
+    @property
+    def workers(self) -> Workers:
+        if self._pool is None:
+            self._pool = Workers(self.checker, self.params.workers)
+        return self._pool
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.close()
+            self._pool = None
+
+    def _status(self, pair: int, nodes: int) -> None:
+        self.progress(0, info=f"pair {pair}: {nodes} nodes, {self.judged} edges judged, "
+                      f"{self.rejected} rejected, {time.perf_counter() - self._t0:.1f} s")
+
+    def evaluate_edges(self, edges: list[tuple[np.ndarray, np.ndarray]]) -> tuple[list[Verdict], int]:
+        """Verdicts of edges ``(wMa, wMb)``: from the cache, or simulated in parallel. Returns the
+        verdicts and the number of tasks simulated."""
+        keys = [(pose_key(a), pose_key(b)) for a, b in edges]
+        todo, seen = [], set()
+        for k, e in zip(keys, edges, strict=False):
+            if k in self.cache or k in seen:
+                continue
+            if k[1] in self.unusable:
+                self.cache[k] = Verdict(False, "target measurement unusable (cached)", 0,
+                                        target_unusable=True)
+                continue
+            seen.add(k)
+            todo.append((k, e))
+        verdicts = self.workers.map(_judge_edge, [e for _, e in todo])
+        for (k, _), v in zip(todo, verdicts, strict=False):
+            self.cache[k] = v
+            if v.target_unusable:
+                self.unusable.add(k[1])
+        return [self.cache[k] for k in keys], len(todo)
+
+    def d_min(self, wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, DomainResult | None]:
+        p = self.params
+        if not isinstance(p.domain, str):
+            return float(p.domain), None
+        center = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
+        dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
+        dof = getattr(getattr(self.domain_checker, "settings", None), "dof", ())
+        with Workers(self.domain_checker, p.workers) as pool:
+            dom = convergence_domain(self.domain_checker, center, dirs, p.delta, p.max_extent_steps,
+                                     pool, p.domain, dof)
+        return dom.d_min, dom
+
+    # -- the stage ------------------------------------------------------------------------------------
+    def plan_pair(self, i: int, wMa: np.ndarray, wMb: np.ndarray) -> PairPlan:
+        p, T = self.params, self.times
+        t = time.perf_counter()
+        d_min, dom = self.d_min(wMa, wMb)
+        T["domain"] += time.perf_counter() - t
+        if not d_min > 0:
+            why = "" if dom is None else f" (first task failed: {min(dom.reasons, key=len)})"
+            raise PlanningError("planning.domain", f"the convergence domain around the centre of goals "
+                                f"{i} and {i + 1} is empty at δ = {p.delta} m{why}; decrease "
+                                "planning.delta or give d_min")
+        t = time.perf_counter()
+        lattice = tessellate(wMa, wMb, d_min, p.graph_dim, p.margin)
+        T["tessellation"] += time.perf_counter() - t
+        t = time.perf_counter()
+        graph = KingGraph(lattice, self.sensor.valid)
+        T["graph"] += time.perf_counter() - t
+        nodes_initial, extra, searches, evaluated, rejected = lattice.n_nodes, 0, 0, 0, []
+        self._status(i, lattice.n_nodes)
+        while True:
+            t = time.perf_counter()
+            path, _, _ = astar(graph)
+            T["search"] += time.perf_counter() - t
+            searches += 1
+            if path is None:
+                if extra >= p.max_reinit:
+                    return PairPlan([], d_min, nodes_initial, lattice.n_nodes, extra, searches,
+                                    evaluated, len(rejected), rejected, lattice.positions(), dom, False,
+                                    f"start and goal disconnected after {extra} re-initializations "
+                                    "(planning.max_reinit)")
+                extra += 1
+                t = time.perf_counter()
+                lattice = reinitialize(lattice, d_min, p.margin, extra)
+                T["tessellation"] += time.perf_counter() - t
+                t = time.perf_counter()
+                graph = KingGraph(lattice, self.sensor.valid)
+                T["graph"] += time.perf_counter() - t
+                self._status(i, lattice.n_nodes)
+                continue
+            poses = [graph.pose(n) for n in path]
+            t = time.perf_counter()
+            self.measurements.path(poses)  # the virtual sensory path of the proposal
+            T["memory"] += time.perf_counter() - t
+            t = time.perf_counter()
+            verdicts, n_sim = self.evaluate_edges(list(zip(poses[:-1], poses[1:], strict=False)))
+            T["navigability"] += time.perf_counter() - t
+            evaluated += n_sim
+            self.judged += n_sim
+            t = time.perf_counter()
+            bad = remove_rejected(graph, list(zip(path[:-1], path[1:], strict=False)), verdicts)
+            rejected.extend(edge_positions(graph, bad))
+            T["graph"] += time.perf_counter() - t
+            self.rejected += len(bad)
+            self._status(i, lattice.n_nodes)
+            if not bad:
+                return PairPlan(poses, d_min, nodes_initial, lattice.n_nodes, extra, searches,
+                                evaluated, len(rejected), rejected, lattice.positions(), dom)
+
+    def plan(self, goals: list[np.ndarray]) -> PlanResult:
+        """Plan through the goal poses (4x4 each); the memory poses are ``result.path_poses``."""
+        if len(goals) < 2:
+            raise ValueError("a mission needs at least two goals")
+        self._t0 = time.perf_counter()
+        pairs = []
+        try:
+            for i in range(len(goals) - 1):
+                pair = self.plan_pair(i, goals[i], goals[i + 1])
+                pairs.append(pair)
+                if not pair.success:
+                    break
+        finally:
+            self.close()
+        ok = all(pp.success for pp in pairs) and len(pairs) == len(goals) - 1
+        poses, gidx = concatenate([pp.path for pp in pairs]) if ok else ([], [])
+        reason = "navigable path found" if ok else pairs[-1].reason
+        return PlanResult(ok, reason, pairs, poses, gidx, [np.asarray(g) for g in goals],
+                          time.perf_counter() - self._t0, dict(self.times), self.workers_n)
+
+    @property
+    def workers_n(self) -> int:
+        return max(1, self.params.workers or os.cpu_count() or 1)
+
+
+# -- PNS: the planner instantiated from a mission file ----------------------------------------------
+def pns_plugins(mission, settings=None, config: str = "virtual"):
+    """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
+
+    ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``).
+    """
+    from ..sensors.camera import CameraSensor
+    from ..worlds.factory import make_robot, make_world
+    from .navigability import ServoNavigability
+
+    settings = settings or mission.settings
+    sensor = CameraSensor(mission.scene, mission.camera)
+    if config == "hybrid":
+        world = make_world(mission)
+        return sensor, ServoNavigability(sensor, settings, lambda wMc: make_robot(mission, world, wMc))
+    return sensor, ServoNavigability(sensor, settings)
+
+
+def mission_domain(mission, config: str = "virtual", settings=None) -> DomainResult:
+    """Convergence domain around the centre of the mission's first two goals (``servonav domain``)."""
+    p = PlanParams.from_table(mission.planning)
+    settings = settings or mission.settings
+    _, checker = pns_plugins(mission, settings, config)
+    a, b = mission.goals[0], mission.goals[1]
+    center = pose_to_matrix(interpolate_poses(matrix_to_pose(a), matrix_to_pose(b), 0.5))
+    dirs = lattice_directions(p.graph_dim, b[:3, 3] - a[:3, 3])
+    return convergence_domain(checker, center, dirs, p.delta, p.max_extent_steps, p.workers, config,
+                              settings.dof)
+
+
+def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | None]:
+    """Plan a PNS mission: ``(PlanResult, SensoryMemory)`` (memory None when planning failed).
+
+    Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
+    """
+    p = PlanParams.from_table(mission.planning)
+    sensor, checker = pns_plugins(mission)
+    domain_checker = pns_plugins(mission, config="hybrid")[1] if p.domain == "hybrid" else None
+    planner = Planner(sensor, checker, p, domain_checker, progress)
+    for i in range(len(mission.goals) - 1):
+        if np.linalg.norm(mission.goals[i][:3, 3] - mission.goals[i + 1][:3, 3]) == 0:
+            raise mission.error(f"goals[{i + 1}].pose", "same position as the previous goal")
+    try:
+        res = planner.plan(mission.goals)
+    except PlanningError as exc:
+        raise mission.error(exc.key, exc.reason) from None
+    res.mission = str(mission.path.resolve())
+    if not res.success:
+        return res, None
+    memory = build_memory(sensor, mission.settings, res.path_poses, res.goal_indices,
+                          planner.measurements, mission.digest(),
+                          {"planner": "sna-kinggraph-astar", "d_min_m": res.d_min})
+    return res, memory

@@ -1,0 +1,103 @@
+"""Space tessellation (fig. 4.2, Eq. 4.3): a line, square or cube lattice of search poses.
+
+For a goal pair (ξ_a, ξ_b) at distance L = ‖X_a − X_b‖ and a minimum distance d_min, the lattice has
+``n = ⌈L / d_min⌉ + 1`` nodes along axis 1 (the start -> goal segment), so the spacing is
+``s = L / (n − 1) ≤ d_min`` and start and goal are nodes ``(0, k, k)`` and ``(n − 1, k, k)``. Across the
+segment (m ≥ 2) the lattice extends ``k = ⌊margin (n − 1) + ½⌋`` nodes on each side (``margin`` is a
+fraction of L; default 0.5: a square of side L, as the thesis' 37² = 1369 nodes for d_min = 14 mm at
+495 mm). Axes: 1 = segment direction; 2 = horizontal, perpendicular to it (Z × axis 1, i.e. to the
+left); 3 = axis 1 × axis 2 (up for a horizontal segment). All nodes keep the orientation of ξ_a
+(constant orientation), except the goal node, which is ξ_b itself.
+Re-initialization (``extra`` > 0) adds ``extra`` nodes per side along axis 1: ``n + extra`` nodes.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def nodes_per_side(length: float, d_min: float) -> int:
+    """Nodes along the start -> goal axis, ``⌈length / d_min⌉ + 1`` (Eq. 4.3 is its m-th power)."""
+    if not d_min > 0:
+        raise ValueError(f"d_min must be positive, got {d_min}")
+    return int(math.ceil(length / d_min - 1e-9)) + 1
+
+
+def lattice_axes(Xa: np.ndarray, Xb: np.ndarray, m: int) -> np.ndarray:
+    """Orthonormal lattice axes ``(m, 3)``: segment direction, then its horizontal normal, then up."""
+    d = np.asarray(Xb, float) - np.asarray(Xa, float)
+    L = np.linalg.norm(d)
+    if L <= 0:
+        raise ValueError("the two goal poses are at the same position")
+    a1 = d / L
+    a2 = np.cross([0.0, 0.0, 1.0], a1)
+    if np.linalg.norm(a2) < 1e-9:  # vertical segment: pick +X as axis 2's seed
+        a2 = np.cross(a1, [0.0, 1.0, 0.0])
+    a2 /= np.linalg.norm(a2)
+    a3 = np.cross(a1, a2)
+    return np.stack([a1, a2, a3])[:m]
+
+
+@dataclass
+class Lattice:
+    """A lattice of search poses. Node index ``idx`` (m ints) sits at ``origin + spacing·idx @ axes``."""
+
+    origin: np.ndarray  # (3,) position of index (0, 0, 0)
+    axes: np.ndarray  # (m, 3) orthonormal
+    spacing: float
+    shape: tuple[int, ...]
+    start: tuple[int, ...]
+    goal: tuple[int, ...]
+    start_wMc: np.ndarray
+    goal_wMc: np.ndarray
+
+    @property
+    def m(self) -> int:
+        return len(self.shape)
+
+    @property
+    def n_nodes(self) -> int:
+        return int(np.prod(self.shape))
+
+    def position(self, idx) -> np.ndarray:
+        return self.origin + self.spacing * (np.asarray(idx, float) @ self.axes)
+
+    def positions(self) -> np.ndarray:
+        """All node positions ``(n_nodes, 3)``, in flat (C) order."""
+        grids = np.meshgrid(*[np.arange(n) for n in self.shape], indexing="ij")
+        idx = np.stack([g.ravel() for g in grids], axis=1).astype(float)
+        return self.origin + self.spacing * (idx @ self.axes)
+
+    def pose(self, idx) -> np.ndarray:
+        """``wMc`` of a node: the goal node is ξ_b, every other node has ξ_a's orientation."""
+        idx = tuple(int(i) for i in idx)
+        if idx == self.goal:
+            return self.goal_wMc.copy()
+        M = self.start_wMc.copy()
+        M[:3, 3] = self.position(idx)
+        if idx == self.start:
+            M[:3, 3] = self.start_wMc[:3, 3]
+        return M
+
+
+def tessellate(
+    wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5, extra: int = 0
+) -> Lattice:
+    """Lattice of search poses for the goal pair ``wMa -> wMb`` (module doc); ``extra`` = re-inits."""
+    if m not in (1, 2, 3):
+        raise ValueError(f"graph dimension m must be 1, 2 or 3, got {m}")
+    Xa, Xb = wMa[:3, 3], wMb[:3, 3]
+    L = float(np.linalg.norm(Xb - Xa))
+    axes = lattice_axes(Xa, Xb, m)
+    n = nodes_per_side(L, d_min) + int(extra)
+    n = max(n, 2)
+    s = L / (n - 1)
+    k = int(np.floor(margin * (n - 1) + 0.5)) if m > 1 else 0
+    shape = (n,) + (2 * k + 1,) * (m - 1)
+    start = (0,) + (k,) * (m - 1)
+    goal = (n - 1,) + (k,) * (m - 1)
+    origin = np.asarray(Xa, float) - s * (np.asarray(start, float) @ axes)
+    return Lattice(origin, axes, s, shape, start, goal, np.array(wMa, float), np.array(wMb, float))

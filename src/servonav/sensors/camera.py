@@ -1,0 +1,44 @@
+"""PNS sensor model: a perspective camera over a planar textured scene (renders the model)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..camera import Camera
+from ..memory import camera_sensor, feature_info
+from ..render import ground_point, render
+from ..scene import PlanarScene
+from ..servo import ServoSettings, Target, make_target
+
+
+class CameraSensor:
+    """``measure(wMc)`` = virtual image ``(height, width)`` float32 (NaN off the texture) and mask.
+
+    ``valid(wMc)``: the four image corners see the texture (a lattice node that does not is left out).
+    """
+
+    def __init__(self, scene: PlanarScene, camera: Camera) -> None:
+        self.scene, self.camera = scene, camera
+
+    def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return render(self.scene, self.camera, wMc)
+
+    def valid(self, wMc: np.ndarray) -> bool:
+        c = self.camera
+        for u, v in ((0, 0), (c.width - 1, 0), (0, c.height - 1), (c.width - 1, c.height - 1)):
+            p = ground_point(c, wMc, u, v)
+            if p is None or not self.scene.contains(float(p[0]), float(p[1])):
+                return False
+        return True
+
+    def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
+               wMc: np.ndarray) -> Target:
+        return make_target(settings, self.camera, measurement, mask, wMc)
+
+    def description(self) -> dict[str, Any]:
+        return camera_sensor(self.camera)
+
+    def feature_description(self, settings: ServoSettings) -> dict[str, Any]:
+        return feature_info(settings.feature)

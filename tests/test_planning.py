@@ -1,0 +1,188 @@
+"""SNA planning blocks on small graphs, with a toy sensor (the planner never sees images)."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+from scipy.sparse.csgraph import dijkstra
+
+from servonav.geometry import nadir
+from servonav.planning import (
+    KingGraph, PlanParams, Planner, Verdict, astar, convergence_domain, lattice_directions,
+    nodes_per_side, tessellate,
+)
+from servonav.planning.sensory_memory import concatenate
+
+
+class PositionSensor:
+    """Toy sensor: the measurement is the position itself; every pose is valid."""
+
+    def measure(self, wMc):
+        return wMc[:3, 3].astype(np.float32), np.ones(3, bool)
+
+    def valid(self, wMc):
+        return True
+
+    def target(self, settings, measurement, mask, wMc):
+        return measurement
+
+    def description(self):
+        return {"kind": "position"}
+
+    def feature_description(self, settings):
+        return {"kind": "position"}
+
+
+class ReachChecker:
+    """Toy checker: a -> b is navigable when ‖b − a‖ <= reach(direction) and b is not in ``holes``."""
+
+    def __init__(self, reach=1.0, holes=(), radius_of=None):
+        self.reach, self.holes, self.radius_of = reach, holes, radius_of
+        self.calls: list[tuple] = []
+
+    def target(self, wMc_b):
+        return wMc_b[:3, 3].copy()
+
+    def judge(self, wMc_a, target, wMc_b):
+        d = target - wMc_a[:3, 3]
+        self.calls.append((tuple(np.round(wMc_a[:3, 3], 9)), tuple(np.round(target, 9))))
+        reach = self.reach if self.radius_of is None else self.radius_of(d)
+        inside = any(x0 <= target[0] <= x1 and y0 <= target[1] <= y1 for x0, y0, x1, y1 in self.holes)
+        ok = np.linalg.norm(d) <= reach + 1e-9 and not inside
+        return Verdict(bool(ok), "ok" if ok else "too far", 1, target_unusable=inside)
+
+
+def test_tessellation_matches_thesis_graph_sizes():
+    a, b = nadir(0, 0, 0.5), nadir(0.495, 0, 0.5)
+    assert nodes_per_side(0.495, 0.014) == 37
+    lat = tessellate(a, b, 0.014, 2, 0.5)
+    assert lat.n_nodes == 1369 and lat.shape == (37, 37)
+    assert tessellate(a, b, 0.018, 2, 0.5).n_nodes == 841
+    assert tessellate(a, b, 0.014, 1).n_nodes == 37
+    assert tessellate(a, b, 0.014, 3).n_nodes == 37**3
+    for m in (1, 2, 3):
+        lat = tessellate(a, nadir(0.3, 0.4, 0.5), 0.05, m, 0.5)
+        np.testing.assert_allclose(lat.pose(lat.start), nadir(0, 0, 0.5), atol=1e-12)
+        np.testing.assert_allclose(lat.pose(lat.goal), nadir(0.3, 0.4, 0.5), atol=1e-12)
+        assert lat.spacing <= 0.05
+        pos = lat.positions()
+        assert len(pos) == lat.n_nodes
+        if m >= 2:  # the lattice extends half the length across the segment, on both sides
+            across = (pos - pos[0]) @ lat.axes[1]
+            assert np.ptp(across) == pytest.approx(0.5, abs=0.06)
+
+
+def test_lattice_directions():
+    d2 = lattice_directions(2)
+    assert d2.shape == (8, 3)
+    np.testing.assert_allclose(d2[0], [1, 0, 0])
+    np.testing.assert_allclose(d2[1], [np.sqrt(0.5), np.sqrt(0.5), 0])
+    np.testing.assert_allclose(d2[2], [0, 1, 0])  # counter-clockwise
+    assert lattice_directions(3).shape == (26, 3)
+    assert len({tuple(np.round(v, 6)) for v in lattice_directions(3)}) == 26
+    np.testing.assert_allclose(np.linalg.norm(lattice_directions(3), axis=1), 1)
+    np.testing.assert_allclose(lattice_directions(1, [0, 2, 0]), [[0, 1, 0], [0, -1, 0]])
+
+
+@pytest.mark.parametrize("m", [1, 2, 3])
+def test_astar_cost_equals_dijkstra(m):
+    rng = np.random.default_rng(m)
+    b = nadir(3.0, 1.0, 5.0) if m > 1 else nadir(3.0, 0, 5.0)
+    lat = tessellate(nadir(0, 0, 5.0), b, 0.45 if m < 3 else 0.8, m, 0.5)
+    for trial in range(5):
+        g = KingGraph(lat)
+        n_cut = int(0.3 * g.n_nodes * len(g.offsets)) if trial else 0
+        for u in rng.integers(0, g.n_nodes, n_cut):
+            v = list(g.neighbours(int(u)))
+            if v:
+                g.remove_edge(int(u), v[rng.integers(len(v))][0])
+        path, cost, _ = astar(g)
+        dist = dijkstra(g.to_csgraph(), indices=g.start)[g.goal]
+        if path is None:
+            assert np.isinf(dist)
+            continue
+        assert cost == pytest.approx(dist, rel=1e-9)
+        assert path[0] == g.start and path[-1] == g.goal
+        w = sum(np.linalg.norm(g.pose(p)[:3, 3] - g.pose(q)[:3, 3]) for p, q in itertools.pairwise(path))
+        assert w == pytest.approx(cost, rel=1e-9)
+        assert all((p, q) not in g.removed for p, q in itertools.pairwise(path))
+
+
+def test_straight_line_is_the_first_proposal():
+    lat = tessellate(nadir(0, 0, 1), nadir(2, 0, 1), 0.2, 2)
+    path, cost, _ = astar(KingGraph(lat))
+    assert cost == pytest.approx(2.0) and len(path) == 11
+
+
+def test_convergence_domain_finds_the_extent_per_direction():
+    radii = np.array([0.05, 0.03, 0.02, 0.07, 0.05, 0.03, 0.02, 0.07])
+    dirs = lattice_directions(2)
+
+    def radius_of(d):  # the extent of the direction the probe came from (start - centre = -d)
+        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
+
+    chk = ReachChecker(radius_of=radius_of)
+    dom = convergence_domain(chk, nadir(0, 0, 1), dirs, 0.004, 100)
+    np.testing.assert_allclose(dom.extents, np.floor(radii / 0.004 + 1e-9) * 0.004)
+    assert dom.d_min == pytest.approx(0.02)
+    assert dom.tasks == sum(int(r / 0.004 + 1e-9) + 1 for r in radii)
+    capped = convergence_domain(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5)
+    assert capped.extents == [pytest.approx(0.05)] * 8 and all(capped.capped)
+
+
+def test_reinitialization_adds_nodes_and_edges_are_simulated_once():
+    # spacing 1.0 > reach 0.95: every edge fails; one more node per side gives spacing 10/11 < 0.95
+    chk = ReachChecker(reach=0.95)
+    pl = Planner(PositionSensor(), chk, PlanParams(domain=1.0, workers=1))
+    res = pl.plan([nadir(0, 0, 1), nadir(10, 0, 1)])
+    pair = res.pairs[0]
+    assert res.success
+    assert pair.reinitializations == 1 and pair.nodes_initial == 11 * 11
+    assert pair.nodes_final == 12 * 13 > pair.nodes_initial
+    assert len(res.path_poses) == 12
+    assert len(chk.calls) == len(set(chk.calls)) == pair.edges_evaluated
+    assert pair.edges_rejected > 0 and len(res.to_json()["rejected_edges"]) == pair.edges_rejected
+
+
+def test_gives_up_after_max_reinit():
+    pl = Planner(PositionSensor(), ReachChecker(reach=0.1), PlanParams(domain=1.0, max_reinit=2,
+                                                                       workers=1))
+    res = pl.plan([nadir(0, 0, 1), nadir(3, 0, 1)])
+    assert not res.success and "re-initializations" in res.reason
+    assert res.pairs[0].reinitializations == 2
+
+
+def test_detour_around_unusable_targets_and_multi_goal_concatenation():
+    hole = (0.3, -0.35, 0.7, 0.35)  # measurements inside cannot be servoed to
+    chk = ReachChecker(reach=1.5, holes=[hole])
+    goals = [nadir(0, 0, 1), nadir(1, 0, 1), nadir(1, 1, 1)]
+    res = Planner(PositionSensor(), chk, PlanParams(domain=0.1, workers=1)).plan(goals)
+    assert res.success
+    p1 = res.pairs[0].path
+    assert len(res.path_poses) == len(p1) + len(res.pairs[1].path) - 1  # goal 1 stored once
+    assert res.goal_indices == [0, len(p1) - 1, len(res.path_poses) - 1]
+    for i, g in zip(res.goal_indices, goals, strict=True):
+        np.testing.assert_allclose(res.path_poses[i], g)
+    ys = [abs(M[1, 3]) for M in p1]
+    assert max(ys) > 0.35  # around the hole
+    assert not any(hole[0] <= M[0, 3] <= hole[2] and hole[1] <= M[1, 3] <= hole[3] for M in p1)
+    assert len(chk.calls) == len(set(chk.calls))
+
+
+def test_parallel_evaluation_gives_the_same_plan():
+    goals = [nadir(0, 0, 1), nadir(1, 0, 1)]
+    hole = [(0.3, -0.35, 0.7, 0.35)]
+    a = Planner(PositionSensor(), ReachChecker(1.5, hole), PlanParams(domain=0.1, workers=1)).plan(goals)
+    b = Planner(PositionSensor(), ReachChecker(1.5, hole), PlanParams(domain=0.1, workers=2)).plan(goals)
+    assert b.workers == 2
+    np.testing.assert_allclose(np.array(a.path_poses), np.array(b.path_poses))
+    assert a.pairs[0].edges_evaluated == b.pairs[0].edges_evaluated
+
+
+def test_concatenate():
+    p = [np.eye(4) * i for i in range(1, 4)]
+    q = [p[-1], np.eye(4) * 7]
+    poses, goals = concatenate([p, q])
+    assert len(poses) == 4 and goals == [0, 2, 3]
