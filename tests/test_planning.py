@@ -10,8 +10,15 @@ from scipy.sparse.csgraph import dijkstra
 
 from servonav.geometry import nadir
 from servonav.planning import (
-    KingGraph, PlanParams, Planner, Verdict, astar, convergence_domain, lattice_directions,
-    nodes_per_side, tessellate,
+    KingGraph,
+    Planner,
+    PlanParams,
+    Verdict,
+    astar,
+    convergence_domain,
+    lattice_directions,
+    nodes_per_side,
+    tessellate,
 )
 from servonav.planning.sensory_memory import concatenate
 
