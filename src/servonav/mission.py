@@ -176,6 +176,7 @@ class PTRTable(_Strict):
     eps_e: Positive = 0.1  # update: GZN error threshold (per-pixel cost)
     eps_min: Positive = 0.02  # positioning (3.6.1): hover while the per-pixel cost C <= eps_min
     eps_max: Positive = 1.5  # ... servo while eps_min < C < eps_max; C >= eps_max: failed
+    settle: Annotated[int, Field(ge=0)] = 0  # null twists after each memory update (thesis: 20)
 
 
 class MissionFile(_Strict):

@@ -217,6 +217,17 @@ def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
     )
 
 
+def ptr_feature(mission) -> FeatureSpec:
+    """PT&R's feature: GZN with the mission's ``[servo] sigma`` (thesis 3.4.1), whatever
+    ``[servo] feature`` says (that one is PNS's)."""
+    return FeatureSpec("gzn", mission.raw.servo.sigma)
+
+
+def ptr_settings(mission) -> ServoSettings:
+    """The mission's servo settings with PT&R's GZN feature."""
+    return dataclasses.replace(mission.settings, feature=ptr_feature(mission))
+
+
 # -- repeat ---------------------------------------------------------------------------------------------
 
 
@@ -323,7 +334,9 @@ def repeat(
     tolerance: float | None = None,
     max_iterations: int | None = None,
 ) -> RepeatResult:
-    """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion.
+    """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion: the
+    robot servos to element ``l`` until its per-pixel GZN cost falls below ``eps_e``, then to ``l + 1``;
+    the leg ends when the last element meets it (``settings.eps_t`` bounds each element).
 
     ``round_trip`` adds the return leg through the reversed memory, from wherever the first leg ended.
     ``truth`` (ground truth, the logger only) gives each leg's final error to its goal (the memory's
@@ -332,6 +345,9 @@ def repeat(
     """
     from .navigation import evaluate_arrival, hybrid_servo_navigation
 
+    # The update criterion alone moves memory access on (3.4.3): no ‖u‖ < ε_v stop, which far from an
+    # element (small Gauss-Newton steps on the cost plateau) would switch before the robot got there.
+    settings = dataclasses.replace(settings, eps_v=0.0)
     memories = [memory, reversed_memory(memory)] if round_trip else [memory]
     goals = [pose_to_matrix(m.poses[-1]) for m in memories]
     tol = arrival_tolerance(camera, goals[0]) if tolerance is None else tolerance

@@ -1,0 +1,45 @@
+"""``servonav repeat MISSION.toml --memory DIR/memory --out DIR2 [--round-trip]``: PT&R repeat stage.
+
+Loads the taught memory (refused if it was taught for another mission, camera or feature), puts the
+robot of ``[world]`` at ``[start]`` (default: the first goal) and runs hybrid GZN servo navigation
+with the update criterion (``[ptr] eps_e``); ``--round-trip`` comes back through the reversed memory.
+Writes ``DIR2/navigation.json`` (the keys of ``navigate`` plus ``legs``). A repeat that runs but
+misses a goal exits 0.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import write_json
+from ..memory import SensoryMemory, camera_sensor, feature_info
+from ..mission import load_mission
+from ..ptr import ptr_feature, ptr_settings, repeat
+from ..worlds.factory import make_robot, make_world
+
+
+def run(args) -> int:
+    m = load_mission(args.mission, need="mission")
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+                                feature=feature_info(ptr_feature(m)))
+    world = make_world(m)
+    start = m.start if m.start is not None else m.goals[0]
+    robot = make_robot(m, world, start)
+    st = ptr_settings(m)
+    res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
+                 truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
+                 max_iterations=st.eps_t * len(memory))
+    data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "robot": m.world.robot,
+                            "memory_size": len(memory), "eps_e": m.raw.ptr.eps_e,
+                            "frames_dropped": getattr(world, "dropped", 0)}
+    out = Path(args.out)
+    write_json(out / "navigation.json", data)
+    for k, leg in enumerate(data["legs"]):
+        err = leg["final_position_error_m"]
+        err_s = "n/a" if err is None else f"{err * 1e3:.2f} mm"
+        print(f"leg {k + 1}: {'reached' if leg['reached_goal'] else 'did not reach'} its goal "
+              f"(final error {err_s}): {leg['reason']}")
+    print(f"{data['memory_updates']} memory updates, {data['iterations']} iterations, "
+          f"travelled {data['distance_travelled_m'] or 0:.3f} m in {data['seconds']:.2f} s")
+    print(f"wrote {out / 'navigation.json'}")
+    return 0
