@@ -36,8 +36,8 @@ from .memory import SensoryMemory
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
-COST_RATIO = 0.3  # "cost": switch when cost(current) < COST_RATIO * cost(next)
-BLEND_RATIOS = (0.6, 0.15)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
+COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next)
+BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
 
 
 @dataclass
