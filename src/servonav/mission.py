@@ -95,6 +95,8 @@ class WorldTable(_Strict):
     latency_std_s: NonNegative | None = None
     wind_std: NonNegative | None = None
     lighting: dict[str, Any] = {}
+    joint_limits: dict[str, tuple[Finite, Finite]] = {}  # mujoco-arm: tightened joint ranges (rad)
+    gimbal: bool = True  # mujoco-drone: roll/pitch-stabilized camera
 
     _rects = field_validator("textureless")(_check_rects)
 
@@ -150,7 +152,8 @@ class ServoTable(_Strict):
         try:
             dof_indices(v)
         except ValueError as exc:
-            raise ValueError(f"{exc} (names: {', '.join(DOF_NAMES)})") from None
+            msg = str(exc)
+            raise ValueError(msg if "vx" in msg else f"{msg} (names: {', '.join(DOF_NAMES)})") from None
         return v
 
 
@@ -247,6 +250,9 @@ def _first_error(path: Path, exc: ValidationError) -> MissionError:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
+    elif err["type"] == "missing" and err["loc"] and isinstance(err["loc"][-1], int):
+        key = _format_loc(err["loc"][:-1])  # a tuple with too few items
+        msg = f"too few values: item {err['loc'][-1]} is missing"
     elif err["type"] == "missing":
         msg = "missing required key"
     elif "input" in err and err["type"] not in ("missing",):

@@ -21,15 +21,17 @@ def _noise(rng: np.random.Generator, shape: tuple[int, int], scale: float) -> np
 
 
 def aerial_texture(
-    width: int = 1024, height: int = 768, seed: int = 0, newer: bool = False
+    width: int = 1024, height: int = 768, seed: int = 0, newer: bool = False, change_amount: float = 1.0
 ) -> np.ndarray:
     """A grey aerial-like image ``(height, width)`` uint8.
 
     ``newer`` keeps the layout (roads, most blocks, trees) and changes crops, some buildings and the
-    overall illumination, as a second survey of the same place would.
+    overall illumination, as a second survey of the same place would; ``change_amount`` scales how many fields
+    and buildings change (1: 40 % of the fields, 15 % of the buildings).
     """
     rng = np.random.default_rng(seed)
     change = np.random.default_rng(seed + 1000)
+    amount = float(change_amount)
     h, w = height, width
     img = 110 + 18 * _noise(rng, (h, w), 60) + 8 * _noise(rng, (h, w), 12)
     # Fields: a patchwork of polygons with stripes (crop rows).
@@ -41,7 +43,7 @@ def aerial_texture(
         box = cv2.boxPoints(((cx, cy), (fw, fh), ang)).astype(np.int32)
         level = rng.uniform(70, 170)
         period = rng.uniform(4, 10)
-        if newer and change.uniform() < 0.4:
+        if newer and change.uniform() < 0.4 * amount:
             level = change.uniform(70, 170)
         m = np.zeros((h, w), np.uint8)
         cv2.fillPoly(m, [box], 1)
@@ -63,7 +65,7 @@ def aerial_texture(
         x, y = int(rng.uniform(0, w)), int(rng.uniform(0, h))
         bw, bh = int(rng.integers(8, 30)), int(rng.integers(8, 30))
         roof = float(rng.uniform(40, 240))
-        rebuilt = newer and change.uniform() < 0.15
+        rebuilt = newer and change.uniform() < 0.15 * amount
         if rebuilt:
             roof = float(change.uniform(40, 240))
             bw, bh = int(change.integers(8, 30)), int(change.integers(8, 30))
@@ -88,8 +90,8 @@ def smooth_texture(width: int = 256, height: int = 256, seed: int = 0) -> np.nda
     return np.clip(img, 0, 255).astype(np.float32)
 
 
-#: The shipped demo scene: texture size (px), metric size (m) and generator seed.
-DEMO_TEXTURE = {"width": 1000, "height": 750, "seed": 7}
+#: The shipped demo scene: texture size (px), generator seed and how much the newer survey changed.
+DEMO_TEXTURE = {"width": 1000, "height": 750, "seed": 7, "change_amount": 0.4}
 
 
 def demo_textures() -> tuple[np.ndarray, np.ndarray]:
@@ -99,7 +101,7 @@ def demo_textures() -> tuple[np.ndarray, np.ndarray]:
     """
     t = DEMO_TEXTURE
     return (aerial_texture(t["width"], t["height"], t["seed"]),
-            aerial_texture(t["width"], t["height"], t["seed"], newer=True))
+            aerial_texture(t["width"], t["height"], t["seed"], newer=True, change_amount=t["change_amount"]))
 
 
 def write_demo_data(folder) -> list:

@@ -111,11 +111,17 @@ def make_figures(folder: str | Path, overwrite: bool = False) -> list[Path]:
     if servo and servo.get("costs") and (p := want("servo_cost_velocity.png")):
         written.append(F.cost_velocity_figure(p, servo["costs"], _norms(servo.get("velocities")),
                                               title=f"Positioning task ({servo.get('config', '')})"))
-    dom = outputs.get("domain") or (plan or {}).get("domain")
-    if isinstance(dom, dict) and dom.get("extents_m") and (p := want("domain.png")):
-        dof = dom.get("dof")
-        label = f"{dom.get('config', 'virtual')} {len(dof) if isinstance(dof, list) else dof or 2} DoF"
-        written.append(F.domain_figure(p, {label: dom}, scene))
+    domains = {}
+    candidates = [("", outputs.get("domain"))]
+    pairs = (outputs.get("plan") or {}).get("pairs") or []
+    candidates += [(f"pair {i}: " if len(pairs) > 1 else "", p.get("domain")) for i, p in enumerate(pairs)]
+    for prefix, dom in candidates:
+        if isinstance(dom, dict) and dom.get("extents_m"):
+            dof = dom.get("dof")
+            ndof = len(dof) if isinstance(dof, list) else dof or 2
+            domains[f"{prefix}{dom.get('config', 'virtual')} {ndof} DoF"] = dom
+    if domains and (p := want("domain.png")):
+        written.append(F.domain_figure(p, domains, scene))
     memory = None
     if (folder / "memory" / "manifest.json").is_file():
         from ..memory import SensoryMemory

@@ -132,7 +132,7 @@ def trajectory_figure(
                     label=f"lattice nodes ({len(lattice)})", zorder=2)
         rejected = plan.get("rejected_edges") or []
         for i, (a, b) in enumerate(rejected):
-            ax.plot([a[0], b[0]], [a[1], b[1]], "-", lw=1.4, color=COLORS["rejected"], zorder=3,
+            ax.plot([a[0], b[0]], [a[1], b[1]], "-", lw=0.9, color=COLORS["rejected"], alpha=0.55, zorder=3,
                     label=f"rejected edges ({len(rejected)})" if i == 0 else None)
         if camera is not None:
             for i, p in enumerate(goal_poses):

@@ -36,12 +36,9 @@ _SCRIPT = """
 (function(){
   function check(){
     var imgs=Array.prototype.slice.call(document.images);
-    Promise.all(imgs.map(function(i){return (i.decode?i.decode():Promise.resolve()).catch(function(){});}))
-    .then(function(){
-      var ok=imgs.filter(function(i){return i.complete&&i.naturalWidth>0;}).length;
-      document.body.setAttribute('data-images-total',String(imgs.length));
-      document.body.setAttribute('data-images-decoded',String(ok));
-    });
+    var ok=imgs.filter(function(i){return i.complete&&i.naturalWidth>0;}).length;
+    document.body.setAttribute('data-images-total',String(imgs.length));
+    document.body.setAttribute('data-images-decoded',String(ok));
   }
   if(document.readyState==='complete'){check();}else{window.addEventListener('load',check);}
 })();

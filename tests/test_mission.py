@@ -1,0 +1,199 @@
+"""Mission-file validation: every bad input is refused before any work with one line naming the file,
+the key and the reason (exit code 2, no traceback); GeoTIFF textures carry their own GSD.
+
+``python tests/test_mission.py`` prints the README's "bad input -> message" table from real runs.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from servonav.cli import main
+from servonav.mission import MissionError, load_mission
+from servonav.scene import PlanarScene, read_texture
+from servonav.synth import aerial_texture
+
+GOOD = """\
+[scene]
+texture = "tex.png"
+size_m = [0.8, 0.6]
+
+[camera]
+width = 160
+height = 120
+fx = 200.0
+fy = 200.0
+
+[servo]
+dof = 2
+
+[[goals]]
+pose = [0.0, 0.0, 0.25, 3.141592653589793, 0.0, 0.0]
+
+[[goals]]
+pose = [0.1, 0.05, 0.25, 3.141592653589793, 0.0, 0.0]
+"""
+
+# (what is wrong, (old, new) text replacement in GOOD, expected key, expected words of the reason)
+CASES = [
+    ("unknown key", ("fy = 200.0", "fy = 200.0\nfocus = 3.0"), "camera.focus", "unknown key"),
+    ("misspelt table", ("[servo]", "[servos]"), "servos", "unknown key"),
+    ("wrong type", ("width = 160", 'width = "wide"'), "camera.width", "valid integer"),
+    ("NaN", ("fx = 200.0", "fx = nan"), "camera.fx", "finite"),
+    ("infinity", ("size_m = [0.8, 0.6]", "size_m = [inf, 0.6]"), "scene.size_m[0]", "finite"),
+    ("negative focal", ("fx = 200.0", "fx = -200.0"), "camera.fx", "greater than 0"),
+    ("zero size", ("size_m = [0.8, 0.6]", "size_m = [0.8, 0.0]"), "scene.size_m[1]", "greater than 0"),
+    ("negative gsd", ("size_m = [0.8, 0.6]", "gsd_m = -0.001"), "scene.gsd_m", "greater than 0"),
+    ("zero image size", ("height = 120", "height = 0"), "camera.height", "greater than 0"),
+    ("unknown DoF name", ("dof = 2", 'dof = ["vx", "vq"]'), "servo.dof", "unknown DoF name"),
+    ("bad DoF count", ("dof = 2", "dof = 5"), "servo.dof", "dof"),
+    ("unknown feature", ("dof = 2", 'dof = 2\nfeature = "sift"'), "servo.feature", "zn"),
+    ("goal view outside the scene", ("pose = [0.1, 0.05,", "pose = [0.35, 0.05,"), "goals[1].pose",
+     "outside the scene"),
+    ("goal below the plane", ("pose = [0.1, 0.05, 0.25,", "pose = [0.1, 0.05, -0.25,"), "goals[1].pose",
+     "not above"),
+    ("pose of 5 numbers", ("pose = [0.1, 0.05, 0.25, 3.141592653589793, 0.0, 0.0]",
+                           "pose = [0.1, 0.05, 0.25, 3.141592653589793, 0.0]"), "goals[1].pose",
+     "too few values"),
+    ("missing texture file", ('texture = "tex.png"', 'texture = "nope.png"'), "scene.texture",
+     "file not found"),
+    ("missing table", ("[camera]\nwidth = 160\nheight = 120\nfx = 200.0\nfy = 200.0\n", ""), "camera",
+     "missing required key"),
+    ("one goal only", ("[[goals]]\npose = [0.1, 0.05, 0.25, 3.141592653589793, 0.0, 0.0]\n", ""), "goals",
+     "at least two"),
+    ("size and gsd both", ("size_m = [0.8, 0.6]", "size_m = [0.8, 0.6]\ngsd_m = 0.001"), "scene",
+     "not both"),
+    ("unknown robot", ("[servo]", '[world]\nrobot = "tank"\n\n[servo]'), "world.robot", "unknown robot"),
+    ("not TOML", ("[scene]", "[scene"), "", "not valid TOML"),
+]
+
+
+def _write(folder: Path, text: str = GOOD) -> Path:
+    if not (folder / "tex.png").exists():
+        cv2.imwrite(str(folder / "tex.png"), aerial_texture(320, 240, seed=3))
+    p = folder / "mission.toml"
+    p.write_text(text)
+    return p
+
+
+def _bad(folder: Path, change: tuple[str, str]) -> Path:
+    old, new = change
+    assert old in GOOD, old
+    return _write(folder, GOOD.replace(old, new, 1))
+
+
+def test_good_mission_loads(tmp_path):
+    m = load_mission(_write(tmp_path))
+    assert len(m.goals) == 2 and m.scene.size_m == (0.8, 0.6) and m.camera.fx == 200.0
+
+
+@pytest.mark.parametrize("what,change,key,words", CASES, ids=[c[0] for c in CASES])
+def test_bad_input_is_one_clear_error(tmp_path, what, change, key, words):
+    path = _bad(tmp_path, change)
+    with pytest.raises(MissionError) as info:
+        load_mission(path)
+    err = info.value
+    assert Path(err.path).name == "mission.toml"
+    assert err.key == key, str(err)
+    assert words.lower() in err.reason.lower(), str(err)
+    assert "\n" not in str(err)
+
+
+def test_missing_mission_file(tmp_path):
+    with pytest.raises(MissionError, match="file not found"):
+        load_mission(tmp_path / "absent.toml")
+
+
+@pytest.mark.parametrize("what,change,key,words", [CASES[0], CASES[3], CASES[12], CASES[15]],
+                         ids=["unknown-key", "nan", "outside", "missing-file"])
+def test_cli_exit_code_2_without_traceback(tmp_path, what, change, key, words):
+    path = _bad(tmp_path, change)
+    r = subprocess.run([sys.executable, "-m", "servonav.cli", "navigate", str(path), "--memory",
+                        str(tmp_path / "memory"), "--out", str(tmp_path / "out")],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in r.stderr
+    assert "mission.toml" in lines[0] and key in lines[0] and words.lower() in lines[0].lower()
+    assert not (tmp_path / "out").exists()  # refused before any work
+
+
+def test_in_process_exit_code_2(tmp_path, capsys):
+    path = _bad(tmp_path, CASES[5][1])
+    assert main(["navigate", str(path), "--memory", str(tmp_path / "m"), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "camera.fx" in err and "greater than 0" in err
+
+
+def _geotiff(path: Path, img: np.ndarray, gsd: float) -> None:
+    import tifffile
+
+    tags = [
+        (33550, "d", 3, (gsd, gsd, 0.0), False),  # ModelPixelScaleTag
+        (33922, "d", 6, (0.0, 0.0, 0.0, 500000.0, 5200000.0, 0.0), False),  # ModelTiepointTag
+    ]
+    tifffile.imwrite(path, img, extratags=tags)
+
+
+def test_geotiff_gsd_from_model_pixel_scale(tmp_path):
+    img = aerial_texture(200, 150, seed=5)
+    _geotiff(tmp_path / "ortho.tif", img, 0.5)
+    grey, gsd = read_texture(tmp_path / "ortho.tif")
+    assert grey.shape == (150, 200) and gsd == pytest.approx(0.5)
+    assert np.allclose(grey, img)
+    scene = PlanarScene.from_file(tmp_path / "ortho.tif")
+    assert scene.size_m == pytest.approx((100.0, 75.0))
+    # A mission with a GeoTIFF texture needs neither size_m nor gsd_m.
+    text = GOOD.replace('texture = "tex.png"\nsize_m = [0.8, 0.6]', 'texture = "ortho.tif"')
+    text = text.replace("0.25,", "25.0,").replace("[0.1, 0.05,", "[10.0, 5.0,")
+    (tmp_path / "geo.toml").write_text(text)
+    m = load_mission(tmp_path / "geo.toml")
+    assert m.scene.size_m == pytest.approx((100.0, 75.0))
+
+
+def test_plain_tiff_without_gsd_is_refused(tmp_path):
+    import tifffile
+
+    tifffile.imwrite(tmp_path / "plain.tif", aerial_texture(64, 48, seed=1))
+    text = GOOD.replace('texture = "tex.png"\nsize_m = [0.8, 0.6]', 'texture = "plain.tif"')
+    (tmp_path / "m.toml").write_text(text)
+    with pytest.raises(MissionError) as info:
+        load_mission(tmp_path / "m.toml")
+    assert info.value.key == "scene.texture" and "gsd" in info.value.reason
+
+
+NAIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "naip"
+
+
+@pytest.mark.skipif(not NAIP.is_dir() or not any(NAIP.glob("*.tif")), reason="../shared/data/naip absent")
+def test_naip_geotiff_reads_its_gsd():
+    path = sorted(NAIP.glob("*.tif"))[0]
+    grey, gsd = read_texture(path)
+    assert grey.ndim == 2 and grey.shape[0] > 100 and gsd == pytest.approx(5.0, rel=0.05)
+
+
+def readme_table() -> str:
+    """The README's table, from real runs of ``servonav navigate`` on each bad input."""
+    import tempfile
+
+    rows = ["| bad input | message (`servonav navigate mission.toml ...`, exit code 2) |", "|---|---|"]
+    with tempfile.TemporaryDirectory() as d:
+        folder = Path(d)
+        for what, change, _, _ in CASES:
+            _bad(folder, change)
+            r = subprocess.run([sys.executable, "-m", "servonav.cli", "navigate", "mission.toml", "--memory",
+                                "memory", "--out", "out"], capture_output=True, text=True, cwd=folder)
+            assert r.returncode == 2, r.stderr
+            msg = r.stderr.strip().replace("|", "\\|")
+            rows.append(f"| {what} | `{msg}` |")
+    return "\n".join(rows)
+
+
+if __name__ == "__main__":
+    print(readme_table())
