@@ -32,4 +32,43 @@ def make_robot(mission, world: World, wMc: np.ndarray):
         lat = LATENCY_S if w.latency_s is None else w.latency_s
         std = (LATENCY_STD_S if w.latency_s is None else 0.0) if w.latency_std_s is None else w.latency_std_s
         return QuadrotorRobot(world, wMc, latency_s=lat, latency_std_s=std, wind_std=w.wind_std or 0.0)
+    if w.robot in ("mujoco-arm", "mujoco-drone"):
+        return _mujoco_robot(mission, world, wMc)
     raise mission.error("world.robot", f"robot {w.robot!r} is not available in this build")
+
+
+def _mujoco_robot(mission, world: World, wMc: np.ndarray):
+    """The MuJoCo arm or drone over the world's texture; the world's photometric effects on its frames."""
+    from .mujoco_common import Lighting, unavailable_reason
+
+    w = mission.world
+    reason = unavailable_reason()
+    if reason:
+        raise mission.error("world.robot", reason)
+    try:
+        lighting = Lighting.from_table(w.lighting)
+    except ValueError as exc:
+        key, _, why = str(exc).partition(": ")
+        raise mission.error(f"world.{key}", why) from None
+
+    def effects(img: np.ndarray) -> np.ndarray:
+        img = world.photometric(img)
+        if world.noise_std > 0:
+            img = img + world.rng.normal(0.0, world.noise_std, img.shape).astype(np.float32)
+        return img
+
+    try:
+        if w.robot == "mujoco-arm":
+            from .mujoco_arm import MujocoArm, base_for
+
+            base = base_for(mission.goals or [wMc]) if w.base is None else np.asarray(w.base, dtype=float)
+            return MujocoArm(world.scene, mission.camera, wMc, base=base, lighting=lighting,
+                             joint_limits=dict(w.joint_limits), photometric=effects)
+        from .mujoco_drone import MujocoDrone
+
+        return MujocoDrone(world.scene, mission.camera, wMc, lighting=lighting, gimbal=w.gimbal,
+                           latency_s=w.latency_s or 0.0, photometric=effects)
+    except ValueError as exc:
+        raise mission.error("world.base" if w.robot == "mujoco-arm" else "start", str(exc)) from None
+    except RuntimeError as exc:  # no robot model installed
+        raise mission.error("world.robot", str(exc)) from None

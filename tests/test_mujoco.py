@@ -1,0 +1,234 @@
+"""MuJoCo as the world: its renderer against ours, the UR5e eye-in-hand arm, the quadrotor.
+
+Skipped, with the reason, where MuJoCo or its offscreen (EGL) rendering is missing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from servonav.camera import Camera
+from servonav.geometry import integrate, nadir, pose_error, pose_to_matrix
+from servonav.navigation import hybrid_servo_navigation
+from servonav.render import render
+from servonav.scene import PlanarScene
+from servonav.servo import ServoSettings, make_target, positioning_task
+from servonav.synth import aerial_texture
+from servonav.worlds.mujoco_common import unavailable_reason
+
+REASON = unavailable_reason()
+pytestmark = [pytest.mark.mujoco, pytest.mark.skipif(REASON is not None, reason=str(REASON))]
+
+CAM = Camera(160, 120, 200.0, 200.0)
+
+
+def _arm_or_skip():
+    from servonav.worlds import mujoco_arm
+
+    try:
+        mujoco_arm.ur5e_xml()
+    except mujoco_arm.ArmUnavailable as exc:
+        pytest.skip(str(exc))
+    return mujoco_arm
+
+
+@pytest.fixture(scope="module")
+def bench() -> PlanarScene:
+    """The thesis bench: a 1 m print of an aerial image."""
+    return PlanarScene(aerial_texture(1000, 1000, seed=3), (1.0, 1.0))
+
+
+def _plane_world(scene, camera, lighting=None):
+    from servonav.worlds import mujoco_common as mc
+
+    mujoco = mc.import_mujoco()
+    spec = mujoco.MjSpec()
+    mc.add_textured_plane(mujoco, spec, scene)
+    mc.add_lighting(mujoco, spec, lighting or mc.Lighting())
+    mc.set_camera_intrinsics(spec.worldbody.add_camera(name="eye"), camera)
+    model = spec.compile()
+    data = mujoco.MjData(model)
+    mc.set_clip(model, 0.01, 10.0)
+    renderer = mc.PlaneRenderer(mujoco, model, camera, "eye", scene.size_m)
+
+    def view(wMc):
+        q = np.zeros(4)
+        mujoco.mju_mat2Quat(q, (wMc[:3, :3] @ mc.CV_FROM_GL).reshape(-1))
+        model.cam_pos[0], model.cam_quat[0] = wMc[:3, 3], q
+        mujoco.mj_forward(model, data)
+        return renderer.render(data), renderer.segmentation_mask(data, 0), mc.camera_pose(data, 0)
+
+    return view
+
+
+def _corr(a, b, m):
+    a, b = a[m] - a[m].mean(), b[m] - b[m].mean()
+    return float(a @ b / np.linalg.norm(a) / np.linalg.norm(b))
+
+
+@pytest.mark.parametrize("camera", [CAM, Camera(160, 120, 180.0, 220.0, 85.0, 55.0)])
+def test_mujoco_images_match_our_renderer(bench, camera):
+    """Same pose, same intrinsics: MuJoCo's image is ours up to its own sampling; masks agree."""
+    view = _plane_world(bench, camera)
+    for wMc in (nadir(0.1, 0.2, 0.15), nadir(-0.2, 0.1, 0.15, 0.5),
+                pose_to_matrix([0.1, -0.1, 0.2, 3.0, 0.2, 0.1]), nadir(0.45, 0.4, 0.2)):
+        (img, mask), seg, pose = view(wMc)
+        ref, ref_mask = render(bench, camera, wMc)
+        assert np.allclose(pose, wMc, atol=1e-9)
+        assert (mask == seg).mean() > 0.99 and (mask == ref_mask).mean() > 0.99  # edges: ±1 pixel
+        both = mask & ref_mask
+        assert _corr(img, ref, both) > 0.99
+        assert np.abs(img[both] - ref[both]).mean() < 3.0
+        assert np.all(np.isnan(img[~mask]))
+
+
+def test_lighting_is_configurable(bench):
+    from servonav.worlds.mujoco_common import Lighting
+
+    wMc = nadir(0.0, 0.0, 0.2)
+    (bright, m1), _, _ = _plane_world(bench, CAM)(wMc)
+    (dim, m2), _, _ = _plane_world(bench, CAM, Lighting.from_table({"ambient": 0.2, "diffuse": 0.3}))(wMc)
+    ratio = np.nanmean(dim) / np.nanmean(bright)
+    assert 0.45 < ratio < 0.55
+    assert _corr(dim, bright, m1 & m2) > 0.99
+    with pytest.raises(ValueError, match="lighting.colour"):
+        Lighting.from_table({"colour": 1})
+    with pytest.raises(ValueError, match="lighting.direction"):
+        Lighting.from_table({"direction": [0, 0, 1]})
+
+
+def test_arm_reaches_the_start_pose_and_holds_it(bench):
+    ma = _arm_or_skip()
+    goals = [nadir(-0.2, 0.0, 0.15), nadir(0.2, 0.0, 0.15)]
+    arm = ma.MujocoArm(bench, CAM, goals[0], base=ma.base_for(goals))
+    dpos, drot = pose_error(arm.true_pose(), goals[0])
+    assert dpos < 1e-8 and np.all(drot < 1e-8)
+    for _ in range(3):
+        arm.command(np.zeros(6), 1.0)  # gravity is compensated: the arm stays put
+    dpos, _ = pose_error(arm.true_pose(), goals[0])
+    assert dpos < 1e-6 and arm.fault is None
+    # a camera-frame twist moves the camera along its own axes (Jacobian + DLS + dynamics)
+    start = arm.true_pose()
+    twist = np.array([0.004, -0.002, 0.001, 0.0, 0.0, 0.02])
+    for _ in range(3):
+        arm.command(twist, 1.0)
+    arm.command(np.zeros(6), 1.0)
+    dpos, drot = pose_error(arm.true_pose(), integrate(start, twist, 3.0))
+    assert dpos < 2e-4 and np.all(drot < 2e-3)
+    with pytest.raises(ValueError, match="not reachable"):
+        ma.MujocoArm(bench, CAM, nadir(0.0, 0.0, 0.15), base=np.array([0.0, -2.0, 0.0]))
+
+
+def test_arm_positioning_task_4dof(bench):
+    ma = _arm_or_skip()
+    goal = nadir(0.0, 0.0, 0.15)
+    st = ServoSettings.make(dof=4, eps_o=1e-4, eps_t=150)  # μrad would test MuJoCo's texture sampling
+    target = make_target(st, CAM, *render(bench, CAM, goal), goal)
+    arm = ma.MujocoArm(bench, CAM, nadir(0.006, -0.004, 0.158, 0.05), base=ma.base_for([goal]))
+    res = positioning_task(arm, target, st, "evaluation", goal, arm.true_pose)
+    assert res.converged, res.reason
+    assert res.position_error < st.eps_d and res.iterations < 150
+
+
+def _navigate(arm_or_drone, memory, settings, goal):
+    res = hybrid_servo_navigation(arm_or_drone, memory, CAM, settings, switching="cost",
+                                  truth=arm_or_drone.true_pose, goal_wMc=goal)
+    return res
+
+
+def test_thesis_bench_2dof_in_mujoco(bench):
+    """Goals 40 cm apart at 15 cm over the 1 m print, memory from our renderer, the UR5e navigates."""
+    ma = _arm_or_skip()
+    from servonav.worlds.mujoco_common import segment_memory
+
+    goals = [nadir(-0.2, 0.0, 0.15), nadir(0.2, 0.0, 0.15)]
+    st = ServoSettings.make(dof=2)
+    memory = segment_memory(bench, CAM, st, goals, spacing=0.008)  # below the ~10 mm domain
+    assert len(memory) == 51 and memory.goal_indices == [0, 50]
+    arm = ma.MujocoArm(bench, CAM, nadir(-0.196, 0.003, 0.15), base=ma.base_for(goals))
+    res = _navigate(arm, memory, st, goals[-1])
+    assert res.completed, res.reason
+    assert res.final_position_error < 0.005
+    assert res.distance_travelled > 0.39
+
+
+def test_bench_4dof_in_mujoco(bench):
+    ma = _arm_or_skip()
+    from servonav.worlds.mujoco_common import segment_memory
+
+    goals = [nadir(0.1, -0.05, 0.15), nadir(0.18, 0.0, 0.15, 0.1)]
+    st = ServoSettings.make(dof=4)
+    memory = segment_memory(bench, CAM, st, goals, spacing=0.008)
+    arm = ma.MujocoArm(bench, CAM, nadir(0.104, -0.047, 0.153, 0.01), base=ma.base_for(goals))
+    res = _navigate(arm, memory, st, goals[-1])
+    assert res.completed, res.reason
+    assert res.final_position_error < 0.005
+
+
+def test_6dof_task_ends_on_a_joint_limit(bench):
+    """The thesis' 6-DoF mission stopped on an arm joint limit: the task must end with that reason."""
+    ma = _arm_or_skip()
+    goal = nadir(0.0, 0.0, 0.15, 0.4)  # the goal needs a 0.4 rad turn about the optical axis
+    start = nadir(0.0, 0.0, 0.15)
+    probe = ma.MujocoArm(bench, CAM, start)
+    q3 = probe.joints[5]
+    arm = ma.MujocoArm(bench, CAM, start, joint_limits={"wrist_3_joint": (q3 - 0.1, q3 + 0.1)})
+    st = ServoSettings.make(dof=6)
+    target = make_target(st, CAM, *render(bench, CAM, goal), goal)
+    res = positioning_task(arm, target, st, "evaluation", goal, arm.true_pose)
+    assert not res.converged
+    assert res.reason == "robot fault: joint limit: wrist_3_joint"
+    assert abs(arm.joints[5] - q3) <= 0.1 + 1e-3  # the simulator kept the joint in its range
+    with pytest.raises(ValueError, match="unknown joint"):
+        ma.MujocoArm(bench, CAM, start, joint_limits={"elbow": (0.0, 1.0)})
+
+
+def test_drone_two_goal_mission_over_a_large_scene():
+    """A quadrotor at 30 m over a 200 m scene: the mission completes; camera latency measured."""
+    from servonav.worlds.mujoco_common import segment_memory
+    from servonav.worlds.mujoco_drone import MujocoDrone
+
+    scene = PlanarScene(aerial_texture(1024, 1024, seed=5), (200.0, 200.0))
+    goals = [nadir(-3.0, 0.0, 30.0), nadir(3.0, 1.5, 30.0)]
+    st = ServoSettings.make(dof=4, gain=1.0, dt=0.2, eps_v=0.05, eps_t=300)
+    memory = segment_memory(scene, CAM, st, goals, spacing=2.0)
+    drone = MujocoDrone(scene, CAM, nadir(-2.5, 0.4, 30.5, 0.02), latency_s=0.1)
+    assert pose_error(drone.true_pose(), nadir(-2.5, 0.4, 30.5, 0.02))[0] < 1e-9
+    res = _navigate(drone, memory, st, goals[-1])
+    assert res.completed, res.reason
+    assert res.final_position_error < 0.3  # m, at 30 m altitude (1 % of the footprint)
+    lat = drone.latency()
+    assert lat["frames"] == res.iterations and lat["pipeline_ms_median"] > 0
+    assert lat["image_age_s"] > 0.1
+    with pytest.raises(ValueError, match="looks down"):
+        MujocoDrone(scene, CAM, pose_to_matrix([0, 0, 30, 0, 0, 0]))
+
+
+def test_factory_builds_mujoco_robots(tmp_path):
+    import cv2
+
+    from servonav.mission import MissionError, load_mission
+    from servonav.worlds.factory import make_robot, make_world
+
+    cv2.imwrite(str(tmp_path / "print.png"), aerial_texture(400, 400, seed=2))
+    base = """[scene]\ntexture = "print.png"\nsize_m = [1.0, 1.0]\n[camera]\nwidth = 160\nheight = 120
+fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0.0, 0.0]
+[[goals]]\npose = [0.1, 0.0, 0.15, 3.141592653589793, 0.0, 0.0]\n"""
+    drone = tmp_path / "drone.toml"
+    drone.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {ambient = 0.5, diffuse = 0.5}\n')
+    m = load_mission(drone)
+    robot = make_robot(m, make_world(m), m.goals[0])
+    img, mask = robot.image()
+    assert img.shape == (120, 160) and mask.all()
+    bad = tmp_path / "bad.toml"
+    bad.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {shine = 1.0}\n')
+    m = load_mission(bad)
+    with pytest.raises(MissionError, match="world.lighting.shine"):
+        make_robot(m, make_world(m), m.goals[0])
+    ma = _arm_or_skip()
+    arm_file = tmp_path / "arm.toml"
+    arm_file.write_text(base + '[world]\nrobot = "mujoco-arm"\n')
+    m = load_mission(arm_file)
+    arm = make_robot(m, make_world(m), m.goals[0])
+    assert isinstance(arm, ma.MujocoArm)
+    assert pose_error(arm.true_pose(), m.goals[0])[0] < 1e-8
