@@ -255,7 +255,7 @@ def _first_error(path: Path, exc: ValidationError) -> MissionError:
         msg = f"too few values: item {err['loc'][-1]} is missing"
     elif err["type"] == "missing":
         msg = "missing required key"
-    elif "input" in err and err["type"] not in ("missing",):
+    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
         msg = f"{msg} (got {err['input']!r})"
     return MissionError(path, key, msg)
 

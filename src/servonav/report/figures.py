@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
+import matplotlib.patches
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -127,6 +128,12 @@ def trajectory_figure(
     with plt.rc_context(STYLE):
         fig, ax = plt.subplots(figsize=(6.4, 4.8))
         _draw_scene(ax, scene, _box(pts, scene, pad))
+        for i, r in enumerate(scene.textureless if scene is not None else []):
+            x0, x1 = sorted(r[0::2])
+            y0, y1 = sorted(r[1::2])
+            ax.add_patch(matplotlib.patches.Rectangle(
+                (x0, y0), x1 - x0, y1 - y0, fill=False, hatch="///", ec="#e0a000", lw=1.0, zorder=2,
+                label="textureless zone" if i == 0 else None))
         if len(lattice):
             ax.plot(lattice[:, 0], lattice[:, 1], ".", ms=2.2, color=COLORS["lattice"], alpha=0.85,
                     label=f"lattice nodes ({len(lattice)})", zorder=2)
