@@ -66,6 +66,10 @@ class ServoSettings:
     mu_switch: int | None = None  # LM: after this many iterations use mu_final (ViSP's schedule)
     mu_final: float = 1e-4
     stall: float = 0.01  # evaluation mode: ‖u dt‖ < stall * eps_d for 5 iterations = stuck
+    # Evaluation mode: fail when ‖u‖ < ε_v fires farther than ε_d from the goal. Online, the navigation
+    # stage switches on ‖u‖ < ε_v (Eq. 4.5), so an edge that passes the evaluation criteria only by
+    # crawling across a plateau (‖u‖ < ε_v far from the goal) would be left early: not navigable.
+    false_convergence: bool = True
 
     @classmethod
     def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
@@ -266,6 +270,10 @@ def positioning_task(
             dpos, drot = pose_error(wMc, goal_wMc)
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
                 res.converged, res.reason = True, "evaluation criteria (eps_d, eps_o)"
+                break
+            if settings.false_convergence and frame is not None and np.linalg.norm(u) < settings.eps_v:
+                res.reason = (f"false convergence: |u| < eps_v {dpos * 1e3:.2f} mm from the goal "
+                              "(the navigation stage would switch here)")
                 break
             stalled = stalled + 1 if np.linalg.norm(u) * settings.dt < settings.stall * settings.eps_d else 0
             if stalled >= 5:
