@@ -109,8 +109,8 @@ class _Camera:
 
     It deliberately has no ``true_pose``: the navigation stage cannot read the ground truth."""
 
-    def __init__(self, robot: Robot, logger: Callable[[], None] | None = None) -> None:
-        self.robot, self.logger = robot, logger
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
         self.frame: tuple[np.ndarray, np.ndarray] | None = None
 
     @property
@@ -123,8 +123,6 @@ class _Camera:
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         self.robot.command(twist, dt)
-        if self.logger is not None:
-            self.logger()
 
 
 class _LookAhead:
@@ -237,9 +235,7 @@ def hybrid_servo_navigation(
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
         res.trajectory.append(matrix_to_pose(truth()))
 
-    cam = _Camera(robot, log_pose if truth is not None else None)
-    if truth is not None:
-        log_pose()
+    cam = _Camera(robot)
     budget = max_iterations
     index = start_index
     while True:
@@ -268,6 +264,8 @@ def hybrid_servo_navigation(
                 return "update criterion (cost < eps_e)" if c < eps_e else None
 
         def log(k, c, u, index=index):
+            if truth is not None:
+                log_pose()
             res.costs.append(float(c))
             res.velocity_norms.append(float(np.linalg.norm(u)))
             res.memory_index.append(index)
@@ -294,6 +292,7 @@ def hybrid_servo_navigation(
     res.reached_goal = res.completed
     if truth is not None:
         res.final_wMc = np.array(truth(), dtype=float)
+        res.trajectory.append(matrix_to_pose(res.final_wMc))
         if goal_wMc is not None:
             dpos, drot = pose_error(res.final_wMc, goal_wMc)
             res.final_position_error = float(dpos)
