@@ -66,10 +66,12 @@ class ServoSettings:
     mu_switch: int | None = None  # LM: after this many iterations use mu_final (ViSP's schedule)
     mu_final: float = 1e-4
     stall: float = 0.01  # evaluation mode: ‖u dt‖ < stall * eps_d for 5 iterations = stuck
-    # Evaluation mode: fail when ‖u‖ < ε_v fires farther than ε_d from the goal. Online, the navigation
-    # stage switches on ‖u‖ < ε_v (Eq. 4.5), so an edge that passes the evaluation criteria only by
-    # crawling across a plateau (‖u‖ < ε_v far from the goal) would be left early: not navigable.
-    false_convergence: bool = True
+    # Evaluation mode, on for planning (planning.navigability): fail on a *false convergence*. Online, the navigation stage switches on
+    # ‖u‖ < ε_v (Eq. 4.5), so an edge that passes the evaluation criteria only by crawling across a
+    # plateau would be left early: not navigable. Failure when ‖u‖ < margin·ε_v (headroom for the
+    # world's noise and illumination) while the step is under a fifth of the distance still to go.
+    false_convergence: bool = False
+    false_convergence_margin: float = 3.0
 
     @classmethod
     def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
@@ -271,9 +273,12 @@ def positioning_task(
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
                 res.converged, res.reason = True, "evaluation criteria (eps_d, eps_o)"
                 break
-            if settings.false_convergence and frame is not None and np.linalg.norm(u) < settings.eps_v:
-                res.reason = (f"false convergence: |u| < eps_v {dpos * 1e3:.2f} mm from the goal "
-                              "(the navigation stage would switch here)")
+            un = float(np.linalg.norm(u))
+            if (settings.false_convergence and frame is not None
+                    and un < settings.false_convergence_margin * settings.eps_v
+                    and un * settings.dt < 0.2 * dpos):
+                res.reason = (f"false convergence: |u| = {un:.2g} near eps_v {dpos * 1e3:.2f} mm from "
+                              "the goal (the navigation stage could switch here)")
                 break
             stalled = stalled + 1 if np.linalg.norm(u) * settings.dt < settings.stall * settings.eps_d else 0
             if stalled >= 5:

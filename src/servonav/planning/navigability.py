@@ -9,6 +9,7 @@ from a robot factory (hybrid configuration: a robot in the simulated world).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -33,6 +34,8 @@ class ServoNavigability:
         settings: ServoSettings,
         robot_factory: Callable[[np.ndarray], Any] | None = None,
     ) -> None:
+        # An edge is navigable only if the online switch (‖u‖ < ε_v) cannot fire before it converges.
+        settings = dataclasses.replace(settings, false_convergence=True)
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     def target(self, wMc_b: np.ndarray):
