@@ -66,7 +66,8 @@ class ServoSettings:
     mu_switch: int | None = None  # LM: after this many iterations use mu_final (ViSP's schedule)
     mu_final: float = 1e-4
     stall: float = 0.01  # evaluation mode: ‖u dt‖ < stall * eps_d for 5 iterations = stuck
-    # Evaluation mode, on for planning (planning.navigability): fail on a *false convergence*. Online, the navigation stage switches on
+    # Evaluation mode, on for planning (planning.navigability): fail on a *false convergence*.
+    # Online, the navigation stage switches on
     # ‖u‖ < ε_v (Eq. 4.5), so an edge that passes the evaluation criteria only by crawling across a
     # plateau would be left early: not navigable. Failure when ‖u‖ < margin·ε_v (headroom for the
     # world's noise and illumination) while the step is under a fifth of the distance still to go.
