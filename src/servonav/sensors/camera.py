@@ -17,12 +17,16 @@ class CameraSensor:
     """``measure(wMc)`` = virtual image ``(height, width)`` float32 (NaN off the texture) and mask.
 
     ``valid(wMc)``: the four image corners see the texture (a lattice node that does not is left out).
+    ``view(wMc)``, when given, replaces the renderer (e.g. :meth:`World.view`: desired images taken in
+    the world, the *real* configuration of thesis Table 6.1).
     """
 
-    def __init__(self, scene: PlanarScene, camera: Camera) -> None:
-        self.scene, self.camera = scene, camera
+    def __init__(self, scene: PlanarScene, camera: Camera, view=None) -> None:
+        self.scene, self.camera, self.view = scene, camera, view
 
     def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if self.view is not None:
+            return self.view(wMc)
         return render(self.scene, self.camera, wMc)
 
     def valid(self, wMc: np.ndarray) -> bool:
