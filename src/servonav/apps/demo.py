@@ -38,8 +38,8 @@ def install_demo(out: Path, quick: bool = False) -> Path:
 
 
 def run(args) -> int:
-    from ..navigation import navigate_mission
     from ..planning import plan_mission
+    from .navigate import navigate_with_progress
 
     out = Path(args.out)
     if out.exists() and not out.is_dir():
@@ -58,15 +58,7 @@ def run(args) -> int:
           f"memory of {plan_json['memory_size']} images in {plan.seconds:.1f} s")
     if memory is not None:
         memory.save(out / "memory")
-        with progress("navigating", total=len(memory)) as update:
-            state = {"index": 0}
-
-            def tick(k, index, cost, u):
-                if index != state["index"]:
-                    update(index - state["index"], info=f"element {index}/{len(memory) - 1}")
-                    state["index"] = index
-
-            nav, nav_json = navigate_mission(mission, memory, on_iteration=tick)
+        nav, nav_json = navigate_with_progress(mission, memory)
         write_json(out / "navigation.json", nav_json)
         err = nav.final_position_error
         print(f"navigation: {'reached' if nav.reached_goal else 'did not reach'} the goal ({nav.reason}); "

@@ -16,11 +16,8 @@ from ..navigation import navigate_mission
 from ..progress import progress
 
 
-def run(args) -> int:
-    m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
-                                feature=feature_info(m.settings.feature))
-    switching = getattr(args, "switching", None)
+def navigate_with_progress(mission, memory, switching: str | None = None):
+    """:func:`~servonav.navigation.navigate_mission` with a progress bar over the memory elements."""
     with progress("navigating", total=len(memory)) as update:
         state = {"index": 0}
 
@@ -29,7 +26,14 @@ def run(args) -> int:
                 update(index - state["index"], info=f"element {index}/{len(memory) - 1}")
                 state["index"] = index
 
-        res, data = navigate_mission(m, memory, switching=switching, on_iteration=tick)
+        return navigate_mission(mission, memory, switching=switching, on_iteration=tick)
+
+
+def run(args) -> int:
+    m = load_mission(args.mission, need="mission")
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+                                feature=feature_info(m.settings.feature))
+    res, data = navigate_with_progress(m, memory, getattr(args, "switching", None))
     out = Path(args.out)
     write_json(out / "navigation.json", data)
     verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
