@@ -9,6 +9,7 @@ World coordinates are metres, X east, Y north; the scene texture is drawn with i
 
 from __future__ import annotations
 
+import io
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -21,6 +22,7 @@ import numpy as np  # noqa: E402
 
 from ..camera import Camera  # noqa: E402
 from ..geometry import pose_to_matrix  # noqa: E402
+from ..io import write_bytes_atomic  # noqa: E402
 from ..render import ground_point  # noqa: E402
 from ..scene import PlanarScene  # noqa: E402
 
@@ -44,11 +46,11 @@ STYLE = {
 
 
 def _save(fig, path: str | Path) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=DPI)
+    """Render ``fig`` to PNG in memory, then write it atomically (no half-written figure on disk)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format="png")
     plt.close(fig)
-    return path
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def _xy(poses) -> np.ndarray:
