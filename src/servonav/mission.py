@@ -167,6 +167,7 @@ class PlanningTable(_Strict):
     max_extent_steps: Annotated[int, Field(gt=0)] = 200
 
 
+    cost: Literal["distance", "memory", "energy"] = "distance"  # path cost (planning/kinggraph.py)
 class PoseTable(_Strict):
     pose: Pose
 
