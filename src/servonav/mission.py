@@ -165,9 +165,9 @@ class PlanningTable(_Strict):
     workers: Annotated[int, Field(ge=0)] = 0  # 0 = all cores
     max_reinit: Annotated[int, Field(ge=0)] = 20
     max_extent_steps: Annotated[int, Field(gt=0)] = 200
-
-
     cost: Literal["distance", "memory", "energy"] = "distance"  # path cost (planning/kinggraph.py)
+
+
 class PoseTable(_Strict):
     pose: Pose
 
