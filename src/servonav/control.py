@@ -10,6 +10,15 @@ choice): ``H = Lᵀ L`` is a constant 6x6 (or k x k), so an iteration costs one 
 
 Pixels that are valid at the desired pose but not in the current image are removed from both
 ``Lᵀ e`` and ``H`` (``H_S = H - L_oᵀ L_o``): the least-squares problem is solved on the common support.
+
+Robust M-estimation (``robust="huber"|"tukey"``, beyond the thesis): iteratively reweighted least
+squares, one reweighting per servo iteration. Per-pixel weights ``w = ψ(r/σ)/(r/σ)`` of the current
+residuals ``r = e`` with the robust scale ``σ = 1.4826 MAD`` (median of ``|e|`` on the common support),
+then ``u = -λ (Lᵀ W L)⁻¹ Lᵀ W e`` (LM and gradient likewise on ``H_w = Lᵀ W L``). ``L`` stays the
+interaction matrix at the desired image; the distinct products ``L_i L_j`` of its columns are stored
+once as a (k(k+1)/2, N) float32 array ``P`` so that ``H_w = P w`` is one matvec (21 rows at 6 DoF).
+Pixels where the world differs from the model (a changed building, an occluder) get small (Huber) or
+zero (Tukey) weights instead of pulling the camera towards a false minimum.
 """
 
 from __future__ import annotations
@@ -20,6 +29,9 @@ import numpy as np
 
 DOF_NAMES = ("vx", "vy", "vz", "wx", "wy", "wz")
 LAWS = ("gauss-newton", "levenberg-marquardt", "gradient")
+ROBUST = ("none", "huber", "tukey")
+#: Tuning constants (95 % efficiency under Gaussian noise), in units of the robust scale σ.
+ROBUST_C = {"huber": 1.345, "tukey": 4.685}
 _DOF_PRESETS = {1: ("vx",), 2: ("vx", "vy"), 3: ("vx", "vy", "vz"), 4: ("vx", "vy", "vz", "wz"),
                 6: DOF_NAMES}
 
@@ -61,9 +73,16 @@ class ControlLaw:
         gain: float = 1.0,
         mu: float = 0.01,
         max_condition: float = 1e9,
+        robust: str = "none",
+        robust_c: float | None = None,
     ) -> None:
         if law not in LAWS:
             raise ValueError(f"unknown control law {law!r}; expected one of {', '.join(LAWS)}")
+        if robust not in ROBUST:
+            raise ValueError(f"unknown robust estimator {robust!r}; expected one of {', '.join(ROBUST)}")
+        self.robust = robust
+        self.robust_c = float(robust_c if robust_c is not None else ROBUST_C.get(robust, 1.0))
+        self.weights: np.ndarray | None = None  # robust: the last per-pixel weights (N,), for logging
         self.law, self.gain, self.mu = law, float(gain), float(mu)
         self.dof = np.asarray(dof, dtype=int)
         self.support = support
@@ -75,6 +94,13 @@ class ControlLaw:
         self._check(self.H, max_condition)
         self.max_condition = max_condition
         self._solver = self._factor(self.H)
+        if robust != "none":
+            k = len(self.dof)
+            iu, ju = np.triu_indices(k)
+            self._tri = (iu, ju)
+            # P[m] = L_i * L_j for the m-th upper-triangle pair (i, j): H_w = unpack(P @ w).
+            self.P = np.ascontiguousarray(self.LsT[iu] * self.LsT[ju], dtype=np.float32)
+            self._suppf = support.astype(np.float32)
 
     @staticmethod
     def _check(H: np.ndarray, max_condition: float) -> None:
@@ -100,6 +126,8 @@ class ControlLaw:
 
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         """Twist ``u`` (6,) for the error ``e`` (N,), zero outside ``valid`` (default: the support)."""
+        if self.robust != "none":
+            return self._robust_velocity(e, valid)
         g = (self.LsT @ e).astype(np.float64)
         solver = self._solver
         if valid is not None:
@@ -111,4 +139,39 @@ class ControlLaw:
                 solver = self._factor(H)
         u = np.zeros(6)
         u[self.dof] = -self.gain * (solver @ g)
+        return u
+
+    def _robust_velocity(self, e: np.ndarray, valid: np.ndarray | None) -> np.ndarray:
+        """One IRLS step: M-estimator weights of ``e`` (zero outside the common support), weighted law."""
+        common = self._suppf if valid is None else (self.support & valid).astype(np.float32)
+        n = int(common.sum())
+        a = np.abs(e)
+        # MAD on the common support without masking: the N - n pixels off it have e = 0 exactly and
+        # are the smallest |e|, so the median of the n others is order statistic N - n + n // 2.
+        kth = a.size - n + n // 2
+        med = float(np.partition(a, kth)[kth]) if n else 0.0
+        sigma = 1.4826 * med
+        if sigma <= 1e-12:  # (near-)exact match: every residual is an inlier
+            w = common
+        else:
+            cs = np.float32(self.robust_c * sigma)
+            if self.robust == "huber":
+                w = cs / np.maximum(a, cs)
+            else:
+                t = a * np.float32(1.0 / cs)
+                np.minimum(t, np.float32(1.0), out=t)
+                t *= t
+                np.subtract(np.float32(1.0), t, out=t)
+                w = t * t
+            w *= common
+        self.weights = w
+        g = (self.LsT @ (w * e)).astype(np.float64)
+        h = (self.P @ w).astype(np.float64)
+        H = np.empty((len(self.dof),) * 2)
+        iu, ju = self._tri
+        H[iu, ju] = h
+        H[ju, iu] = h
+        self._check(H, self.max_condition)
+        u = np.zeros(6)
+        u[self.dof] = -self.gain * (self._factor(H) @ g)
         return u

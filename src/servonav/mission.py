@@ -145,6 +145,8 @@ class ServoTable(_Strict):
     depth: Literal["plane", "constant"] = "plane"
     constant_z: Positive | None = None
     switching: Literal["velocity", "error", "cost", "blend"] = "velocity"
+    robust: Literal["none", "huber", "tukey"] = "none"  # M-estimator in the control law (IRLS)
+    robust_c: Positive | None = None  # its tuning constant in MAD units (None: 1.345 / 4.685)
 
     @field_validator("dof")
     @classmethod
@@ -308,7 +310,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         dof=s.dof, feature=FeatureSpec(s.feature, s.sigma), law=s.law, gain=s.gain, mu=s.mu,
         mu_switch=s.mu_switch, mu_final=s.mu_final,
         eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
-        constant_z=s.constant_z,
+        constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c,
     )
     m = Mission(path, raw, scene, camera, settings)
     w = raw.world

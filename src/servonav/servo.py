@@ -73,6 +73,10 @@ class ServoSettings:
     # world's noise and illumination) while the step is under a fifth of the distance still to go.
     false_convergence: bool = False
     false_convergence_margin: float = 3.0
+    # Robust M-estimator in the control law (IRLS, control.ControlLaw): "none" | "huber" | "tukey";
+    # robust_c: its tuning constant in units of the MAD scale (None: 1.345 Huber, 4.685 Tukey).
+    robust: str = "none"
+    robust_c: float | None = None
 
     @classmethod
     def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
@@ -99,7 +103,8 @@ class Target:
         return w
 
     def law(self, settings: ServoSettings) -> ControlLaw:
-        return ControlLaw(self.L, self.support, settings.dof, settings.law, settings.gain, settings.mu)
+        return ControlLaw(self.L, self.support, settings.dof, settings.law, settings.gain, settings.mu,
+                          robust=settings.robust, robust_c=settings.robust_c)
 
 
 def make_target(
