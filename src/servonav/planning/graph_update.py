@@ -31,7 +31,8 @@ def remove_rejected(graph: KingGraph, edges: list[tuple[int, int]], verdicts: li
 
 def reinitialize(lattice: Lattice, d_min: float, margin: float, extra: int) -> Lattice:
     """The lattice of the same goal pair with ``extra`` more nodes per side than Eq. 4.3 gives."""
-    return tessellate(lattice.start_wMc, lattice.goal_wMc, d_min, lattice.m, margin, extra)
+    return tessellate(lattice.start_wMc, lattice.goal_wMc, d_min, lattice.m, margin, extra,
+                      lattice.z_band)
 
 
 def edge_positions(graph: KingGraph, edges: list[tuple[int, int]]) -> list[list[list[float]]]:

@@ -25,7 +25,7 @@ from .astar import astar
 from .convergence_domain import DomainResult, convergence_domain, lattice_directions
 from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
-from .kinggraph import KingGraph
+from .kinggraph import CLIMB_WEIGHT, KingGraph
 from .parallel import Workers
 from .sensory_memory import MeasurementCache, build_memory, concatenate, pose_key
 from .tessellate import tessellate
@@ -52,10 +52,14 @@ class PlanParams:
     workers: int = 0
     max_reinit: int = 20
     max_extent_steps: int = 200
+    cost: str = "distance"  # path cost: "distance" (Eq. 4.4) | "memory" | "energy" (kinggraph.py)
+    climb_weight: float = CLIMB_WEIGHT  # "energy": metres of level flight per metre of climb
+    z_band: tuple[float, float] | None = None  # kinggraph-3 altitude band (default: tessellate.py)
 
     @classmethod
     def from_table(cls, t) -> PlanParams:
-        return cls(t.graph_dim, t.domain, t.delta, t.margin, t.workers, t.max_reinit, t.max_extent_steps)
+        return cls(t.graph_dim, t.domain, t.delta, t.margin, t.workers, t.max_reinit, t.max_extent_steps,
+                   getattr(t, "cost", "distance"))
 
 
 @dataclass
@@ -226,10 +230,10 @@ class Planner:
                                 f"{i} and {i + 1} is empty at δ = {p.delta} m{why}; decrease "
                                 "planning.delta or give d_min")
         t = time.perf_counter()
-        lattice = tessellate(wMa, wMb, d_min, p.graph_dim, p.margin)
+        lattice = tessellate(wMa, wMb, d_min, p.graph_dim, p.margin, z_band=p.z_band)
         T["tessellation"] += time.perf_counter() - t
         t = time.perf_counter()
-        graph = KingGraph(lattice, self.sensor.valid)
+        graph = KingGraph(lattice, self.sensor.valid, p.cost, p.climb_weight)
         T["graph"] += time.perf_counter() - t
         nodes_initial, extra, searches, evaluated, rejected = lattice.n_nodes, 0, 0, 0, []
         self._status(i, lattice.n_nodes)
@@ -249,7 +253,7 @@ class Planner:
                 lattice = reinitialize(lattice, d_min, p.margin, extra)
                 T["tessellation"] += time.perf_counter() - t
                 t = time.perf_counter()
-                graph = KingGraph(lattice, self.sensor.valid)
+                graph = KingGraph(lattice, self.sensor.valid, p.cost, p.climb_weight)
                 T["graph"] += time.perf_counter() - t
                 self._status(i, lattice.n_nodes)
                 continue

@@ -9,6 +9,15 @@ fraction of L; default 0.5: a square of side L, as the thesis' 37² = 1369 nodes
 left); 3 = axis 1 × axis 2 (up for a horizontal segment). All nodes keep the orientation of ξ_a
 (constant orientation), except the goal node, which is ξ_b itself.
 Re-initialization (``extra`` > 0) adds ``extra`` nodes per side along axis 1: ``n + extra`` nodes.
+
+Kinggraph-3 (aerial robots): axis 3 is vertical for a level goal pair (tilted with the segment when
+the goals are at different altitudes), and a cube of side L would reach below the ground or far above
+the goals. The lattice therefore has an *altitude band* ``z_band = (z_lo, z_hi)`` (world Z, metres;
+default :func:`default_band`: from half the lower goal's altitude to twice the higher goal's — a view
+at most twice as close, or twice as far, as a goal's): layers of axis 3 with no node in the band are
+not built, and the remaining nodes outside it are excluded from the graph (:meth:`Lattice.in_band`).
+Nodes whose view leaves the model are excluded by the sensor (``SensorModel.valid``), which at high
+altitude (a larger footprint) excludes more of them.
 """
 
 from __future__ import annotations
@@ -53,6 +62,14 @@ class Lattice:
     goal: tuple[int, ...]
     start_wMc: np.ndarray
     goal_wMc: np.ndarray
+    z_band: tuple[float, float] | None = None  # altitude band (m = 3); None: every node
+
+    def in_band(self, idx) -> bool:
+        """Whether node ``idx`` is inside the altitude band (always True without a band)."""
+        if self.z_band is None:
+            return True
+        z = float(self.position(idx)[2])
+        return self.z_band[0] - 1e-9 <= z <= self.z_band[1] + 1e-9
 
     @property
     def m(self) -> int:
@@ -83,10 +100,18 @@ class Lattice:
         return M
 
 
+def default_band(za: float, zb: float) -> tuple[float, float]:
+    """Default altitude band of a kinggraph-3 (module doc): ``(min(za, zb) / 2, 2 max(za, zb))``."""
+    return 0.5 * min(za, zb), 2.0 * max(za, zb)
+
+
 def tessellate(
-    wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5, extra: int = 0
+    wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5, extra: int = 0,
+    z_band: tuple[float, float] | None = None,
 ) -> Lattice:
-    """Lattice of search poses for the goal pair ``wMa -> wMb`` (module doc); ``extra`` = re-inits."""
+    """Lattice of search poses for the goal pair ``wMa -> wMb`` (module doc); ``extra`` = re-inits.
+
+    ``z_band`` (m = 3 only; default :func:`default_band`) must contain both goal altitudes."""
     if m not in (1, 2, 3):
         raise ValueError(f"graph dimension m must be 1, 2 or 3, got {m}")
     Xa, Xb = wMa[:3, 3], wMb[:3, 3]
@@ -96,8 +121,23 @@ def tessellate(
     n = max(n, 2)
     s = L / (n - 1)
     k = int(np.floor(margin * (n - 1) + 0.5)) if m > 1 else 0
+    lo, hi = (k, k)  # layers of axis 3 below / above the goals' layer
+    band = None
+    if m == 3:
+        band = default_band(float(Xa[2]), float(Xb[2])) if z_band is None else \
+            (float(z_band[0]), float(z_band[1]))
+        if not band[0] - 1e-9 <= min(Xa[2], Xb[2]) <= max(Xa[2], Xb[2]) <= band[1] + 1e-9:
+            raise ValueError(f"altitude band {band} does not contain both goal altitudes "
+                             f"({Xa[2]:.6g}, {Xb[2]:.6g})")
+        if axes[2, 2] > 1e-9:  # keep the layers l (-k..k) that have a node inside the band
+            zs = [Xa[2] + s * l * axes[2, 2] + np.array([0.0, L * axes[0, 2]]) for l in range(-k, k + 1)]
+            keep = [l for l, z in zip(range(-k, k + 1), zs, strict=True)
+                    if z.max() >= band[0] - 1e-9 and z.min() <= band[1] + 1e-9]
+            lo, hi = -keep[0], keep[-1]
     shape = (n,) + (2 * k + 1,) * (m - 1)
     start = (0,) + (k,) * (m - 1)
-    goal = (n - 1,) + (k,) * (m - 1)
+    if m == 3:
+        shape, start = (n, 2 * k + 1, lo + hi + 1), (0, k, lo)
+    goal = (n - 1,) + start[1:]
     origin = np.asarray(Xa, float) - s * (np.asarray(start, float) @ axes)
-    return Lattice(origin, axes, s, shape, start, goal, np.array(wMa, float), np.array(wMb, float))
+    return Lattice(origin, axes, s, shape, start, goal, np.array(wMa, float), np.array(wMb, float), band)

@@ -29,7 +29,9 @@ RAW = FeatureSpec("luminance")  # the feature is the measurement itself (no norm
 
 @dataclass
 class HeightMap:
-    """Terrain heights ``(rows, cols)`` float32 (metres) over ``size_m = (width, height)`` metres."""
+    """Terrain heights ``(rows, cols)`` float32 (metres) over ``size_m = (width, height)`` metres.
+
+    NaN = no data: samples (and slopes) touching it are NaN, so the beams there measure nothing."""
 
     heights: np.ndarray
     size_m: tuple[float, float]
@@ -43,18 +45,49 @@ class HeightMap:
         self.dhdy = (-gr * rows / h).astype(np.float32)
 
     @classmethod
-    def from_file(cls, path, size_m=None, gsd_m=None) -> HeightMap:
-        """A DEM/DSM GeoTIFF (first band) or any single-band image of heights."""
+    def from_file(cls, path, size_m=None, gsd_m=None, nodata: float | None = None) -> HeightMap:
+        """A DEM/DSM GeoTIFF (first band), or any single-band TIFF of heights in metres.
+
+        Extent: ``size_m = (width, height)`` or ``gsd_m`` (metres per pixel) when given, else the
+        GeoTIFF ModelPixelScaleTag (33550). No-data: the GDAL_NODATA tag (42113), ``nodata``, and
+        non-finite values become NaN — masked (a beam footprint touching one measures nothing), never
+        used as a height. Raises ValueError when the extent is unknown or no height is valid.
+        """
         import tifffile
 
-        data = tifffile.imread(str(path)).astype(np.float32)
+        with tifffile.TiffFile(str(path)) as tif:
+            page = tif.pages[0]
+            data = page.asarray().astype(np.float32)
+            tags = {t.code: t.value for t in page.tags.values()}
         if data.ndim == 3:
             data = data[..., 0] if data.shape[-1] < data.shape[0] else data[0]
-        data[~np.isfinite(data) | (data < -1e4)] = np.nan
+        bad = ~np.isfinite(data)
+        for nd in (nodata, tags.get(42113)):
+            if nd is None:
+                continue
+            try:
+                nd = float(str(nd).strip().strip("\x00"))
+            except ValueError:
+                continue
+            bad |= np.isclose(data, nd, rtol=0.0, atol=1e-3 * max(1.0, abs(nd)))
+        if bad.all():
+            raise ValueError(f"{path}: no valid height (every pixel is no-data)")
+        data[bad] = np.nan
         rows, cols = data.shape
         if size_m is None:
-            size_m = (cols * gsd_m, rows * gsd_m)
-        return cls(np.where(np.isfinite(data), data, np.nanmean(data)), size_m)
+            if gsd_m is not None:
+                size_m = (cols * gsd_m, rows * gsd_m)
+            elif 33550 in tags:
+                sx, sy = (float(v) for v in tags[33550][:2])
+                size_m = (cols * sx, rows * sy)
+            else:
+                raise ValueError(f"{path}: no ModelPixelScaleTag; give size_m or gsd_m")
+        return cls(data, tuple(float(v) for v in size_m))
+
+    @property
+    def valid_fraction(self) -> float:
+        """Fraction of the map with a height (not no-data)."""
+        return float(np.isfinite(self.heights).mean())
 
     def _texel(self, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         rows, cols = self.heights.shape
