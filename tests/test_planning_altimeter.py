@@ -50,3 +50,54 @@ def test_range_profile_domain_and_detour_around_a_flat_lake():
     for pa, pb in zip(path[:-1], path[1:], strict=True):
         assert ServoNavigability(sensor, ST).judge_edge(pa, pb).navigable
     assert res.to_json()["memory_size"] == len(path)
+
+
+def _write_geotiff(path, heights, scale=(2.0, 2.0), nodata: str | None = None) -> None:
+    import tifffile
+
+    tags = [(33550, "d", 3, (scale[0], scale[1], 0.0), False),
+            (33922, "d", 6, (0.0, 0.0, 0.0, 321498.0, 4298018.0, 0.0), False)]
+    if nodata is not None:
+        tags.append((42113, "s", 0, nodata, False))
+    tifffile.imwrite(str(path), heights.astype(np.float32), extratags=tags)
+
+
+def test_heightmap_from_geotiff_pixel_scale_and_nodata(tmp_path):
+    import pytest
+
+    from servonav.sensors.altimeter import HeightMap
+
+    rng = np.random.default_rng(0)
+    h = (10.0 + rng.standard_normal((40, 60))).astype(np.float32)
+    _write_geotiff(tmp_path / "dsm.tif", h, scale=(2.0, 3.0))
+    hm = HeightMap.from_file(tmp_path / "dsm.tif")
+    assert hm.size_m == (120.0, 120.0)  # 60 px x 2 m, 40 px x 3 m
+    np.testing.assert_array_equal(hm.heights, h)
+    assert HeightMap.from_file(tmp_path / "dsm.tif", gsd_m=1.0).size_m == (60.0, 40.0)
+    # a texel centre: column c, row r is at x = -60 + 2 (c + ½), y = 60 − 3 (r + ½)
+    assert float(hm.sample(hm.heights, np.array(-60 + 2 * 10.5), np.array(60 - 3 * 5.5))) == \
+        pytest.approx(h[5, 10], abs=1e-4)
+    # the dtm convention: -9999 = no data, masked (NaN), never a height
+    d = h.copy()
+    d[10:20, 30:45] = -9999.0
+    _write_geotiff(tmp_path / "dtm.tif", d, nodata="-9999")
+    hm = HeightMap.from_file(tmp_path / "dtm.tif")
+    assert np.isnan(hm.heights[10:20, 30:45]).all() and np.isfinite(hm.heights[:10]).all()
+    assert np.nanmin(hm.heights) > 0 and hm.valid_fraction == pytest.approx(1 - 150 / 2400)
+    sensor = RangeProfileSensor(hm, (4, 4), 2.0)
+    x_hole, y_hole = -60 + 2 * 37.5, 40 - 2 * 15.0  # the no-data block's centre (120 x 80 m map)
+    r, mask = sensor.measure(nadir(x_hole, y_hole, 50.0))
+    assert not mask.any() and np.isnan(r).all()
+    assert not sensor.valid(nadir(x_hole, y_hole, 50.0)) and sensor.valid(nadir(-30.0, 0.0, 50.0))
+    r, mask = sensor.measure(nadir(x_hole - 15.0, y_hole, 50.0))  # on the block's edge
+    assert 0 < mask.sum() < mask.size and np.all(r[mask] > 30.0)
+    d[:] = -9999.0
+    _write_geotiff(tmp_path / "empty.tif", d, nodata="-9999")
+    with pytest.raises(ValueError, match="no valid height"):
+        HeightMap.from_file(tmp_path / "empty.tif")
+    tifffile_plain = tmp_path / "plain.tif"
+    import tifffile
+
+    tifffile.imwrite(str(tifffile_plain), h)
+    with pytest.raises(ValueError, match="ModelPixelScaleTag"):
+        HeightMap.from_file(tifffile_plain)
