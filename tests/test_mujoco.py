@@ -130,39 +130,48 @@ def test_arm_positioning_task_4dof(bench):
     assert res.position_error < st.eps_d and res.iterations < 150
 
 
-def _navigate(arm_or_drone, memory, settings, goal):
-    res = hybrid_servo_navigation(arm_or_drone, memory, CAM, settings, switching="cost",
-                                  truth=arm_or_drone.true_pose, goal_wMc=goal)
-    return res
+def _planned(path):
+    """Load a mission file and plan it on our renderer: ``(mission, plan.json dict, memory)``."""
+    from servonav.mission import load_mission
+    from servonav.planning import plan_mission
+
+    mission = load_mission(path)
+    res, memory = plan_mission(mission)
+    assert res.success and memory is not None, res.reason
+    return mission, res.to_json(), memory
 
 
-def test_thesis_bench_2dof_in_mujoco(bench):
-    """Goals 40 cm apart at 15 cm over the 1 m print, memory from our renderer, the UR5e navigates."""
-    ma = _arm_or_skip()
-    from servonav.worlds.mujoco_common import segment_memory
+def test_thesis_bench_2dof_planned_memory(tmp_path):
+    """The bench at 15 cm over the 1 m print (a 25 cm leg here; the 40 cm one is in
+    benchmarks/bench_mujoco.py): memory planned by plan_mission on our renderer (virtual domain),
+    navigation with robot = "mujoco-arm" through navigate_mission: within 5 mm of the last goal."""
+    _arm_or_skip()
+    from servonav.navigation import navigate_mission
+    from servonav.worlds.mujoco_missions import bench_mission
 
-    goals = [nadir(-0.2, 0.0, 0.15), nadir(0.2, 0.0, 0.15)]
-    st = ServoSettings.make(dof=2)
-    memory = segment_memory(bench, CAM, st, goals, spacing=0.008)  # below the ~10 mm domain
-    assert len(memory) == 51 and memory.goal_indices == [0, 50]
-    arm = ma.MujocoArm(bench, CAM, nadir(-0.196, 0.003, 0.15), base=ma.base_for(goals))
-    res = _navigate(arm, memory, st, goals[-1])
+    mission, plan, memory = _planned(bench_mission(tmp_path, dof=2, distance=0.25))
+    assert 0.006 <= plan["d_min_m"] <= 0.03  # the virtual 2-DoF domain at this scale (about 8 mm)
+    assert plan["memory_size"] == len(memory) >= 0.25 / plan["d_min_m"]
+    assert memory.goal_indices == [0, len(memory) - 1]
+    res, out = navigate_mission(mission, memory)
+    assert out["robot"] == "mujoco-arm" and res.completed, res.reason
+    assert out["reached_goal"] and out["final_position_error_m"] < 0.005
+    assert out["memory_updates"] == len(memory) - 1
+    assert res.distance_travelled > 0.245
+
+
+def test_bench_4dof_planned_memory(tmp_path):
+    """4 DoF (vx vy vz wz), a 10 cm leg of the bench, the start 4 mm off in altitude."""
+    _arm_or_skip()
+    from servonav.navigation import navigate_mission
+    from servonav.worlds.mujoco_missions import bench_mission
+
+    mission, plan, memory = _planned(bench_mission(tmp_path, dof=4, distance=0.1,
+                                                   start_offset=(0.003, -0.002, 0.004)))
+    assert plan["d_min_m"] > 0 and len(memory) >= 2
+    res, out = navigate_mission(mission, memory)
     assert res.completed, res.reason
-    assert res.final_position_error < 0.005
-    assert res.distance_travelled > 0.39
-
-
-def test_bench_4dof_in_mujoco(bench):
-    ma = _arm_or_skip()
-    from servonav.worlds.mujoco_common import segment_memory
-
-    goals = [nadir(0.1, -0.05, 0.15), nadir(0.18, 0.0, 0.15, 0.1)]
-    st = ServoSettings.make(dof=4)
-    memory = segment_memory(bench, CAM, st, goals, spacing=0.008)
-    arm = ma.MujocoArm(bench, CAM, nadir(0.104, -0.047, 0.153, 0.01), base=ma.base_for(goals))
-    res = _navigate(arm, memory, st, goals[-1])
-    assert res.completed, res.reason
-    assert res.final_position_error < 0.005
+    assert out["reached_goal"] and out["final_position_error_m"] < 0.005
 
 
 def test_6dof_task_ends_on_a_joint_limit(bench):
@@ -183,25 +192,104 @@ def test_6dof_task_ends_on_a_joint_limit(bench):
         ma.MujocoArm(bench, CAM, start, joint_limits={"elbow": (0.0, 1.0)})
 
 
-def test_drone_two_goal_mission_over_a_large_scene():
-    """A quadrotor at 30 m over a 200 m scene: the mission completes; camera latency measured."""
-    from servonav.worlds.mujoco_common import segment_memory
+def test_drone_at_altitude_planned_two_goal_mission(tmp_path):
+    """The quadrotor at 100 m over a 500 m scene, memory planned by plan_mission: the two-goal
+    mission (goals 17.9 m apart) completes, the camera pipeline latency is measured (100 ms simulated
+    delay on top)."""
+    from servonav.worlds.factory import make_robot, make_world
     from servonav.worlds.mujoco_drone import MujocoDrone
+    from servonav.worlds.mujoco_missions import drone_mission
 
-    scene = PlanarScene(aerial_texture(1024, 1024, seed=5), (200.0, 200.0))
-    goals = [nadir(-3.0, 0.0, 30.0), nadir(3.0, 1.5, 30.0)]
-    st = ServoSettings.make(dof=4, gain=1.0, dt=0.2, eps_v=0.05, eps_t=300)
-    memory = segment_memory(scene, CAM, st, goals, spacing=2.0)
-    drone = MujocoDrone(scene, CAM, nadir(-2.5, 0.4, 30.5, 0.02), latency_s=0.1)
-    assert pose_error(drone.true_pose(), nadir(-2.5, 0.4, 30.5, 0.02))[0] < 1e-9
-    res = _navigate(drone, memory, st, goals[-1])
+    mission, plan, memory = _planned(drone_mission(tmp_path, goals_xy=((-8.0, 0.0), (8.0, 4.0))))
+    assert plan["d_min_m"] >= 2.0 and plan["memory_size"] >= 3  # metres at 100 m altitude
+    drone = make_robot(mission, make_world(mission), mission.start)
+    assert isinstance(drone, MujocoDrone) and drone.latency_s == 0.1
+    res = hybrid_servo_navigation(drone, memory, mission.camera, mission.settings,
+                                  truth=drone.true_pose, goal_wMc=mission.goals[-1],
+                                  max_iterations=mission.settings.eps_t * len(memory))
     assert res.completed, res.reason
-    assert res.final_position_error < 0.3  # m, at 30 m altitude (1 % of the footprint)
+    assert res.final_position_error < 10 * mission.settings.eps_d  # 0.5 m at 100 m altitude
+    assert res.distance_travelled > 16.0
     lat = drone.latency()
     assert lat["frames"] == res.iterations and lat["pipeline_ms_median"] > 0
     assert lat["image_age_s"] > 0.1
     with pytest.raises(ValueError, match="looks down"):
-        MujocoDrone(scene, CAM, pose_to_matrix([0, 0, 30, 0, 0, 0]))
+        MujocoDrone(mission.scene, CAM, pose_to_matrix([0, 0, 30, 0, 0, 0]))
+
+
+def test_body_fixed_drone_camera_tilts_with_the_attitude():
+    """``gimbal = false``: the camera is fixed to the body, so while the vehicle accelerates its image
+    is the ground seen from the tilted attitude (ours rendered there), no longer the gimballed nadir
+    image; both coincide in hover. Servoing with it at altitude fails (the tilt shifts the image
+    against the motion: 1 deg is 0.5 m at 30 m) and the task says so; the gimbal converges."""
+    from servonav.worlds.mujoco_drone import MujocoDrone
+
+    scene = PlanarScene(aerial_texture(1024, 1024, seed=5), (200.0, 200.0))
+    start = nadir(1.0, -0.5, 30.5)
+    drones = {g: MujocoDrone(scene, CAM, start, gimbal=g) for g in (True, False)}
+    hover = {g: d.image()[0] for g, d in drones.items()}
+    m = np.isfinite(hover[True]) & np.isfinite(hover[False])
+    assert np.abs(hover[True][m] - hover[False][m]).mean() < 1.0
+    for d in drones.values():
+        for _ in range(3):
+            d.command(np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.1)  # 2 m/s east, from hover
+    tilt = {g: np.degrees(np.arccos(-d.true_pose()[2, 2])) for g, d in drones.items()}
+    assert tilt[True] < 1e-6 and tilt[False] > 3.0
+    body = {g: d.data.qpos[:7].copy() for g, d in drones.items()}
+    assert np.allclose(body[True], body[False], atol=1e-9)  # same flight, only the camera differs
+    imgs = {g: d.image() for g, d in drones.items()}
+    fixed, fixed_mask = imgs[False]
+    both = fixed_mask & imgs[True][1]
+    assert _corr(fixed, imgs[True][0], both) < 0.8  # the tilted view is another image
+    ref, ref_mask = render(scene, CAM, drones[False].true_pose())
+    assert _corr(fixed, ref, fixed_mask & ref_mask) > 0.98  # ... the one seen from the tilted pose
+    goal = nadir(0.0, 0.0, 30.0)
+    st = ServoSettings.make(dof=4, dt=0.2, eps_v=0.05, eps_d=0.02, eps_o=1e-3, eps_t=200)
+    target = make_target(st, CAM, *render(scene, CAM, goal), goal)
+    out = {}
+    for g in (True, False):
+        d = MujocoDrone(scene, CAM, start, gimbal=g, latency_s=0.1)
+        out[g] = positioning_task(d, target, st, "evaluation", goal, d.true_pose, log=False)
+    assert out[True].converged and out[True].position_error < st.eps_d
+    assert not out[False].converged and out[False].reason == "max iterations (eps_t)"
+    assert out[False].iterations == st.eps_t and out[False].position_error > 10 * st.eps_d
+
+
+def _servonav(*args: str):
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "servonav.cli", *args], capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r
+
+
+@pytest.mark.parametrize("robot", ["mujoco-arm", "mujoco-drone"])
+def test_plan_then_navigate_on_the_command_line(tmp_path, robot):
+    """``servonav plan`` then ``servonav navigate`` on a short mission whose [world] robot is MuJoCo's."""
+    import json
+
+    from servonav.worlds.mujoco_missions import bench_mission, drone_mission
+
+    if robot == "mujoco-arm":
+        _arm_or_skip()
+        mission = bench_mission(tmp_path, dof=2, distance=0.1, delta=0.004)
+        tol = 0.005
+    else:
+        mission = drone_mission(tmp_path, goals_xy=((-4.0, 0.0), (4.0, 2.0)))
+        tol = 0.5
+    _servonav("plan", str(mission), "--out", str(tmp_path / "plan"))
+    plan = json.loads((tmp_path / "plan" / "plan.json").read_text())
+    assert plan["success"] and plan["memory_size"] >= 2
+    _servonav("navigate", str(mission), "--memory", str(tmp_path / "plan" / "memory"),
+              "--out", str(tmp_path / "nav"))
+    nav = json.loads((tmp_path / "nav" / "navigation.json").read_text())
+    assert nav["robot"] == robot and nav["memory_size"] == plan["memory_size"]
+    assert nav["goal_tolerance_m"] == pytest.approx(tol)
+    assert nav["reached_goal"] is True, nav["reason"]
+    assert nav["final_position_error_m"] < tol
+    assert len(nav["trajectory"]) == nav["iterations"] + 1
 
 
 def test_factory_builds_mujoco_robots(tmp_path):

@@ -234,23 +234,3 @@ class PlaneRenderer:
     def close(self) -> None:
         self.renderer.close()
 
-
-def segment_memory(scene: PlanarScene, camera: Camera, settings, poses: list[np.ndarray], spacing: float):
-    """A sensory memory rendered by *our* renderer along the straight segments between ``poses``.
-
-    Elements every ``spacing`` metres at most (pose interpolation), the goals included; the hybrid
-    configuration of the MuJoCo worlds servos MuJoCo's images to these. Used where no plan is made
-    (``servonav.planning`` makes the planned memory)."""
-    from ..geometry import interpolate_poses, matrix_to_pose, pose_to_matrix
-    from ..memory import SensoryMemory, camera_sensor, feature_info
-    from ..render import render
-
-    vecs = [matrix_to_pose(P) for P in poses]
-    out, goals = [vecs[0]], [0]
-    for a, b in zip(vecs[:-1], vecs[1:], strict=True):
-        n = max(1, int(np.ceil(np.linalg.norm(b[:3] - a[:3]) / spacing)))
-        out += [interpolate_poses(a, b, k / n) for k in range(1, n + 1)]
-        goals.append(len(out) - 1)
-    images = [render(scene, camera, pose_to_matrix(p))[0] for p in out]
-    return SensoryMemory(out, images, camera_sensor(camera), feature_info(settings.feature), "", goals,
-                         {"source": "segment_memory", "spacing_m": spacing})
