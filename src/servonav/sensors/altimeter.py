@@ -128,8 +128,10 @@ def synthetic_heightmap(size_m: tuple[float, float] = (800.0, 600.0), gsd: float
 class RangeProfileSensor:
     """SNA sensor model of the beam array (module doc): ``measure(wMc)`` -> ranges ``(ny, nx)``."""
 
-    def __init__(self, terrain: HeightMap, beams: tuple[int, int] = (16, 16), spacing: float = 4.0):
+    def __init__(self, terrain: HeightMap, beams: tuple[int, int] = (16, 16), spacing: float = 4.0,
+                 min_valid: float = 0.9):
         self.terrain, self.beams, self.spacing = terrain, tuple(beams), float(spacing)
+        self.min_valid = float(min_valid)  # fraction of beams that must measure at a lattice node
         nx, ny = self.beams
         x = (np.arange(nx) - (nx - 1) / 2) * spacing
         y = (np.arange(ny) - (ny - 1) / 2) * spacing
@@ -147,8 +149,9 @@ class RangeProfileSensor:
         return r, mask
 
     def valid(self, wMc: np.ndarray) -> bool:
+        """At least ``min_valid`` of the beams measure (over the map, not on no-data), all above it."""
         r, mask = self.measure(wMc)
-        return bool(mask.all() and np.all(r > 0))
+        return bool(mask.mean() >= self.min_valid and np.all(r[mask] > 0))
 
     def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
                wMc: np.ndarray) -> Target:
