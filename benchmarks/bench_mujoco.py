@@ -8,7 +8,8 @@ Missions (:mod:`servonav.worlds.mujoco_missions`, written as ordinary TOML files
   virtual domain, and (``--hybrid``, default on) with the hybrid domain: the convergence-domain tasks
   run by the MuJoCo arm in the world; navigation through :func:`servonav.navigation.navigate_mission`;
 * the quadrotor (``robot = "mujoco-drone"``) at 100 m over a 500 m scene, two goals 44.7 m apart,
-  100 ms simulated image latency, then its camera-pipeline latency.
+  100 ms simulated image latency, then its camera-pipeline latency; the same with the body-fixed
+  camera (``gimbal = false``), without and with ``derotate``.
 
 Render / physics are the medians of the robot's ``image()`` / ``command()`` wall times; servo is the
 mean of the rest of each iteration (features, control law, memory access). Usage:
@@ -127,6 +128,9 @@ def main() -> int:
                     hybrid.append((dof, out["plan"]["time_split_s"]["domain"], dom["tasks"],
                                    dom["iterations"], dom["extents_m"]))
         drone = run("quadrotor 100 m, 4 DoF", drone_mission(tmp, size=(w, h)))
+        run("quadrotor, body-fixed camera", drone_mission(tmp, size=(w, h), gimbal=False, name="f.toml"))
+        run("quadrotor, fixed + derotate", drone_mission(tmp, size=(w, h), gimbal=False, derotate=True,
+                                                         name="fd.toml"))
     for dof, secs, tasks, iters, ext in hybrid:
         print(f"\nhybrid domain {dof} DoF (the MuJoCo arm runs the domain tasks): {secs:.1f} s for {tasks} "
               f"tasks, {iters} iterations; extents (mm) {[round(1e3 * e) for e in ext]}")

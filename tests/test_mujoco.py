@@ -221,12 +221,14 @@ def test_body_fixed_drone_camera_tilts_with_the_attitude():
     """``gimbal = false``: the camera is fixed to the body, so while the vehicle accelerates its image
     is the ground seen from the tilted attitude (ours rendered there), no longer the gimballed nadir
     image; both coincide in hover. Servoing with it at altitude fails (the tilt shifts the image
-    against the motion: 1 deg is 0.5 m at 30 m) and the task says so; the gimbal converges."""
+    against the motion: 1 deg is 0.5 m at 30 m) and the task says so; the gimbal converges, and so
+    does the fixed camera with ``derotate`` (frames warped to the level attitude)."""
     from servonav.worlds.mujoco_drone import MujocoDrone
 
     scene = PlanarScene(aerial_texture(1024, 1024, seed=5), (200.0, 200.0))
     start = nadir(1.0, -0.5, 30.5)
     drones = {g: MujocoDrone(scene, CAM, start, gimbal=g) for g in (True, False)}
+    drones["derotated"] = MujocoDrone(scene, CAM, start, gimbal=False, derotate=True)
     hover = {g: d.image()[0] for g, d in drones.items()}
     m = np.isfinite(hover[True]) & np.isfinite(hover[False])
     assert np.abs(hover[True][m] - hover[False][m]).mean() < 1.0
@@ -234,7 +236,7 @@ def test_body_fixed_drone_camera_tilts_with_the_attitude():
         for _ in range(3):
             d.command(np.array([2.0, 0.0, 0.0, 0.0, 0.0, 0.0]), 0.1)  # 2 m/s east, from hover
     tilt = {g: np.degrees(np.arccos(-d.true_pose()[2, 2])) for g, d in drones.items()}
-    assert tilt[True] < 1e-6 and tilt[False] > 3.0
+    assert tilt[True] < 1e-6 and tilt[False] > 3.0 and tilt["derotated"] == tilt[False]
     body = {g: d.data.qpos[:7].copy() for g, d in drones.items()}
     assert np.allclose(body[True], body[False], atol=1e-9)  # same flight, only the camera differs
     imgs = {g: d.image() for g, d in drones.items()}
@@ -243,14 +245,18 @@ def test_body_fixed_drone_camera_tilts_with_the_attitude():
     assert _corr(fixed, imgs[True][0], both) < 0.8  # the tilted view is another image
     ref, ref_mask = render(scene, CAM, drones[False].true_pose())
     assert _corr(fixed, ref, fixed_mask & ref_mask) > 0.98  # ... the one seen from the tilted pose
+    level, level_mask = imgs["derotated"]
+    assert 0.2 < level_mask.mean() < 0.95  # the tilted view covers part of the level one
+    assert _corr(level, imgs[True][0], level_mask & imgs[True][1]) > 0.99
     goal = nadir(0.0, 0.0, 30.0)
     st = ServoSettings.make(dof=4, dt=0.2, eps_v=0.05, eps_d=0.02, eps_o=1e-3, eps_t=200)
     target = make_target(st, CAM, *render(scene, CAM, goal), goal)
     out = {}
-    for g in (True, False):
-        d = MujocoDrone(scene, CAM, start, gimbal=g, latency_s=0.1)
+    for g in (True, False, "derotated"):
+        d = MujocoDrone(scene, CAM, start, gimbal=g is True, latency_s=0.1, derotate=g == "derotated")
         out[g] = positioning_task(d, target, st, "evaluation", goal, d.true_pose, log=False)
     assert out[True].converged and out[True].position_error < st.eps_d
+    assert out["derotated"].converged and out["derotated"].position_error < st.eps_d
     assert not out[False].converged and out[False].reason == "max iterations (eps_t)"
     assert out[False].iterations == st.eps_t and out[False].position_error > 10 * st.eps_d
 
@@ -308,6 +314,12 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     robot = make_robot(m, make_world(m), m.goals[0])
     img, mask = robot.image()
     assert img.shape == (120, 160) and mask.all()
+    assert robot.gimbal and not robot.derotate
+    fixed = tmp_path / "fixed.toml"
+    fixed.write_text(base + '[world]\nrobot = "mujoco-drone"\ngimbal = false\nderotate = true\n')
+    m = load_mission(fixed)
+    robot = make_robot(m, make_world(m), m.goals[0])
+    assert not robot.gimbal and robot.derotate and robot.image()[1].all()  # level in hover
     bad = tmp_path / "bad.toml"
     bad.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {shine = 1.0}\n')
     m = load_mission(bad)

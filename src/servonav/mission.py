@@ -97,6 +97,7 @@ class WorldTable(_Strict):
     lighting: dict[str, Any] = {}
     joint_limits: dict[str, tuple[Finite, Finite]] = {}  # mujoco-arm: tightened joint ranges (rad)
     gimbal: bool = True  # mujoco-drone: roll/pitch-stabilized camera
+    derotate: bool = False  # mujoco-drone, gimbal = false: warp frames to the level attitude (IMU)
 
     _rects = field_validator("textureless")(_check_rects)
 

@@ -67,7 +67,7 @@ def _mujoco_robot(mission, world: World, wMc: np.ndarray):
         from .mujoco_drone import MujocoDrone
 
         return MujocoDrone(world.scene, mission.camera, wMc, lighting=lighting, gimbal=w.gimbal,
-                           latency_s=w.latency_s or 0.0, photometric=effects)
+                           derotate=w.derotate, latency_s=w.latency_s or 0.0, photometric=effects)
     except ValueError as exc:
         raise mission.error("world.base" if w.robot == "mujoco-arm" else "start", str(exc)) from None
     except RuntimeError as exc:  # no robot model installed

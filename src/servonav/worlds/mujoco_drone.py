@@ -13,7 +13,12 @@ actuator sites and gears) into the four rotor thrusts, clipped to their range. T
 the vehicle's velocity and attitude (what its IMU / flow sensor estimate), never its position.
 
 The camera hangs under the body on a 2-axis gimbal (``gimbal=True``: roll and pitch stabilized, yaw
-follows the body) or is fixed to it (``gimbal=False``: the image tilts as the vehicle accelerates).
+follows the body) or is fixed to it (``gimbal=False``: the image tilts as the vehicle accelerates; at
+altitude the tilt shifts the view against the motion, 1 degree = 1.7 % of the altitude, and a 4-DoF
+servo on those images does not converge). ``derotate=True`` is the electronic stabilization of a
+fixed camera: each frame is warped by the infinite homography ``K cRl K⁻¹`` to the level camera of the
+attitude it was taken at (the IMU's attitude), so that the servo sees gimballed images again, less
+the pixels the tilted view did not cover.
 ``latency_s`` delays the images (the frame returned was taken that much simulated time earlier);
 :meth:`MujocoDrone.latency` reports the measured wall time of the camera pipeline.
 """
@@ -104,6 +109,7 @@ class MujocoDrone:
         wMc: initial camera pose; the vehicle hovers there (level, yaw from the image orientation).
         lighting: the scene light.
         gimbal: stabilized camera (True) or fixed to the body.
+        derotate: with ``gimbal=False``, warp each frame to the level attitude (module doc).
         latency_s: simulated image latency (s).
         timestep: physics step (s); the controller runs at every step.
         max_speed: horizontal/vertical speed set-point bound (m/s); max_tilt: radians.
@@ -118,6 +124,7 @@ class MujocoDrone:
         lighting: Lighting | None = None,
         gimbal: bool = True,
         latency_s: float = 0.0,
+        derotate: bool = False,
         timestep: float = 0.005,
         max_speed: float = 3.0,
         max_tilt: float = 0.35,
@@ -125,6 +132,7 @@ class MujocoDrone:
     ) -> None:
         mujoco = self.mujoco = import_mujoco()
         self.scene, self.camera, self.gimbal = scene, camera, gimbal
+        self.derotate = bool(derotate) and not gimbal
         self.latency_s, self.max_speed, self.max_tilt = float(latency_s), max_speed, max_tilt
         self.photometric = photometric
         found = _menagerie_x2(mujoco)
@@ -210,6 +218,26 @@ class MujocoDrone:
             return homogeneous(_rz(_yaw(R_b)) @ R_BODY_CAM, qpos[:3] - np.array([0.0, 0.0, CAMERA_OFFSET]))
         return homogeneous(R_b @ R_BODY_CAM, qpos[:3] - CAMERA_OFFSET * R_b[:, 2])
 
+    def _level(self, img: np.ndarray, mask: np.ndarray, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Warp a frame of the body-fixed camera at ``wMc`` to the level camera at the same centre.
+
+        A level pixel ``p`` sees the ray ``wRl K⁻¹ p``, i.e. the camera pixel ``K cRw wRl K⁻¹ p``;
+        pixels whose bilinear support leaves the frame or its plane mask become NaN."""
+        import cv2
+
+        R_c = wMc[:3, :3]
+        R_l = _rz(_yaw(R_c @ R_BODY_CAM.T)) @ R_BODY_CAM
+        K = self.camera.K
+        H = K @ R_c.T @ R_l @ np.linalg.inv(K)  # level pixel -> camera pixel
+        size = (self.camera.width, self.camera.height)
+        flags = cv2.WARP_INVERSE_MAP
+        out = cv2.warpPerspective(np.where(mask, img, 0.0).astype(np.float32), H, size,
+                                  flags=cv2.INTER_LINEAR | flags, borderValue=0.0)
+        valid = cv2.warpPerspective(mask.astype(np.float32), H, size, flags=cv2.INTER_LINEAR | flags,
+                                    borderValue=0.0) > 0.999
+        out[~valid] = np.nan
+        return out, valid
+
     def _record(self) -> None:
         self.history.append((self.time, self.data.qpos.copy()))
         while len(self.history) > 2 and self.history[1][0] <= self.time - self.latency_s:
@@ -233,6 +261,8 @@ class MujocoDrone:
         self.mujoco.mj_kinematics(self.model, d)
         self.mujoco.mj_camlight(self.model, d)
         img, mask = self.renderer.render(d)
+        if self.derotate:
+            img, mask = self._level(img, mask, self._camera_wMc(qpos))
         if self.photometric is not None:
             img = self.photometric(img)
         self.render_ms.append(1e3 * (time.perf_counter() - t0))

@@ -87,6 +87,7 @@ def drone_mission(
     size: tuple[int, int] = (160, 120),
     latency_s: float = 0.1,
     gimbal: bool = True,
+    derotate: bool = False,
     delta: float = 1.0,
     start_offset: Sequence[float] = (1.0, 0.8, 1.0),
     name: str = "drone.toml",
@@ -95,13 +96,14 @@ def drone_mission(
     texel at 500 m, about the 0.5 m ground pixel at 100 m), 4 DoF, goals at ``goals_xy``. Servo
     period dt = 0.2 s, ε_v = 0.05 m/s, ε_d = 5 cm (reach tolerance 10 ε_d = 50 cm: 0.5 % of the
     altitude), ε_o = 1e-3 rad; planning δ = ``delta`` m.
-    ``latency_s`` is the simulated image delay; ``gimbal`` the stabilized (True) or body-fixed camera.
+    ``latency_s`` is the simulated image delay; ``gimbal`` the stabilized (True) or body-fixed camera,
+    ``derotate`` the electronic stabilization of the body-fixed one.
     """
     w, h = size
     goals = [(x, y, altitude) for x, y in goals_xy]
     start = np.asarray(goals[0], dtype=float) + np.asarray(start_offset, dtype=float)
     world = (f'robot = "mujoco-drone"\nlatency_s = {latency_s!r}\n'
-             f'gimbal = {"true" if gimbal else "false"}')
+             f'gimbal = {str(gimbal).lower()}\nderotate = {str(derotate).lower()}')
     servo = 'dof = 4\ndt = 0.2\neps_v = 0.05\neps_d = 0.05\neps_o = 1e-3\neps_t = 300\nswitching = "velocity"'
     return _write(directory, name, "ground.png", 1024, 5, float(scene_m), world, (w, h, 200.0 * w / 160),
                   servo, f'graph_dim = 2\ndomain = "virtual"\ndelta = {delta!r}', goals, start)
