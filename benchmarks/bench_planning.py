@@ -6,7 +6,12 @@ Evaluation criteria scaled to the altitude: ε_d = 0.1 m (the thesis' 0.5 mm at 
 altitude; we use 7e-4). Scenes: the synthetic aerial texture (always), and NAIP 2020 at its 5 m GSD
 when ../shared/data/naip is present.
 
-    python benchmarks/bench_planning.py [--workers N] [--no-naip]
+Kinggraph-3 row (thesis ch. 8, aerial robots): 4 DoF (vx vy vz wz), m = 3, two goals 500 m apart at
+150 m and 200 m over the synthetic scene; virtual domain over the 26 directions (δ = 5 m), planned
+with each path cost (distance, memory, energy) and navigated by the kinematic robot with
+servonav.navigation.navigate_mission (thesis switching ‖u‖ < ε_v).
+
+    python benchmarks/bench_planning.py [--workers N] [--no-naip] [--no-3d]
 """
 
 from __future__ import annotations
@@ -45,6 +50,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--workers", type=int, default=0)
     ap.add_argument("--no-naip", action="store_true")
+    ap.add_argument("--no-3d", action="store_true", help="skip the kinggraph-3 aerial row")
     ap.add_argument("--d-min", type=float, default=5.0,
                     help="also plan the synthetic scene with this given d_min (m); 0 = skip")
     args = ap.parse_args()
@@ -86,6 +92,78 @@ def main() -> None:
         print(f"| {r[0]} | {r[1]:.1f} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} |")
     print("thesis (C++, one task at a time): 1369 nodes, 37 images in 145.1 s; ex situ 35 images "
           "in 2286.5 s")
+    if not args.no_3d:
+        kinggraph3(args.workers)
+
+
+KG3_MISSION = """
+[scene]
+texture = "aerial.png"
+size_m = [4000.0, 3000.0]
+[camera]
+width = 320
+height = 240
+fx = 300.0
+fy = 300.0
+[servo]
+dof = ["vx", "vy", "vz", "wz"]
+eps_d = 0.1
+eps_o = 1e-3
+[planning]
+graph_dim = 3
+domain = {domain}
+delta = 5.0
+max_extent_steps = 20
+workers = {workers}
+cost = "{cost}"
+[[goals]]
+pose = [-250.0, 0.0, 150.0, 3.141592653589793, 0.0, 0.0]
+[[goals]]
+pose = [250.0, 0.0, 200.0, 3.141592653589793, 0.0, 0.0]
+"""
+
+
+def kinggraph3(workers: int) -> None:
+    """The kinggraph-3 aerial mission, planned with each cost and navigated (module doc)."""
+    import tempfile
+
+    import cv2
+
+    from servonav.mission import load_mission
+    from servonav.navigation import navigate_mission
+    from servonav.planning import plan_mission
+
+    rows, d_min = [], None
+    with tempfile.TemporaryDirectory() as tmp:
+        cv2.imwrite(str(Path(tmp) / "aerial.png"), aerial_texture(2000, 1500, seed=7))
+        for cost in ("distance", "memory", "energy"):
+            path = Path(tmp) / f"{cost}.toml"
+            path.write_text(KG3_MISSION.format(domain='"virtual"' if d_min is None else d_min,
+                                               workers=workers, cost=cost))
+            m = load_mission(path)
+            res, mem = plan_mission(m)
+            j = res.to_json()
+            dom = res.pairs[0].domain
+            if dom is not None:
+                d_min = res.d_min
+                print(f"\n== kinggraph-3, 4 DoF: 26 extents (m) {' '.join(f'{e:.0f}' for e in dom.extents)}"
+                      f" -> d_min {d_min:.0f} m ({dom.tasks} tasks, {dom.seconds:.1f} s)")
+            if mem is None:
+                rows.append((cost, j["nodes_final"], 0, res.seconds, None, 0, 0.0, False, 0.0))
+                continue
+            nav, out = navigate_mission(m, mem)
+            z = np.array([p[2] for p in j["path_poses"]])
+            climb = float(np.sum(np.clip(np.diff(z), 0, None)))
+            rows.append((cost, j["nodes_final"], j["memory_size"], res.seconds,
+                         out["final_position_error_m"], nav.iterations, nav.seconds, nav.reached_goal,
+                         climb))
+    print("\n| kinggraph-3 cost | nodes | memory | planning (s) | climb (m) | final error (m) | "
+          "iterations | navigation (s) | reached |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        e = "-" if r[4] is None else f"{r[4]:.4f}"
+        print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.1f} | {r[8]:.0f} | {e} | {r[5]} | {r[6]:.1f} | {r[7]} |")
+    print("(planning of the memory and energy rows reuses the d_min of the distance row)")
 
 
 if __name__ == "__main__":
