@@ -28,11 +28,13 @@ from pathlib import Path
 
 import numpy as np
 
-from servonav.geometry import nadir
+from servonav.geometry import matrix_to_pose, nadir
+from servonav.memory import SensoryMemory
+from servonav.navigation import hybrid_servo_navigation
 from servonav.planning import Planner, PlanParams, ServoNavigability
 from servonav.planning.stage import BLOCKS
 from servonav.sensors.altimeter import HeightMap, RangeProfileSensor
-from servonav.servo import ServoSettings, positioning_task
+from servonav.servo import ServoSettings
 from servonav.worlds.kinematic import KinematicRobot
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "elevation"
@@ -53,16 +55,13 @@ def navigate(sensor: RangeProfileSensor, st: ServoSettings, poses: list[np.ndarr
 
     st = dataclasses.replace(st, eps_v=EPS_V)
     robot = KinematicRobot(view, poses[0])
-    t0, iters = time.perf_counter(), 0
-    for wMc in poses[1:]:
-        target = sensor.target(st, *sensor.measure(wMc), wMc)
-        res = positioning_task(robot, target, st, "navigability", log=False)
-        iters += res.iterations
-        if not res.converged:
-            return float(np.linalg.norm(robot.true_pose()[:3, 3] - poses[-1][:3, 3])), iters, \
-                time.perf_counter() - t0, False
-    err = float(np.linalg.norm(robot.true_pose()[:3, 3] - poses[-1][:3, 3]))
-    return err, iters, time.perf_counter() - t0, True
+    memory = SensoryMemory([matrix_to_pose(M) for M in poses],
+                           [sensor.measure(M)[0] for M in poses], sensor.description(), {})
+    t0 = time.perf_counter()
+    res = hybrid_servo_navigation(
+        robot, memory, None, st, truth=robot.true_pose, goal_wMc=poses[-1], start_index=1,
+        target_of=lambda meas, wMc: sensor.target(st, meas, np.isfinite(meas), wMc))
+    return res.final_position_error, res.iterations, time.perf_counter() - t0, res.completed
 
 
 def main() -> None:

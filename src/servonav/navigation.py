@@ -168,16 +168,28 @@ class _LookAhead:
         return (1.0 - alpha) * u + alpha * u_next
 
 
-def memory_targets(memory: SensoryMemory, camera: Camera, settings: ServoSettings) -> Callable[[int], Target]:
+def memory_targets(
+    memory: SensoryMemory,
+    camera: Camera | None,
+    settings: ServoSettings,
+    target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
+) -> Callable[[int], Target]:
     """Lazy, cached ``k -> Target`` of memory element ``k`` (feature + interaction matrix).
 
-    The plane depth at the memory pose comes from the model (the pose the image was rendered from)."""
+    ``target_of(measurement, wMc)`` builds it for any SNA sensor (e.g. ``sensor.target``); by default
+    a camera image with the plane depth at the memory pose, from the model (the pose the image was
+    rendered from)."""
     cache: dict[int, Target] = {}
+
+    def camera_target(img: np.ndarray, wMc: np.ndarray) -> Target:
+        return make_target(settings, camera, img, np.isfinite(img), wMc)
+
+    build = target_of or camera_target
 
     def get(k: int) -> Target:
         if k not in cache:
-            img = np.asarray(memory.measurements[k], dtype=np.float32)
-            cache[k] = make_target(settings, camera, img, np.isfinite(img), pose_to_matrix(memory.poses[k]))
+            meas = np.asarray(memory.measurements[k], dtype=np.float32)
+            cache[k] = build(meas, pose_to_matrix(memory.poses[k]))
             for old in [i for i in cache if i < k - 1]:  # keep memory use bounded on long missions
                 del cache[old]
         return cache[k]
@@ -198,6 +210,7 @@ def hybrid_servo_navigation(
     max_iterations: int | None = None,
     on_iteration: Callable[[int, int, float, np.ndarray], None] | None = None,
     start_index: int = 0,
+    target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -213,6 +226,7 @@ def hybrid_servo_navigation(
         max_iterations: bound on the iterations of the whole mission (default ``eps_t`` per element).
         on_iteration: ``(iteration, memory_index, cost, u)`` after every iteration.
         start_index: first memory element to servo to.
+        target_of: ``(measurement, wMc) -> Target`` for a non-camera sensor (see :func:`memory_targets`).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -231,7 +245,7 @@ def hybrid_servo_navigation(
                            memory_poses=[np.asarray(p, dtype=float) for p in memory.poses])
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
-    target = memory_targets(memory, camera, settings)
+    target = memory_targets(memory, camera, settings, target_of)
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
         res.trajectory.append(matrix_to_pose(truth()))
 
