@@ -7,7 +7,7 @@ Missions (:mod:`servonav.worlds.mujoco_missions`, written as ordinary TOML files
   print, 2 and 4 DoF; memory from :func:`servonav.planning.plan_mission` on our renderer with the
   virtual domain, and (``--hybrid``, default on) with the hybrid domain: the convergence-domain tasks
   run by the MuJoCo arm in the world; navigation through :func:`servonav.navigation.navigate_mission`;
-* the quadrotor (``robot = "mujoco-drone"``) at 100 m over a 500 m scene, two goals 44.7 m apart,
+* the quadrotor (``robot = "mujoco-drone"``) at 100 m over a 500 m scene, two goals 41.2 m apart,
   100 ms simulated image latency, then its camera-pipeline latency; the same with the body-fixed
   camera (``gimbal = false``), without and with ``derotate``.
 
@@ -78,28 +78,34 @@ HEADER = ("| mission | domain | d_min (mm) | nodes | memory | plan (s) | iterati
           "final error (mm) | render | servo | physics | total (ms/it) |")
 
 
-def run(name: str, path) -> dict:
+def plan(name: str, path) -> dict:
+    """Plan a mission file; returns what :func:`navigate` needs."""
     mission = load_mission(path)
     t0 = time.perf_counter()
-    plan, memory = plan_mission(mission)
-    plan_s = time.perf_counter() - t0
-    j = plan.to_json()
-    if memory is None:
-        print(f"| {name} | {mission.planning.domain} | planning failed: {plan.reason} |")
-        return {}
+    res, memory = plan_mission(mission)
+    return {"name": name, "mission": mission, "plan": res, "memory": memory,
+            "plan_s": time.perf_counter() - t0}
+
+
+def navigate(p: dict) -> dict:
+    """Navigate a planned mission with the timed robot; prints its table row."""
+    mission, j = p["mission"], p["plan"].to_json()
+    head = f"| {p['name']} | {mission.planning.domain} | {1e3 * j['d_min_m']:.0f} | {j['nodes_initial']} | "
+    if p["memory"] is None:
+        print(head + f"planning failed: {p['plan'].reason} |")
+        return p
     with Instrumented() as inst:
         t0 = time.perf_counter()
-        res, out = navigate_mission(mission, memory)
+        res, out = navigate_mission(mission, p["memory"])
         total = time.perf_counter() - t0
     timed = inst.robots[-1]
     n = max(res.iterations, 1)
     render, physics = 1e3 * np.median(timed.render_s), 1e3 * np.median(timed.physics_s)
     servo = 1e3 * (total - sum(timed.render_s) - sum(timed.physics_s)) / n
-    print(f"| {name} | {mission.planning.domain} | {1e3 * j['d_min_m']:.0f} | {j['nodes_initial']} | "
-          f"{j['memory_size']} | {plan_s:.1f} | {res.iterations} | {'yes' if out['reached_goal'] else 'NO'} "
-          f"| {1e3 * out['final_position_error_m']:.3f} | {render:.2f} | {servo:.2f} | {physics:.2f} | "
-          f"{1e3 * total / n:.2f} |")
-    return {"robot": timed.robot, "result": res, "json": out, "plan": j, "plan_s": plan_s}
+    print(head + f"{j['memory_size']} | {p['plan_s']:.1f} | {res.iterations} | "
+          f"{'yes' if out['reached_goal'] else 'NO'} | {1e3 * out['final_position_error_m']:.3f} | "
+          f"{render:.2f} | {servo:.2f} | {physics:.2f} | {1e3 * total / n:.2f} |")
+    return p | {"robot": timed.robot, "result": res, "json": out}
 
 
 def main() -> int:
@@ -112,32 +118,39 @@ def main() -> int:
         print(f"skipped: {reason}")
         return 0
     w, h = (int(v) for v in args.size.split("x"))
-    print(f"image {w}x{h}; render/physics: median ms per call; servo: mean ms of the rest of an iteration\n")
-    print(HEADER)
-    print("|---" * (HEADER.count("|") - 1) + "|")
-    hybrid = []
     with tempfile.TemporaryDirectory() as tmp:
-        for dof in (2, 4):
-            run(f"UR5e bench {dof} DoF, 40 cm", bench_mission(tmp, dof=dof, size=(w, h)))
+        # every plan first: the hybrid domain forks workers that render, which EGL allows only
+        # from a process that has not rendered yet
+        plans = [plan(f"UR5e bench {dof} DoF, 40 cm", bench_mission(tmp, dof=dof, size=(w, h)))
+                 for dof in (2, 4)]
         if not args.no_hybrid:
-            for dof in (2, 4):
-                out = run(f"UR5e bench {dof} DoF, 40 cm",
-                          bench_mission(tmp, dof=dof, domain="hybrid", size=(w, h)))
-                if out:
-                    dom = out["plan"]["pairs"][0]["domain"]
-                    hybrid.append((dof, out["plan"]["time_split_s"]["domain"], dom["tasks"],
-                                   dom["iterations"], dom["extents_m"]))
-        drone = run("quadrotor 100 m, 4 DoF", drone_mission(tmp, size=(w, h)))
-        run("quadrotor, body-fixed camera", drone_mission(tmp, size=(w, h), gimbal=False, name="f.toml"))
-        run("quadrotor, fixed + derotate", drone_mission(tmp, size=(w, h), gimbal=False, derotate=True,
-                                                         name="fd.toml"))
-    for dof, secs, tasks, iters, ext in hybrid:
-        print(f"\nhybrid domain {dof} DoF (the MuJoCo arm runs the domain tasks): {secs:.1f} s for {tasks} "
-              f"tasks, {iters} iterations; extents (mm) {[round(1e3 * e) for e in ext]}")
+            plans += [plan(f"UR5e bench {dof} DoF, 40 cm",
+                           bench_mission(tmp, dof=dof, domain="hybrid", size=(w, h))) for dof in (2, 4)]
+        plans += [plan("quadrotor 100 m, 4 DoF", drone_mission(tmp, size=(w, h))),
+                  plan("quadrotor, body-fixed camera",
+                       drone_mission(tmp, size=(w, h), gimbal=False, name="f.toml")),
+                  plan("quadrotor, fixed + derotate",
+                       drone_mission(tmp, size=(w, h), gimbal=False, derotate=True, name="fd.toml"))]
+        print(f"image {w}x{h}; render/physics: median ms per call; servo: mean ms of the rest of an "
+              "iteration; final error in mm\n")
+        print(HEADER)
+        print("|---" * (HEADER.count("|") - 1) + "|")
+        done = [navigate(p) for p in plans]
+    for p in done:
+        if p["mission"].planning.domain == "hybrid" and p["memory"] is not None:
+            dom = p["plan"].to_json()["pairs"][0]["domain"]
+            print(f"\nhybrid domain, {p['name']} (the MuJoCo arm runs the domain tasks, "
+                  f"{p['plan'].workers} workers): {p['plan'].time_split['domain']:.1f} s for "
+                  f"{dom['tasks']} tasks, {dom['iterations']} iterations; extents (mm) "
+                  f"{[round(1e3 * e) for e in dom['extents_m']]}")
+    drone = next((p for p in done if p["name"].startswith("quadrotor 100") and "robot" in p), None)
     if drone:
         lat = drone["robot"].latency()
+        traj = np.asarray(drone["json"]["trajectory"])
         print(f"\nquadrotor: travelled {drone['result'].distance_travelled:.1f} m for a "
-              f"{drone['json']['goal_distance_m']:.1f} m mission; camera pipeline ({lat['frames']} frames): "
+              f"{drone['json']['goal_distance_m']:.1f} m mission (horizontal path "
+              f"{np.linalg.norm(np.diff(traj[:, :2], axis=0), axis=1).sum():.1f} m, vertical "
+              f"{np.abs(np.diff(traj[:, 2])).sum():.1f} m); camera pipeline ({lat['frames']} frames): "
               f"median {lat['pipeline_ms_median']:.2f} ms, p90 {lat['pipeline_ms_p90']:.2f} ms, max "
               f"{lat['pipeline_ms_max']:.2f} ms; simulated latency {lat['simulated_latency_s'] * 1e3:.0f} ms "
               f"-> image age {lat['image_age_s'] * 1e3:.1f} ms (the thesis' quadrotor: 184 ms)")

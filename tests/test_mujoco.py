@@ -261,6 +261,21 @@ def test_body_fixed_drone_camera_tilts_with_the_attitude():
     assert out[False].iterations == st.eps_t and out[False].position_error > 10 * st.eps_d
 
 
+def test_hybrid_plan_forked_after_rendering_fails_clearly(tmp_path):
+    """EGL is not fork-safe: a hybrid domain whose workers are forked from a process that already
+    renders (this one) must end with a clear MissionError, not hang."""
+    _arm_or_skip()
+    from servonav.mission import MissionError, load_mission
+    from servonav.planning import plan_mission
+    from servonav.worlds.mujoco_missions import bench_mission
+
+    _plane_world(PlanarScene(aerial_texture(64, 64, seed=1), (1.0, 1.0)), CAM)  # a context here
+    path = bench_mission(tmp_path, dof=2, distance=0.05, domain="hybrid", delta=0.004)
+    path.write_text(path.read_text().replace("delta = 0.004", "delta = 0.004\nworkers = 2"))
+    with pytest.raises(MissionError, match="world.robot: .*forked.*workers = 1"):
+        plan_mission(load_mission(path))
+
+
 def _servonav(*args: str):
     import subprocess
     import sys

@@ -31,6 +31,9 @@ class MissionError(ValueError):
         self.path, self.key, self.reason = str(path), key, reason
         super().__init__(f"{path}: {key}: {reason}" if key else f"{path}: {reason}")
 
+    def __reduce__(self):  # picklable: raised in the planner's worker processes too
+        return (type(self), (self.path, self.key, self.reason))
+
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]

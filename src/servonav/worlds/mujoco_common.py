@@ -13,6 +13,8 @@ Frames: MuJoCo cameras look along their −z axis with y up; ours look along +z 
 from __future__ import annotations
 
 import os
+import subprocess
+import sys
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -36,22 +38,37 @@ def import_mujoco():
     return mujoco
 
 
+_PROBE = """
+import mujoco
+m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
+r = mujoco.Renderer(m, 8, 8)
+r.update_scene(mujoco.MjData(m))
+r.render()
+r.close()
+"""
+_GL_PID: int | None = None  # the process that created an OpenGL context (see PlaneRenderer)
+
+
 @lru_cache(maxsize=1)
 def unavailable_reason() -> str | None:
-    """None when MuJoCo imports and renders offscreen here, else why not (one line)."""
+    """None when MuJoCo imports and renders offscreen here, else why not (one line).
+
+    The rendering probe runs in a child interpreter: an OpenGL (EGL) context created in this process
+    would make every process forked from it afterwards (the planner's workers) hang on its first
+    frame."""
     try:
-        mujoco = import_mujoco()
+        import_mujoco()
     except Exception as exc:  # ImportError, or a GL backend that fails at import
         return f"mujoco is not installed ({exc}); pip install -e '.[mujoco]'"
+    env = os.environ | {"MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
     try:
-        m = mujoco.MjModel.from_xml_string("<mujoco><worldbody><geom size='1'/></worldbody></mujoco>")
-        r = mujoco.Renderer(m, 8, 8)
-        r.update_scene(mujoco.MjData(m))
-        r.render()
-        r.close()
-    except Exception as exc:
-        gl = os.environ.get("MUJOCO_GL")
-        return (f"MuJoCo offscreen rendering (MUJOCO_GL={gl}) fails: {exc} "
+        r = subprocess.run([sys.executable, "-c", _PROBE], capture_output=True, text=True, timeout=120,
+                           env=env)
+    except subprocess.TimeoutExpired:
+        r = None
+    if r is None or r.returncode != 0:
+        why = "timed out" if r is None else (r.stderr.strip().splitlines() or ["no message"])[-1]
+        return (f"MuJoCo offscreen rendering (MUJOCO_GL={env['MUJOCO_GL']}) fails: {why} "
                 "(apt-get install libegl1 libegl-mesa0 libgl1)")
     return None
 
@@ -193,12 +210,20 @@ def plane_mask(camera: Camera, wMc: np.ndarray, size_m: tuple[float, float]) -> 
 class PlaneRenderer:
     """MuJoCo's offscreen renderer for one camera of a model over a textured plane.
 
-    ``render(data)`` returns a grey float32 image ``(height, width)`` in [0, 255] with NaN where the
+    One process only: creating it in a process forked from one that already renders raises
+    ``RuntimeError`` (instead of hanging: EGL is not fork-safe). ``render(data)`` returns a grey
+    float32 image ``(height, width)`` in [0, 255] with NaN where the
     pixel does not see the plane, and that mask; ``last_ms`` is the wall time of the last frame
     (scene update + rasterization + read-back + grey conversion: the camera pipeline).
     """
 
     def __init__(self, mujoco, model, camera: Camera, cam_name: str, size_m: tuple[float, float]) -> None:
+        global _GL_PID
+        if _GL_PID is not None and _GL_PID != os.getpid():
+            raise RuntimeError("MuJoCo rendering in a process forked after its parent created an OpenGL "
+                               "context hangs (EGL is not fork-safe): plan with [planning] workers = 1 "
+                               "here, or render in the parent only after planning")
+        _GL_PID = os.getpid()
         self.mujoco, self.model, self.camera = mujoco, model, camera
         self.cam_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, cam_name)
         if self.cam_id < 0:

@@ -160,7 +160,11 @@ class MujocoDrone:
         self.render_data = mujoco.MjData(m)
         self.body_id = m.body(self.body_name).id
         self.mass = float(m.body_subtreemass[self.body_id])
-        self.inertia = np.asarray(m.body_inertia[self.body_id], dtype=float)
+        # inertia tensor in the body frame: MuJoCo gives principal moments in the frame body_iquat
+        R_i = np.zeros(9)
+        mujoco.mju_quat2Mat(R_i, m.body_iquat[self.body_id])
+        R_i = R_i.reshape(3, 3)
+        self.inertia = R_i @ np.diag(m.body_inertia[self.body_id]) @ R_i.T
         self.gravity = float(-m.opt.gravity[2])
         self._mixer(m)
         self.renderer = PlaneRenderer(mujoco, m, camera, "eye", scene.size_m)
@@ -296,8 +300,10 @@ class MujocoDrone:
         R = R.reshape(3, 3)
         vel, omega = d.qvel[:3], d.qvel[3:6]  # world linear velocity, body angular velocity
         a = 3.0 * (self.v_ref - vel)
+        g = self.gravity
+        a[2] = np.clip(a[2], -0.5 * g, g)  # keep half the weight on the rotors: attitude authority
         horiz = np.linalg.norm(a[:2])
-        a_max = self.gravity * np.tan(self.max_tilt)
+        a_max = (g + a[2]) * np.tan(self.max_tilt)  # the thrust stays within max_tilt of vertical
         if horiz > a_max:
             a[:2] *= a_max / horiz
         F = self.mass * (a + np.array([0.0, 0.0, self.gravity]))
@@ -311,7 +317,8 @@ class MujocoDrone:
         w_d = R.T @ np.array([0.0, 0.0, self.yaw_rate_ref])
         e_w = omega - w_d
         wn, zeta = 25.0, 0.9
-        tau = -self.inertia * (wn**2 * e_R + 2 * zeta * wn * e_w) + np.cross(omega, self.inertia * omega)
+        J = self.inertia
+        tau = -J @ (wn**2 * e_R + 2 * zeta * wn * e_w) + np.cross(omega, J @ omega)
         thrust = float(F @ R[:, 2])
         f = self.A_inv @ np.concatenate([[thrust], tau])
         d.ctrl[:] = np.clip(f, self.ctrl_range[:, 0], self.ctrl_range[:, 1])
