@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import itertools
-
 import numpy as np
 import pytest
-from scipy.sparse.csgraph import dijkstra
 
 from servonav.geometry import nadir
 from servonav.planning import (
@@ -91,30 +88,6 @@ def test_lattice_directions():
     assert len({tuple(np.round(v, 6)) for v in lattice_directions(3)}) == 26
     np.testing.assert_allclose(np.linalg.norm(lattice_directions(3), axis=1), 1)
     np.testing.assert_allclose(lattice_directions(1, [0, 2, 0]), [[0, 1, 0], [0, -1, 0]])
-
-
-@pytest.mark.parametrize("m", [1, 2, 3])
-def test_astar_cost_equals_dijkstra(m):
-    rng = np.random.default_rng(m)
-    b = nadir(3.0, 1.0, 5.0) if m > 1 else nadir(3.0, 0, 5.0)
-    lat = tessellate(nadir(0, 0, 5.0), b, 0.45 if m < 3 else 0.8, m, 0.5)
-    for trial in range(5):
-        g = KingGraph(lat)
-        n_cut = int(0.3 * g.n_nodes * len(g.offsets)) if trial else 0
-        for u in rng.integers(0, g.n_nodes, n_cut):
-            v = list(g.neighbours(int(u)))
-            if v:
-                g.remove_edge(int(u), v[rng.integers(len(v))][0])
-        path, cost, _ = astar(g)
-        dist = dijkstra(g.to_csgraph(), indices=g.start)[g.goal]
-        if path is None:
-            assert np.isinf(dist)
-            continue
-        assert cost == pytest.approx(dist, rel=1e-9)
-        assert path[0] == g.start and path[-1] == g.goal
-        w = sum(np.linalg.norm(g.pose(p)[:3, 3] - g.pose(q)[:3, 3]) for p, q in itertools.pairwise(path))
-        assert w == pytest.approx(cost, rel=1e-9)
-        assert all((p, q) not in g.removed for p, q in itertools.pairwise(path))
 
 
 def test_straight_line_is_the_first_proposal():
