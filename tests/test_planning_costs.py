@@ -61,7 +61,7 @@ def test_astar_equals_dijkstra_under_each_cost(cost, m):
         assert c == pytest.approx(dist, rel=1e-9, abs=1e-12)
         assert c == pytest.approx(_path_cost(g, path, cost), rel=1e-9)
         assert path[0] == g.start and path[-1] == g.goal
-        assert all((p, q) not in g.removed for p, q in zip(path, path[1:]))  # no removed edge used
+        assert all((p, q) not in g.removed for p, q in itertools.pairwise(path))  # no removed edge used
         # the heuristic never overestimates the true remaining cost (admissible)
         rest = dijkstra(g.to_csgraph().T, indices=g.goal)
         for u in rng.integers(0, g.n_nodes, 50):
