@@ -333,6 +333,7 @@ def repeat(
     settle_iterations: int = 0,
     tolerance: float | None = None,
     max_iterations: int | None = None,
+    on_element: Callable[[int, int], None] | None = None,
 ) -> RepeatResult:
     """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion: the
     robot servos to element ``l`` until its per-pixel GZN cost falls below ``eps_e``, then to ``l + 1``;
@@ -342,6 +343,7 @@ def repeat(
     ``truth`` (ground truth, the logger only) gives each leg's final error to its goal (the memory's
     last element; the first one on the way back) and ``reached_goal`` = memory completed and final
     error below ``tolerance`` (default :func:`arrival_tolerance`). The legs run only on images.
+    ``on_element(leg, index)`` is called on every iteration with the current memory element (progress).
     """
     from .navigation import evaluate_arrival, hybrid_servo_navigation
 
@@ -352,11 +354,17 @@ def repeat(
     goals = [pose_to_matrix(m.poses[-1]) for m in memories]
     tol = arrival_tolerance(camera, goals[0]) if tolerance is None else tolerance
     res = RepeatResult(goals=goals, memory_poses=list(memory.poses), tolerance=tol)
-    for mem, goal in zip(memories, goals, strict=True):
+    for leg_index, (mem, goal) in enumerate(zip(memories, goals, strict=True)):
         bot = _Settle(robot, settle_iterations)
+
+        def tick(k, i, c, u, bot=bot, leg_index=leg_index):
+            bot.notify(i)
+            if on_element is not None:
+                on_element(leg_index, i)
+
         leg = hybrid_servo_navigation(
             bot, mem, camera, settings, switching="error", eps_e=eps_e, truth=truth, goal_wMc=goal,
-            max_iterations=max_iterations, on_iteration=lambda k, i, c, u, bot=bot: bot.notify(i),
+            max_iterations=max_iterations, on_iteration=tick,
         )
         if truth is not None:
             evaluate_arrival(leg, tol)

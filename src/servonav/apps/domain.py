@@ -10,6 +10,7 @@ from ..control import dof_indices
 from ..io import write_json
 from ..mission import MissionError, load_mission
 from ..planning import mission_domain
+from ..progress import progress
 
 
 def parse_dof(text: str | None):
@@ -30,7 +31,10 @@ def run(args) -> int:
         settings = dataclasses.replace(settings, dof=dof)
     if args.config == "hybrid" and m.raw.world is None:
         print("note: no [world] table; the hybrid world is the ideal model")
-    res = mission_domain(m, args.config, settings)
+    n_dirs = 3 ** m.planning.graph_dim - 1
+    with progress(f"convergence domain ({args.config})", total=n_dirs) as update:
+        res = mission_domain(m, args.config, settings,
+                             lambda j: update(info=f"{j + 1}/{n_dirs} directions"))
     out = Path(args.out)
     write_json(out / "domain.json", res.to_json() | {"mission": str(Path(args.mission).resolve())})
     ext = " ".join(f"{e * 1e3:.1f}" for e in res.extents)

@@ -14,6 +14,7 @@ from pathlib import Path
 from ..io import write_json
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
+from ..progress import progress
 from ..ptr import ptr_feature, ptr_settings, repeat
 from ..worlds.factory import make_robot, make_world
 
@@ -26,9 +27,19 @@ def run(args) -> int:
     start = m.start if m.start is not None else m.goals[0]
     robot = make_robot(m, world, start)
     st = ptr_settings(m)
-    res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
-                 truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
-                 max_iterations=st.eps_t * len(memory))
+    n_legs, n = (2 if args.round_trip else 1), len(memory)
+    with progress("repeating", total=n_legs * n) as update:
+        state = {"at": 0}
+
+        def tick(leg: int, index: int) -> None:
+            at = leg * n + index
+            if at != state["at"]:
+                update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, element {index}/{n - 1}")
+                state["at"] = at
+
+        res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
+                     truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
+                     max_iterations=st.eps_t * len(memory), on_element=tick)
     data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "robot": m.world.robot,
                             "memory_size": len(memory), "eps_e": m.raw.ptr.eps_e,
                             "frames_dropped": getattr(world, "dropped", 0)}

@@ -21,6 +21,7 @@ renders the model; in the hybrid one it is a robot in the world (see :mod:`.navi
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -113,11 +114,13 @@ def convergence_domain(
     workers: Workers | int = 1,
     config: str = "virtual",
     dof: tuple[int, ...] = (),
+    done: Callable[[int], None] | None = None,
 ) -> DomainResult:
     """Evaluate the convergence domain around ``center_wMc`` (4x4) along ``directions`` (k, 3).
 
     ``delta`` is the step δ (metres); ``workers`` a :class:`Workers` pool (whose context must be
-    ``checker``) or a number of processes. Directions run in parallel, steps within one in order.
+    ``checker``) or a number of processes. Directions run in parallel, steps within one in order;
+    ``done(j)`` is called as direction ``j``'s extent is collected (progress).
     """
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
@@ -127,7 +130,7 @@ def convergence_domain(
     try:
         items = [(np.asarray(center_wMc, float), np.asarray(d, float), float(delta), int(max_steps))
                  for d in directions]
-        out = pool.map(_sweep, items)
+        out = pool.map(_sweep, items, done)
     finally:
         if own:
             pool.close()

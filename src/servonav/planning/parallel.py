@@ -38,14 +38,25 @@ class Workers:
         self.context = context
         self._pool: ProcessPoolExecutor | None = None
 
-    def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any]) -> list[Any]:
+    def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any],
+            done: Callable[[int], None] | None = None) -> list[Any]:
+        """Results in the order of ``items``; ``done(i)`` is called as each result is collected."""
         items = list(items)
+        tick = done or (lambda i: None)
         if self.n == 1 or len(items) <= 1:
-            return [fn(self.context, it) for it in items]
+            out = []
+            for i, it in enumerate(items):
+                out.append(fn(self.context, it))
+                tick(i)
+            return out
         if self._pool is None:
             self._pool = ProcessPoolExecutor(self.n, mp_context=mp.get_context("fork"))
         futures = [self._pool.submit(_call, self.key, fn, it) for it in items]
-        return [f.result() for f in futures]
+        out = []
+        for i, f in enumerate(futures):
+            out.append(f.result())
+            tick(i)
+        return out
 
     def close(self) -> None:
         if self._pool is not None:

@@ -319,7 +319,7 @@ def pns_plugins(mission, settings=None, config: str = "virtual"):
     return sensor, ServoNavigability(sensor, settings)
 
 
-def mission_domain(mission, config: str = "virtual", settings=None) -> DomainResult:
+def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
     """Convergence domain around the centre of the mission's first two goals (``servonav domain``)."""
     p = PlanParams.from_table(mission.planning)
     settings = settings or mission.settings
@@ -328,7 +328,7 @@ def mission_domain(mission, config: str = "virtual", settings=None) -> DomainRes
     center = pose_to_matrix(interpolate_poses(matrix_to_pose(a), matrix_to_pose(b), 0.5))
     dirs = lattice_directions(p.graph_dim, b[:3, 3] - a[:3, 3])
     return convergence_domain(checker, center, dirs, p.delta, p.max_extent_steps, p.workers, config,
-                              settings.dof)
+                              settings.dof, done)
 
 
 def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | None]:
