@@ -168,3 +168,22 @@ def test_quadrotor_with_latency_and_gusts_completes():
     assert robot.history is not None and 0.15 < robot.last_latency < 0.22
     assert res.completed, res.reason
     assert res.final_position_error < 5e-3  # 10 ε_d
+
+
+@pytest.mark.parametrize("start", [(0.2, 0.15), (-0.25, 0.15)])
+def test_lost_robot_is_reported_not_a_false_completion(scene, camera, start):
+    """Far from the path, ‖u‖ < ε_v fires in false minima: the thesis switching alone "completes" the
+    memory 0.2-0.3 m from the goal; the lost check ends the mission as lost instead."""
+    poses = [nadir(-0.05 + 0.01 * k, 0.0, 0.25) for k in range(6)]
+    mem = SensoryMemory([matrix_to_pose(M) for M in poses],
+                        [render(scene, camera, M)[0] for M in poses], {}, {})
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    outcome = {}
+    for lost_ratio in (None, 0.8):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(*start, 0.25))
+        outcome[lost_ratio] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose,
+                                                      goal_wMc=poses[-1], lost_ratio=lost_ratio)
+    assert outcome[None].completed and outcome[None].final_position_error > 0.1  # the false completion
+    lost = outcome[0.8]
+    assert not lost.completed and "lost" in lost.reason
+    assert max(r for r in lost.neighbour_ratios if r is not None) > 0.8

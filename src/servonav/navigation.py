@@ -36,6 +36,7 @@ from .memory import SensoryMemory
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
+LOST_RATIO = 0.8  # the lost check: see hybrid_servo_navigation
 COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next)
 BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
 
@@ -68,6 +69,7 @@ class NavigationResult:
     time_s: float = 0.0  # robot time (iterations x dt, or the robot's own clock)
     memory_poses: list[np.ndarray] = field(default_factory=list)
     goal_poses: list[np.ndarray] = field(default_factory=list)
+    neighbour_ratios: list[float | None] = field(default_factory=list)  # the lost check, per element
 
     @property
     def mean_speed(self) -> float | None:
@@ -101,6 +103,7 @@ class NavigationResult:
             "goal_poses": [vec(p) for p in self.goal_poses],
             "distance_travelled_m": self.distance_travelled,
             "switching": self.switching,
+            "neighbour_ratios": [None if r is None else float(r) for r in self.neighbour_ratios],
         }
 
 
@@ -211,6 +214,7 @@ def hybrid_servo_navigation(
     on_iteration: Callable[[int, int, float, np.ndarray], None] | None = None,
     start_index: int = 0,
     target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
+    lost_ratio: float | None = LOST_RATIO,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -227,6 +231,12 @@ def hybrid_servo_navigation(
         on_iteration: ``(iteration, memory_index, cost, u)`` after every iteration.
         start_index: first memory element to servo to.
         target_of: ``(measurement, wMc) -> Target`` for a non-camera sensor (see :func:`memory_targets`).
+        lost_ratio: the *lost* check (beyond the thesis; None disables it): when an element's task
+            converges, the cost of the last image to that element must be under ``lost_ratio`` times its
+            cost to the next element (the previous one for the last element). A robot that stopped in a
+            false minimum far from the path sees both as unrelated images (ratio near 1) and the mission
+            ends as lost instead of reporting a false completion. Applied with the thesis' ``velocity``
+            switching, when the neighbour lies at least half the median element spacing away.
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -246,6 +256,8 @@ def hybrid_servo_navigation(
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
     target = memory_targets(memory, camera, settings, target_of)
+    positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
+    spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
         res.trajectory.append(matrix_to_pose(truth()))
 
@@ -295,6 +307,13 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.reason = f"element {index}/{n - 1}: {r.reason}"
             break
+        ratio = _neighbour_ratio(cam.frame, target, index, res.costs, positions, spacing)
+        res.neighbour_ratios.append(ratio)
+        if lost_ratio is not None and switching == "velocity" and ratio is not None and ratio > lost_ratio:
+            res.reason = (f"element {index}/{n - 1}: lost (converged on a cost {ratio:.2f} x the cost to "
+                          f"the neighbouring element, above {lost_ratio}: a false minimum, not element "
+                          f"{index})")
+            break
         if last:
             res.completed = True
             res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
@@ -313,6 +332,27 @@ def hybrid_servo_navigation(
             res.final_rotation_error = float(np.max(drot))
         res.distance_travelled = path_length(res.trajectory)
     return res
+
+
+def _neighbour_ratio(frame, target, index: int, costs: list[float], positions: np.ndarray,
+                     spacing: float) -> float | None:
+    """Cost of ``frame`` to element ``index`` over its cost to the next (or previous) element; None
+    when there is no frame or the neighbour is too close to tell the two apart."""
+    n = len(positions)
+    if frame is None or n < 2 or not costs:
+        return None
+    other = index + 1 if index + 1 < n else index - 1
+    if np.linalg.norm(positions[other] - positions[index]) < 0.5 * spacing:
+        return None
+    try:
+        e, common = current_error(target(other), *frame)
+    except SingularTask:
+        return None
+    n_common = int(common.sum())
+    if n_common == 0:
+        return None
+    c_other = float(np.dot(e, e)) / n_common
+    return costs[-1] / max(c_other, 1e-12)
 
 
 def evaluate_arrival(res: NavigationResult, tolerance: float) -> NavigationResult:
