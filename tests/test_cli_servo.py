@@ -67,3 +67,9 @@ def test_bad_task_exit_code_2(task, tmp_path, capsys):
 def test_console_script_help():
     r = subprocess.run([sys.executable, "-m", "servonav.cli", "--help"], capture_output=True, text=True)
     assert r.returncode == 0 and "servo" in r.stdout and "plan" in r.stdout
+
+
+def test_unwritable_output_is_a_clear_error(task, capsys):
+    assert main(["servo", str(task), "--out", "/proc/servonav-cannot-write-here"]) == 2
+    err = capsys.readouterr().err
+    assert "/proc/servonav-cannot-write-here" in err and "Traceback" not in err

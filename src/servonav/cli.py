@@ -93,6 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     except MissionError as exc:
         print(f"servonav {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output folder that cannot be created or written, a full disk, ...
+        where = exc.filename or ""
+        print(f"servonav {args.command}: error: {where}{': ' if where else ''}{exc.strerror or exc}",
+              file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print(f"servonav {args.command}: interrupted", file=sys.stderr)
         return 130
