@@ -38,15 +38,26 @@ def test_interaction_matrix_matches_finite_differences(camera, feature):
         assert corr > 0.98, (j, corr)
 
 
+@pytest.fixture(scope="module")
+def shipped_scene():
+    """The demo print the package ships (servonav/data/demo.png, 1.0 x 0.75 m)."""
+    from importlib.resources import files
+
+    from servonav.scene import PlanarScene
+
+    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
+
+
+@pytest.mark.parametrize("texture", ["synthetic", "shipped"])
 @pytest.mark.parametrize("dof,offset", [
     (2, [0.015, -0.01, 0, 0, 0, 0]),
     (4, [0.01, 0.008, 0.02, 0, 0, 0.08]),
     (6, [0.01, -0.008, 0.015, 0.03, -0.02, 0.05]),
 ])
-def test_converges_from_centimetres(scene, camera, dof, offset):
-    goal = nadir(0.05, 0.02, 0.25)
+def test_converges_from_centimetres(scene, shipped_scene, camera, dof, offset, texture):
+    goal = nadir(0.05, 0.02, 0.25) if texture == "synthetic" else nadir(-0.3, -0.1, 0.25)
     start = goal @ pose_to_matrix(np.array([0, 0, 0, 0, 0, 0]) + offset)
-    res = run(scene, camera, start, goal, dof=dof)
+    res = run(scene if texture == "synthetic" else shipped_scene, camera, start, goal, dof=dof)
     assert res.converged, res.reason
     assert res.position_error < 5e-4
 
@@ -58,11 +69,12 @@ def test_other_laws_converge(scene, camera, law):
     assert res.converged, res.reason
 
 
-def test_fails_when_view_leaves_texture(scene, camera):
-    goal = nadir(0.0, 0.0, 0.25)
-    res = run(scene, camera, nadir(0.42, 0.0, 0.25), goal)
-    assert not res.converged
-    assert "texture" in res.reason
+def test_fails_when_view_leaves_texture(scene, shipped_scene, camera):
+    for sc, x in ((scene, 0.42), (shipped_scene, 0.52)):  # start view mostly beyond the east edge
+        goal = nadir(x - 0.42, 0.0, 0.25)
+        res = run(sc, camera, nadir(x, 0.0, 0.25), goal)
+        assert not res.converged
+        assert "texture" in res.reason
 
 
 def test_textureless_view_is_singular(camera):
