@@ -1,0 +1,51 @@
+"""The README's Results table is generated from the benchmarks' own output files."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _module(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_readme_table_matches_result_files():
+    readme = _module("readme")
+    text = (ROOT / "README.md").read_text()
+    assert text == readme.render(text, readme.load_results()), (
+        "README Results table is stale: run python benchmarks/readme.py")
+
+
+def test_results_files_are_complete():
+    for path in sorted((ROOT / "benchmarks" / "results").glob("*.json")):
+        doc = json.loads(path.read_text())
+        assert doc["name"] == path.stem
+        for key in ("what", "summary", "rows", "date", "git_revision", "machine", "command"):
+            assert key in doc, f"{path.name}: {key} missing"
+        assert doc["summary"] and "|" not in doc["summary"]
+
+
+def test_save_and_render_round_trip(tmp_path, monkeypatch):
+    results, readme = _module("_results"), _module("readme")
+    monkeypatch.setattr(results, "RESULTS", tmp_path)
+    import numpy as np
+    results.save("bench_x", [{"n": np.int64(3), "t": np.float32(0.5)}], summary="3 in 0.5 s", what="a test")
+    doc = json.loads((tmp_path / "bench_x.json").read_text())
+    assert doc["rows"] == [{"n": 3, "t": 0.5}] and doc["machine"]["cpus"] >= 1
+    out = readme.render(f"intro\n{readme.BEGIN}\nold\n{readme.END}\ntail\n", readme.load_results(tmp_path))
+    assert "| `bench_x` | a test | 3 in 0.5 s |" in out
+    assert out.startswith("intro\n") and out.endswith("tail\n")
+    assert "old" not in out
+    with pytest.raises(ValueError):
+        results.save("bench_y", [], summary="a | b", what="x")
+    with pytest.raises(ValueError):
+        readme.render("no markers", [])
