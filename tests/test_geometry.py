@@ -4,7 +4,9 @@ from hypothesis import strategies as st
 
 from servonav.geometry import (
     exponential_map,
+    homogeneous,
     integrate,
+    interpolate_poses,
     inverse,
     matrix_to_pose,
     pose_error,
@@ -84,3 +86,67 @@ def test_integrate_and_pose_error():
     assert np.isclose(moved[0, 3], 0.1)  # camera x = world X for a nadir camera
     moved = integrate(wMc, [0, 0.1, 0, 0, 0, 0], 1.0)
     assert np.isclose(moved[1, 3], -0.1)  # camera y (down the image) = world -Y (south)
+
+
+# -- scipy.spatial.transform.Rotation and scipy.linalg.expm as independent oracles ------------------
+
+rotvec_st = st.tuples(angles, angles, angles).map(np.array).filter(lambda v: np.linalg.norm(v) < 3.1)
+
+
+@settings(max_examples=60, deadline=None)
+@given(rotvec_st)
+def test_rotations_match_scipy(tu):
+    from scipy.spatial.transform import Rotation
+
+    R = rotation_from_thetau(tu)
+    assert np.allclose(R, Rotation.from_rotvec(tu).as_matrix(), atol=1e-12)
+    assert np.allclose(thetau_from_rotation(R), Rotation.from_matrix(R).as_rotvec(), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(pose_st, pose_st)
+def test_pose_error_matches_scipy(a, b):
+    from scipy.spatial.transform import Rotation
+
+    wMa, wMb = pose_to_matrix(a), pose_to_matrix(b)
+    dpos, drot = pose_error(wMa, wMb)
+    Ra, Rb = Rotation.from_rotvec(a[3:]), Rotation.from_rotvec(b[3:])
+    assert np.isclose(dpos, np.linalg.norm(a[:3] - b[:3]))
+    ref = (Rb.inv() * Ra).as_rotvec()
+    if np.linalg.norm(ref) < np.pi - 1e-3:  # at π the axis sign is arbitrary
+        assert np.allclose(drot, np.abs(ref), atol=1e-8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.tuples(*[st.floats(-1, 1)] * 6).map(np.array), st.floats(0.01, 2.0))
+def test_exponential_map_matches_matrix_exponential(v, dt):
+    """exp of the se(3) matrix [[ [w]x, v ], [0, 0]] * dt (scipy.linalg.expm, Padé)."""
+    from scipy.linalg import expm
+
+    xi = np.zeros((4, 4))
+    xi[:3, :3], xi[:3, 3] = _skew(v[3:]), v[:3]
+    assert np.allclose(exponential_map(v, dt), expm(xi * dt), atol=1e-9)
+
+
+def test_interpolation_matches_scipy_slerp():
+    from scipy.spatial.transform import Rotation, Slerp
+
+    pa = np.array([0.1, -0.2, 0.3, np.pi - 0.2, 0.1, 0.3])
+    pb = np.array([-0.3, 0.4, 0.5, 0.2, -0.4, 1.2])
+    slerp = Slerp([0.0, 1.0], Rotation.from_rotvec([pa[3:], pb[3:]]))
+    for s in (0.0, 0.25, 0.5, 0.9, 1.0):
+        p = interpolate_poses(pa, pb, s)
+        assert np.allclose(p[:3], (1 - s) * pa[:3] + s * pb[:3])
+        assert np.allclose(pose_to_matrix(p)[:3, :3], slerp([s]).as_matrix()[0], atol=1e-9)
+
+
+def test_velocity_twist_matrix_matches_scipy_adjoint():
+    """aVb = [[R, [t]x R], [0, R]] with R from scipy: a rotation plus a lever arm."""
+    from scipy.spatial.transform import Rotation
+
+    R = Rotation.from_euler("xyz", [0.3, -0.5, 1.1]).as_matrix()
+    t = np.array([0.4, -0.1, 0.7])
+    V = velocity_twist_matrix(homogeneous(R, t))
+    v, w = np.array([0.1, 0.2, -0.3]), np.array([0.05, -0.02, 0.1])
+    out = V @ np.concatenate([v, w])
+    assert np.allclose(out[3:], R @ w) and np.allclose(out[:3], R @ v + np.cross(t, R @ w))

@@ -104,9 +104,15 @@ def test_outdated_mesh_is_a_measured_outcome(camera):
     mem, poses = line_memory(old, camera, spec, n=9, step=0.03, x0=-0.12)
     st = ServoSettings.make(dof=2, feature=spec, eps_t=300)
     res = navigate(World(new, camera), mem, poses, camera, st)
-    assert res.iterations <= 4000 and res.reason
-    assert res.distance_travelled is not None and np.isfinite(res.distance_travelled)
-    assert len(res.trajectory) >= 2 and res.final_position_error is not None
+    assert res.reason and res.iterations > 0
+    # The robot moved along the path (+X) from the first element, at least halfway to the last one:
+    start, final = np.asarray(res.trajectory[0]), np.asarray(res.trajectory[-1])
+    assert np.allclose(start[:3], poses[0][:3, 3])
+    assert final[0] - start[0] > 0.5 * (poses[-1][0, 3] - poses[0][0, 3])
+    assert res.distance_travelled >= np.linalg.norm(final[:3] - start[:3]) - 1e-9
+    assert res.memory_updates >= 4 and res.memory_index == sorted(res.memory_index)
+    # ... and the reported error is the true distance of the final pose to the last goal.
+    assert np.isclose(res.final_position_error, np.linalg.norm(final[:3] - poses[-1][:3, 3]))
 
 
 def test_drops_and_pedestrian_still_complete(scene, camera):

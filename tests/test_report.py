@@ -177,3 +177,36 @@ def test_report_shows_every_figure_in_chromium(outputs, tmp_path):
     assert total and decoded, body.group(0)
     assert int(total.group(1)) == n >= len(EXPECTED)
     assert int(decoded.group(1)) == n
+
+
+def test_trajectory_figure_keeps_north_up_and_east_right(tmp_path):
+    """A known trajectory over a known texture lands on the right pixels: a flipped axis (texture
+    origin, X or Y) or a transposed image moves the green line off the white north-east quadrant."""
+    from servonav.report.figures import COLORS, trajectory_figure
+    from servonav.scene import PlanarScene
+
+    tex = np.full((200, 200), 40, np.uint8)  # dark, except the north-east quadrant
+    tex[:100, 100:] = 255  # rows from the top = north, columns from the left = west
+    scene = PlanarScene(tex, (0.4, 0.4))
+    traj = [[0.03 + 0.15 * s, 0.05 + 0.1 * s, 0.25, np.pi, 0, 0] for s in np.linspace(0, 1, 20)]
+    path = trajectory_figure(tmp_path / "t.png", scene, navigation={
+        "trajectory": traj, "goal_poses": [[-0.15, -0.15, 0.25, np.pi, 0, 0], traj[-1]]})
+    img = cv2.imread(str(path))[..., ::-1].astype(int)  # RGB
+    green = np.array([int(COLORS["trajectory"][i:i + 2], 16) for i in (1, 3, 5)])
+    # the scene area of the figure, from its three dark quadrants
+    dark = np.all((img > 50) & (img < 75), axis=-1)  # the dark texture (value 40 at alpha 0.9)
+    drows, dcols = np.nonzero(dark)
+    top, bottom = np.percentile(drows, [0.5, 99.5])
+    left, right = np.percentile(dcols, [0.5, 99.5])
+    rows, cols = np.nonzero(np.abs(img - green).sum(axis=-1) < 40)
+    inside = (rows > top) & (rows < bottom) & (cols > left) & (cols < right)  # not the legend's
+    rows, cols = rows[inside], cols[inside]
+    assert len(rows) > 50
+    mid_r, mid_c = (top + bottom) / 2, (left + right) / 2
+    assert rows.max() < mid_r + 3 and cols.min() > mid_c - 3  # the line is in the north-east quadrant
+    # north-east is white under the line; south-west dark
+    assert img[int(rows.mean()), int(cols.mean()) + 12].mean() > 200
+    assert img[int(2 * mid_r - rows.mean()), int(2 * mid_c - cols.mean())].mean() < 90
+    # and it rises to the right with the slope of the data (0.1 m north per 0.15 m east)
+    slope = np.polyfit(cols, rows, 1)[0]  # image rows grow southwards
+    assert abs(slope + 0.1 / 0.15) < 0.1, slope

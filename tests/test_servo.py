@@ -18,7 +18,9 @@ def run(scene, camera, start, goal, dof=2, feature="zn", law="gauss-newton", **k
 
 @pytest.mark.parametrize("feature", ["luminance", "zn", "gzn"])
 def test_interaction_matrix_matches_finite_differences(camera, feature):
-    """On a smooth texture the analytic L (exact ZN terms included) matches numerical derivatives."""
+    """On a smooth texture every column of the analytic L (exact ZN terms included) equals the
+    central difference of the error along that twist: relative error under 10 % and a least-squares
+    scale within 5 % of 1 (a wrong focal, depth or normalisation factor fails)."""
     from servonav.scene import PlanarScene
     from servonav.synth import smooth_texture
 
@@ -27,15 +29,19 @@ def test_interaction_matrix_matches_finite_differences(camera, feature):
     goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
     view = lambda M: render(scene, camera, M)  # noqa: E731
     target = make_target(st, camera, *view(goal), goal)
+    h = 2e-5  # m or rad over dt = 1 s
     for j in range(6):
         tw = np.zeros(6)
-        tw[j] = 2e-5
+        tw[j] = h
         e1, c1 = current_error(target, *view(integrate(goal, tw)))
         e0, c0 = current_error(target, *view(integrate(goal, -tw)))
-        fd = (e1 - e0) / 4e-5
         sup = target.support & c1 & c0
-        corr = np.corrcoef(fd[sup], target.L[sup, j])[0, 1]
-        assert corr > 0.98, (j, corr)
+        fd = ((e1 - e0) / (2 * h))[sup].astype(np.float64)
+        col = target.L[sup, j].astype(np.float64)
+        rel = np.linalg.norm(fd - col) / np.linalg.norm(fd)
+        scale = np.dot(fd, col) / np.dot(col, col)
+        assert rel < 0.1, (j, rel)
+        assert abs(scale - 1.0) < 0.05, (j, scale)
 
 
 @pytest.fixture(scope="module")
