@@ -131,3 +131,65 @@ def test_virtual_domain_positive(scene, dof):
     chk = ServoNavigability(CameraSensor(scene, CAM), st)
     dom = convergence_domain(chk, nadir(0.0, 0.0, 0.25), lattice_directions(2), 0.01, 3)
     assert dom.d_min >= 0.01 and dom.tasks >= 8
+
+
+def test_featureless_midpoint_domain_moves_to_textured_poses(tmp_path, aerial_tex):
+    """A textureless zone over the goals' midpoint: the domain is evaluated at the nearest textured
+    poses along the segment (said in plan.json / domain.json) and the planner finds the detour."""
+    cv2.imwrite(str(tmp_path / "ortho.png"), aerial_tex)
+    text = """
+[scene]
+texture = "ortho.png"
+size_m = [0.8, 0.6]
+textureless = [[-0.12, -0.13, 0.12, 0.13]]
+[camera]
+width = 80
+height = 60
+fx = 100.0
+[servo]
+dof = 2
+[planning]
+delta = 0.01
+max_extent_steps = 3
+workers = 2
+[[goals]]
+pose = [-0.2, 0.0, 0.25, 3.141592653589793, 0.0, 0.0]
+[[goals]]
+pose = [0.2, 0.0, 0.25, 3.141592653589793, 0.0, 0.0]
+"""
+    path = tmp_path / "mission.toml"
+    path.write_text(text)
+    out = tmp_path / "out"
+    assert main(["plan", str(path), "--out", str(out)]) == 0
+    plan = json.loads((out / "plan.json").read_text())
+    dom = plan["pairs"][0]["domain"]
+    assert "midpoint" in dom["center_note"] and len(dom["other_centers"]) == 1
+    assert abs(dom["center_pose"][0]) > 0.12 - 0.1  # a view there sees texture
+    assert plan["d_min_m"] == min(dom["d_min_m"], dom["other_centers"][0]["d_min_m"]) > 0
+    assert plan["success"] and plan["edges_rejected"] > 0
+    assert max(abs(p[1]) for p in plan["path_poses"]) > 0.13 - 0.075  # the detour
+    assert main(["domain", str(path), "--out", str(tmp_path / "dom")]) == 0
+    assert "midpoint" in json.loads((tmp_path / "dom" / "domain.json").read_text())["center_note"]
+
+
+def test_domain_real_and_estimated(tmp_path, aerial_tex):
+    """``domain --config real`` (both images from the world) and ``domain = "estimated"``
+    (r × virtual d_min, r = hybrid / virtual at 2 DoF) written into plan.json."""
+    path = _mission(tmp_path, aerial_tex, "delta = 0.01\nmax_extent_steps = 3\nworkers = 1")
+    text = open(path).read().replace("[camera]", "[world]\ngain = 1.2\nnoise_std = 2.0\n[camera]")
+    open(path, "w").write(text)
+    out = tmp_path / "dom"
+    assert main(["domain", path, "--out", str(out), "--config", "real"]) == 0
+    d = json.loads((out / "domain.json").read_text())
+    assert d["config"] == "real" and d["d_min_m"] > 0 and d["false_convergence"] is True
+    open(path, "w").write(text.replace("delta = 0.01", 'delta = 0.01\ndomain = "estimated"\n'
+                                       "false_convergence = false").replace("dof = 2", "dof = 4\neps_o = 0.001"))
+    assert main(["plan", path, "--out", str(tmp_path / "p")]) == 0
+    plan = json.loads((tmp_path / "p" / "plan.json").read_text())
+    est = plan["pairs"][0]["domain"]["estimate"]
+    assert plan["false_convergence"] is False
+    assert plan["pairs"][0]["domain"]["criteria"] == "evaluation (eps_d, eps_o, eps_t)"
+    r = est["hybrid_2dof_d_min_m"] / est["virtual_2dof_d_min_m"]
+    assert est["r"] == pytest.approx(r)
+    assert plan["pairs"][0]["d_min_m"] == pytest.approx(r * est["virtual_d_min_m"])
+    assert plan["d_min_m"] > 0

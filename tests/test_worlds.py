@@ -158,3 +158,24 @@ def test_world_textureless_zone_is_uniform(aerial_tex, camera):
     s = PlanarScene(aerial_tex, (0.8, 0.6), textureless=[(-0.1, -0.1, 0.1, 0.1)])
     img = World(s, camera).view(nadir(0, 0, 0.25))[0]
     assert np.nanstd(img[40:80, 60:100]) < 1e-3
+
+
+def test_budget_exhausted_near_the_goal_is_not_reached(tmp_path, aerial_tex):
+    """One ``reached_goal``: within the goal tolerance *and* memory completed. A run whose budget ends
+    within the tolerance but before the last element did not reach the goal."""
+    import cv2
+
+    from servonav.navigation import navigate_mission
+
+    cv2.imwrite(str(tmp_path / "tex.png"), aerial_tex)
+    (tmp_path / "m.toml").write_text(MISSION.replace("[-0.027, 0.002,", "[0.03, 0.0,"))
+    m = load_mission(tmp_path / "m.toml")
+    poses = [nadir(0.028, 0.0, 0.25), nadir(0.03, 0.0, 0.25)]
+    mem = SensoryMemory([matrix_to_pose(p) for p in poses], [render(m.scene, m.camera, p)[0] for p in poses],
+                        camera_sensor(m.camera), feature_info(m.settings.feature), m.digest(), [0, 1])
+    res, out = navigate_mission(m, mem, max_iterations=1)
+    assert not res.completed and "max iterations" in res.reason
+    assert out["final_position_error_m"] < out["goal_tolerance_m"]
+    assert res.reached_goal is False and out["reached_goal"] is False
+    res, out = navigate_mission(m, mem)
+    assert res.completed and res.reached_goal and out["reached_goal"] is True

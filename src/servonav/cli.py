@@ -55,7 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = add("domain")
     _mission_arg(p)
     p.add_argument("--out", required=True, help="output folder; domain.json is written there")
-    p.add_argument("--config", choices=("virtual", "hybrid"), default="virtual")
+    p.add_argument("--config", choices=("virtual", "hybrid", "real"), default="virtual",
+                   help="virtual: model only; hybrid: robot in the world to model images; real: world "
+                        "images to world images (thesis Table 6.1)")
     p.add_argument("--dof", default=None, help="override [servo] dof (2, 4, 6 or names)")
 
     p = add("plan")

@@ -165,13 +165,14 @@ class ServoTable(_Strict):
 
 class PlanningTable(_Strict):
     graph_dim: Literal[1, 2, 3] = 2
-    domain: Literal["virtual", "hybrid"] | Positive = "virtual"
+    domain: Literal["virtual", "hybrid", "estimated"] | Positive = "virtual"
     delta: Positive = 0.002
     margin: NonNegative = 0.5  # lattice half-width across the segment, as a fraction of its length
     workers: Annotated[int, Field(ge=0)] = 0  # 0 = all cores
     max_reinit: Annotated[int, Field(ge=0)] = 20
     max_extent_steps: Annotated[int, Field(gt=0)] = 200
     cost: Literal["distance", "memory", "energy"] = "distance"  # path cost (planning/kinggraph.py)
+    false_convergence: bool = True  # beyond the thesis: tasks also fail on a false convergence
 
 
 class PoseTable(_Strict):

@@ -356,7 +356,9 @@ def _neighbour_ratio(frame, target, index: int, costs: list[float], positions: n
 
 
 def evaluate_arrival(res: NavigationResult, tolerance: float) -> NavigationResult:
-    """Experiment logger: ``reached_goal`` = memory completed and final true error < ``tolerance`` (m)."""
+    """Experiment logger: ``reached_goal`` = memory completed **and** final true error < ``tolerance``
+    (m). The one definition of every command (``navigate``, ``repeat`` legs, ``demo``): a run that
+    ended near the goal without completing its memory (budget exhausted, lost) did not reach it."""
     err = res.final_position_error
     res.reached_goal = bool(res.completed and err is not None and err < tolerance)
     return res
@@ -397,7 +399,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
                                   truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
                                   on_iteration=on_iteration)
     tol = goal_tolerance(st)
-    res.reached_goal = bool(res.final_position_error is not None and res.final_position_error < tol)
+    evaluate_arrival(res, tol)
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
     out = res.to_json() | {
         "mission": str(mission.path.resolve()),

@@ -1,4 +1,4 @@
-"""``servonav domain MISSION.toml --out DIR [--config virtual|hybrid] [--dof N]``: the convergence
+"""``servonav domain MISSION.toml --out DIR [--config virtual|hybrid|real] [--dof N]``: the convergence
 domain around the centre of the first two goals -> ``DIR/domain.json``."""
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ def run(args) -> int:
     dof = parse_dof(args.dof)
     if dof is not None:
         settings = dataclasses.replace(settings, dof=dof)
-    if args.config == "hybrid" and m.raw.world is None:
-        print("note: no [world] table; the hybrid world is the ideal model")
+    if args.config in ("hybrid", "real") and m.raw.world is None:
+        print(f"note: no [world] table; the {args.config} world is the ideal model")
     n_dirs = 3 ** m.planning.graph_dim - 1
     with progress(f"convergence domain ({args.config})", total=n_dirs) as update:
         res = mission_domain(m, args.config, settings,
@@ -40,5 +40,7 @@ def run(args) -> int:
     ext = " ".join(f"{e * 1e3:.1f}" for e in res.extents)
     print(f"{args.config} {len(settings.dof)} DoF: extents (mm, direction 0 = +X, counter-clockwise): "
           f"{ext}; d_min {res.d_min * 1e3:.1f} mm; {res.tasks} tasks in {res.seconds:.1f} s")
+    if res.note:
+        print(f"note: {res.note}")
     print(f"wrote {out / 'domain.json'}")
     return 0

@@ -69,6 +69,10 @@ class DomainResult:
     iterations: int = 0
     capped: list[bool] = field(default_factory=list)
     reasons: list[str] = field(default_factory=list)  # why the first failing task failed
+    false_convergence: bool | None = None  # the false-convergence rule was on (None: not known)
+    note: str = ""  # how the centre was chosen, when not the midpoint of the goals
+    others: list[dict] = field(default_factory=list)  # other centres evaluated (d_min = minimum)
+    estimate: dict | None = None  # domain = "estimated": r and the domains it came from (Eq. 7.1)
 
     def to_json(self) -> dict:
         return {
@@ -84,7 +88,32 @@ class DomainResult:
             "iterations": self.iterations,
             "capped": self.capped,
             "failure_reasons": self.reasons,
+            "criteria": ("evaluation (eps_d, eps_o, eps_t)" if self.false_convergence is False else
+                         "evaluation (eps_d, eps_o, eps_t) + false convergence"
+                         if self.false_convergence else "evaluation"),
+            "false_convergence": self.false_convergence,
+            "center_note": self.note,
+            "other_centers": self.others,
+            "estimate": self.estimate,
         }
+
+
+def informative(checker: NavigabilityChecker, wMc: np.ndarray) -> bool:
+    """Whether the measurement at ``wMc`` can be servoed to at all: a task started *at* ``wMc``
+    does not find a singular interaction matrix (a textureless view does). One measurement."""
+    v = checker.judge(np.asarray(wMc, float), checker.target(wMc), np.asarray(wMc, float))
+    return not v.target_unusable
+
+
+def segment_candidates(wMa: np.ndarray, wMb: np.ndarray, samples: int = 16) -> list[list[tuple]]:
+    """Poses along the segment a -> b (4x4), from its midpoint outwards, every 1 / (2 ``samples``) of
+    its length, goals included: two lists (towards a, towards b) of ``(t, wMc)``, t = 0 at a."""
+    from ..geometry import interpolate_poses, pose_to_matrix
+
+    pa, pb = matrix_to_pose(wMa), matrix_to_pose(wMb)
+    return [[(t, pose_to_matrix(interpolate_poses(pa, pb, t)))
+             for t in (0.5 + side * k / (2 * samples) for k in range(1, samples + 1))]
+            for side in (-1, 1)]
 
 
 def _sweep(checker: NavigabilityChecker, item) -> tuple[float, int, int, bool, str]:

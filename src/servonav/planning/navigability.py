@@ -26,6 +26,11 @@ class ServoNavigability:
     ``robot_factory(wMc) -> robot`` gives the robot of a hybrid task (default: a kinematic robot
     whose view is ``sensor.measure``, i.e. the virtual configuration). The robot must expose
     ``true_pose()`` (ground truth of the simulation) for the evaluation criteria.
+
+    ``false_convergence`` (beyond the thesis, ``[planning] false_convergence``): an edge is navigable
+    only if the online switch (‖u‖ < ε_v) cannot fire before it converges
+    (:class:`~servonav.servo.ServoSettings`). False: the thesis' evaluation criteria alone
+    (ε_d, ε_o, ε_t).
     """
 
     def __init__(
@@ -33,9 +38,9 @@ class ServoNavigability:
         sensor: SensorModel,
         settings: ServoSettings,
         robot_factory: Callable[[np.ndarray], Any] | None = None,
+        false_convergence: bool = True,
     ) -> None:
-        # An edge is navigable only if the online switch (‖u‖ < ε_v) cannot fire before it converges.
-        settings = dataclasses.replace(settings, false_convergence=True)
+        settings = dataclasses.replace(settings, false_convergence=bool(false_convergence))
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     def target(self, wMc_b: np.ndarray):

@@ -22,7 +22,13 @@ import numpy as np
 from ..geometry import interpolate_poses, matrix_to_pose, pose_to_matrix
 from ..memory import SensoryMemory
 from .astar import astar
-from .convergence_domain import DomainResult, convergence_domain, lattice_directions
+from .convergence_domain import (
+    DomainResult,
+    convergence_domain,
+    informative,
+    lattice_directions,
+    segment_candidates,
+)
 from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
 from .kinggraph import CLIMB_WEIGHT, KingGraph
@@ -43,7 +49,10 @@ class PlanningError(RuntimeError):
 
 @dataclass
 class PlanParams:
-    """Planning settings (the ``[planning]`` table). ``domain`` = "virtual" | "hybrid" | d_min (m)."""
+    """Planning settings (the ``[planning]`` table). ``domain`` = "virtual" | "hybrid" | "estimated"
+    | d_min (m); "estimated" is Eq. 6.2 / 7.1: r × the virtual d_min of the mission's DoF, with
+    r = hybrid / virtual d_min at 2 DoF. ``false_convergence``: the planner's tasks also fail on a
+    false convergence (beyond the thesis; False = the thesis' evaluation criteria alone)."""
 
     graph_dim: int = 2
     domain: str | float = "virtual"
@@ -55,11 +64,13 @@ class PlanParams:
     cost: str = "distance"  # path cost: "distance" (Eq. 4.4) | "memory" | "energy" (kinggraph.py)
     climb_weight: float = CLIMB_WEIGHT  # "energy": metres of level flight per metre of climb
     z_band: tuple[float, float] | None = None  # kinggraph-3 altitude band (default: tessellate.py)
+    false_convergence: bool = True
 
     @classmethod
     def from_table(cls, t) -> PlanParams:
         return cls(t.graph_dim, t.domain, t.delta, t.margin, t.workers, t.max_reinit, t.max_extent_steps,
-                   getattr(t, "cost", "distance"))
+                   getattr(t, "cost", "distance"),
+                   false_convergence=getattr(t, "false_convergence", True))
 
 
 @dataclass
@@ -147,7 +158,9 @@ class Planner:
     """SNA path planner over a sensor model and a navigability checker (module doc).
 
     ``domain_checker`` runs the convergence-domain tasks (default ``checker``: virtual; give a hybrid
-    checker for the in-situ evaluation). ``progress(advance, info=...)`` receives status lines.
+    checker for the in-situ evaluation). ``domain = "estimated"`` needs ``estimate_checkers``, the
+    hybrid and virtual checkers at 2 DoF (r of Eq. 7.1). ``progress(advance, info=...)`` receives
+    status lines.
     """
 
     def __init__(
@@ -157,9 +170,11 @@ class Planner:
         params: PlanParams,
         domain_checker: NavigabilityChecker | None = None,
         progress: Callable[..., Any] | None = None,
+        estimate_checkers: tuple[NavigabilityChecker, NavigabilityChecker] | None = None,
     ) -> None:
         self.sensor, self.checker, self.params = sensor, checker, params
         self.domain_checker = domain_checker or checker
+        self.estimate_checkers = estimate_checkers  # domain = "estimated": (hybrid, virtual) at 2 DoF
         self.progress = progress or (lambda *a, **k: None)
         self.cache: dict[tuple, Verdict] = {}  # edge cache: (pose_key(a), pose_key(b)) -> verdict
         self.unusable: set[tuple] = set()  # pose keys whose measurement cannot be servoed to
@@ -210,12 +225,21 @@ class Planner:
         p = self.params
         if not isinstance(p.domain, str):
             return float(p.domain), None
-        center = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
-        dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
-        dof = getattr(getattr(self.domain_checker, "settings", None), "dof", ())
-        with Workers(self.domain_checker, p.workers) as pool:
-            dom = convergence_domain(self.domain_checker, center, dirs, p.delta, p.max_extent_steps,
-                                     pool, p.domain, dof)
+        if p.domain != "estimated":
+            dom = pair_domain(self.domain_checker, wMa, wMb, p, p.domain)
+            return dom.d_min, dom
+        if self.estimate_checkers is None:
+            raise PlanningError("planning.domain", '"estimated" needs the hybrid and virtual 2-DoF '
+                                "checkers (a [world] to evaluate the hybrid domain in)")
+        hybrid2, virtual2 = (pair_domain(c, wMa, wMb, p, cfg)
+                             for c, cfg in zip(self.estimate_checkers, ("hybrid", "virtual"), strict=True))
+        dom = pair_domain(self.checker, wMa, wMb, p, "virtual")
+        r = hybrid2.d_min / virtual2.d_min if virtual2.d_min > 0 else 0.0
+        dom.estimate = {"r": r, "hybrid_2dof_d_min_m": hybrid2.d_min,
+                        "virtual_2dof_d_min_m": virtual2.d_min, "virtual_d_min_m": dom.d_min,
+                        "equation": "d_min = r x virtual d_min, r = hybrid / virtual d_min at 2 DoF "
+                                    "(thesis Eq. 6.2, 7.1)"}
+        dom.d_min, dom.config = r * dom.d_min, "estimated"
         return dom.d_min, dom
 
     # -- the stage ------------------------------------------------------------------------------------
@@ -226,6 +250,8 @@ class Planner:
         T["domain"] += time.perf_counter() - t
         if not d_min > 0:
             why = "" if dom is None else f" (first task failed: {min(dom.reasons, key=len)})"
+            if dom is not None and dom.note:
+                why += f"; {dom.note}"
             raise PlanningError("planning.domain", f"the convergence domain around the centre of goals "
                                 f"{i} and {i + 1} is empty at δ = {p.delta} m{why}; decrease "
                                 "planning.delta or give d_min")
@@ -302,33 +328,87 @@ class Planner:
 
 
 # -- PNS: the planner instantiated from a mission file ----------------------------------------------
+def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
+                config: str, dof: tuple[int, ...] | None = None,
+                done: Callable[[int], None] | None = None) -> DomainResult:
+    """Convergence domain of the goal pair a -> b (4x4) around its midpoint ξ_C (thesis fig. 4.2).
+
+    Where the model says nothing at ξ_C (its measurement is uninformative: a singular interaction
+    matrix, e.g. a textureless zone over the midpoint), the domain is evaluated instead at the nearest
+    poses along the segment, on either side of ξ_C, whose domain is not empty, and d_min is the
+    minimum of the two; ``note`` and ``others`` of the result say so.
+    """
+    settings = getattr(checker, "settings", None)
+    dof = getattr(settings, "dof", ()) if dof is None else dof
+    dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
+    mid = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
+    with Workers(checker, p.workers) as pool:
+        def domain(wMc: np.ndarray) -> DomainResult:
+            return convergence_domain(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config,
+                                      dof, done)
+
+        if informative(checker, mid):
+            best, found, note = domain(mid), [], ""
+        else:
+            found = []
+            for side in segment_candidates(wMa, wMb):
+                for t, wMc in side:
+                    if informative(checker, wMc) and (d := domain(wMc)).d_min > 0:
+                        found.append((t, d))
+                        break
+            where = ", ".join(f"t = {t:.3f}" for t, _ in found) or "none found"
+            note = ("the measurement at the midpoint of the goals is uninformative (singular "
+                    "interaction matrix); evaluated at the nearest poses along the segment with a "
+                    f"non-empty domain ({where}; t = 0 at the first goal, 1 at the second); d_min = "
+                    "their minimum")
+            best = min((d for _, d in found), key=lambda d: d.d_min) if found else domain(mid)
+    best.note = note
+    best.others = [{"t": t, "center_pose": matrix_to_pose(d.center_wMc).tolist(), "d_min_m": d.d_min,
+                    "extents_m": [float(e) for e in d.extents]} for t, d in found if d is not best]
+    best.false_convergence = getattr(settings, "false_convergence", None)
+    return best
+
+
 def pns_plugins(mission, settings=None, config: str = "virtual"):
     """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
 
-    ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``).
+    ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``);
+    ``"real"`` also takes the desired measurements in the world (thesis Eq. 6.1: the world's view at
+    the pose). ``[planning] false_convergence`` sets the checker's rule.
     """
     from ..sensors.camera import CameraSensor
     from ..worlds.factory import make_robot, make_world
     from .navigability import ServoNavigability
 
     settings = settings or mission.settings
+    fc = getattr(mission.planning, "false_convergence", True)
     sensor = CameraSensor(mission.scene, mission.camera)
-    if config == "hybrid":
+    if config in ("hybrid", "real"):
         world = make_world(mission)
-        return sensor, ServoNavigability(sensor, settings, lambda wMc: make_robot(mission, world, wMc))
-    return sensor, ServoNavigability(sensor, settings)
+        desired = sensor if config == "hybrid" else CameraSensor(mission.scene, mission.camera,
+                                                                 view=world.view)
+        return sensor, ServoNavigability(desired, settings, lambda wMc: make_robot(mission, world, wMc),
+                                         false_convergence=fc)
+    return sensor, ServoNavigability(sensor, settings, false_convergence=fc)
+
+
+def estimate_plugins(mission):
+    """The hybrid and virtual checkers at 2 DoF (vx, vy) of ``domain = "estimated"``."""
+    import dataclasses
+
+    from ..control import dof_indices
+
+    st2 = dataclasses.replace(mission.settings, dof=dof_indices(2))
+    return pns_plugins(mission, st2, "hybrid")[1], pns_plugins(mission, st2, "virtual")[1]
 
 
 def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
-    """Convergence domain around the centre of the mission's first two goals (``servonav domain``)."""
+    """Convergence domain around the centre of the mission's first two goals (``servonav domain``);
+    ``config`` = "virtual" | "hybrid" | "real"."""
     p = PlanParams.from_table(mission.planning)
     settings = settings or mission.settings
     _, checker = pns_plugins(mission, settings, config)
-    a, b = mission.goals[0], mission.goals[1]
-    center = pose_to_matrix(interpolate_poses(matrix_to_pose(a), matrix_to_pose(b), 0.5))
-    dirs = lattice_directions(p.graph_dim, b[:3, 3] - a[:3, 3])
-    return convergence_domain(checker, center, dirs, p.delta, p.max_extent_steps, p.workers, config,
-                              settings.dof, done)
+    return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
 
 
 def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | None]:
@@ -339,7 +419,8 @@ def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | No
     p = PlanParams.from_table(mission.planning)
     sensor, checker = pns_plugins(mission)
     domain_checker = pns_plugins(mission, config="hybrid")[1] if p.domain == "hybrid" else None
-    planner = Planner(sensor, checker, p, domain_checker, progress)
+    estimate = estimate_plugins(mission) if p.domain == "estimated" else None
+    planner = Planner(sensor, checker, p, domain_checker, progress, estimate)
     for i in range(len(mission.goals) - 1):
         if np.linalg.norm(mission.goals[i][:3, 3] - mission.goals[i + 1][:3, 3]) == 0:
             raise mission.error(f"goals[{i + 1}].pose", "same position as the previous goal")
@@ -348,6 +429,7 @@ def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | No
     except PlanningError as exc:
         raise mission.error(exc.key, exc.reason) from None
     res.mission = str(mission.path.resolve())
+    res.extra["false_convergence"] = p.false_convergence
     if not res.success:
         return res, None
     memory = build_memory(sensor, mission.settings, res.path_poses, res.goal_indices,
