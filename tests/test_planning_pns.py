@@ -182,8 +182,8 @@ def test_domain_real_and_estimated(tmp_path, aerial_tex):
     assert main(["domain", path, "--out", str(out), "--config", "real"]) == 0
     d = json.loads((out / "domain.json").read_text())
     assert d["config"] == "real" and d["d_min_m"] > 0 and d["false_convergence"] is True
-    open(path, "w").write(text.replace("delta = 0.01", 'delta = 0.01\ndomain = "estimated"\n'
-                                       "false_convergence = false").replace("dof = 2", "dof = 4\neps_o = 0.001"))
+    text = text.replace("delta = 0.01", 'delta = 0.01\ndomain = "estimated"\nfalse_convergence = false')
+    open(path, "w").write(text.replace("dof = 2", "dof = 4\neps_o = 0.001"))
     assert main(["plan", path, "--out", str(tmp_path / "p")]) == 0
     plan = json.loads((tmp_path / "p" / "plan.json").read_text())
     est = plan["pairs"][0]["domain"]["estimate"]
