@@ -10,6 +10,7 @@ from servonav.features import FeatureSpec
 from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix
 from servonav.memory import SensoryMemory, camera_sensor, feature_info
 from servonav.navigation import hybrid_servo_navigation
+from servonav.outcome import Outcome
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings
@@ -42,7 +43,7 @@ def test_world_equal_model_reaches_goal_within_eps_d(scene, camera, dof):
     st = ServoSettings.make(dof=dof, feature=spec, eps_o=1e-3)
     start = poses[0] @ pose_to_matrix([0.003, -0.002, 0.0, 0, 0, 0])
     res = navigate(World(scene, camera), mem, poses, camera, st, start=start)
-    assert res.completed, res.reason
+    assert res.completed and res.outcome is Outcome.COMPLETED, res.reason
     assert res.memory_updates == len(mem) - 1
     assert res.final_position_error < st.eps_d
     assert len(res.costs) == len(res.velocity_norms) == len(res.memory_index) == res.iterations
@@ -51,7 +52,7 @@ def test_world_equal_model_reaches_goal_within_eps_d(scene, camera, dof):
     d = res.to_json()
     for key in ("reached_goal", "final_pose", "final_position_error_m", "memory_updates", "iterations",
                 "trajectory", "seconds", "reason", "costs", "velocity_norms", "memory_index",
-                "switch_iterations", "memory_poses", "distance_travelled_m", "switching"):
+                "switch_iterations", "memory_poses", "distance_travelled_m", "switching", "outcome"):
         assert key in d
 
 
@@ -134,7 +135,7 @@ def test_six_dof_joint_limit_is_a_clear_outcome(scene, camera):
     st = ServoSettings.make(dof=6, feature=spec, eps_o=1e-3)
     start = poses[0] @ pose_to_matrix([0.003, -0.002, 0.0, 0, 0, 0])
     res = navigate(World(scene, camera), mem, poses, camera, st, start=start, tilt_limit=0.02)
-    assert not res.completed
+    assert not res.completed and res.outcome is Outcome.FAULT
     assert "joint limit" in res.reason
 
 
@@ -191,5 +192,5 @@ def test_lost_robot_is_reported_not_a_false_completion(scene, camera, start):
                                                       goal_wMc=poses[-1], lost_ratio=lost_ratio)
     assert outcome[None].completed and outcome[None].final_position_error > 0.1  # the false completion
     lost = outcome[0.8]
-    assert not lost.completed and "lost" in lost.reason
+    assert not lost.completed and lost.outcome is Outcome.LOST and "lost" in lost.reason
     assert max(r for r in lost.neighbour_ratios if r is not None) > 0.8

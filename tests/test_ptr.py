@@ -102,7 +102,9 @@ def test_repeat_fails_over_a_textureless_zone(scene, camera):
     robot = KinematicRobot(World(flat, camera).view, goals()[0])
     res = repeat(robot, mem, camera, st, 0.01, round_trip=True, truth=robot.true_pose)
     assert not res.reached_goal and len(res.legs) == 1
-    assert res.to_json()["legs"][1]["reason"] == "not started"
+    legs = res.to_json()["legs"]
+    assert legs[1]["reason"] == "not started" and legs[1]["outcome"] == "not started"
+    assert legs[0]["outcome"] == res.legs[0].outcome.value != "completed"
 
 
 class _Drifting(KinematicRobot):

@@ -3,6 +3,7 @@ import pytest
 
 from servonav.features import FeatureSpec, image_cost
 from servonav.geometry import integrate, nadir, pose_to_matrix
+from servonav.outcome import Outcome
 from servonav.render import render
 from servonav.servo import ServoSettings, current_error, make_target, positioning_task
 from servonav.worlds.kinematic import KinematicRobot
@@ -64,7 +65,7 @@ def test_converges_from_centimetres(scene, shipped_scene, camera, dof, offset, t
     goal = nadir(0.05, 0.02, 0.25) if texture == "synthetic" else nadir(-0.3, -0.1, 0.25)
     start = goal @ pose_to_matrix(np.array([0, 0, 0, 0, 0, 0]) + offset)
     res = run(scene if texture == "synthetic" else shipped_scene, camera, start, goal, dof=dof)
-    assert res.converged, res.reason
+    assert res.converged and res.outcome is Outcome.CONVERGED, res.reason
     assert res.position_error < 5e-4
 
 
@@ -72,15 +73,15 @@ def test_converges_from_centimetres(scene, shipped_scene, camera, dof, offset, t
 def test_other_laws_converge(scene, camera, law):
     goal = nadir(0.0, 0.0, 0.25)
     res = run(scene, camera, nadir(0.008, -0.006, 0.25), goal, law=law, eps_t=800)
-    assert res.converged, res.reason
+    assert res.converged and res.outcome is Outcome.CONVERGED, res.reason
 
 
 def test_fails_when_view_leaves_texture(scene, shipped_scene, camera):
     for sc, x in ((scene, 0.42), (shipped_scene, 0.52)):  # start view mostly beyond the east edge
         goal = nadir(x - 0.42, 0.0, 0.25)
         res = run(sc, camera, nadir(x, 0.0, 0.25), goal)
-        assert not res.converged
-        assert "texture" in res.reason
+        assert not res.converged and res.outcome is Outcome.LEFT_TEXTURE
+        assert "texture" in res.reason and res.to_json()["outcome"] == "left the texture"
 
 
 def test_textureless_view_is_singular(camera):
@@ -88,7 +89,7 @@ def test_textureless_view_is_singular(camera):
 
     flat = PlanarScene(np.full((300, 400), 90.0, np.float32), (0.8, 0.6))
     res = run(flat, camera, nadir(0.01, 0, 0.25), nadir(0, 0, 0.25))
-    assert not res.converged and "singular" in res.reason
+    assert not res.converged and res.outcome is Outcome.SINGULAR and "singular" in res.reason
 
 
 def test_navigability_criterion_without_ground_truth(scene, camera):

@@ -33,6 +33,7 @@ from .camera import Camera
 from .control import SingularTask
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
+from .outcome import Outcome
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
@@ -53,6 +54,7 @@ class NavigationResult:
     reached_goal: bool
     reason: str
     iterations: int = 0
+    outcome: Outcome = Outcome.NOT_STARTED  # how it ended; for a failed element, that task's outcome
     memory_updates: int = 0
     switch_iterations: list[int] = field(default_factory=list)
     costs: list[float] = field(default_factory=list)
@@ -86,6 +88,7 @@ class NavigationResult:
             "reached_goal": bool(self.reached_goal),
             "completed": bool(self.completed),
             "reason": self.reason,
+            "outcome": self.outcome.value,
             "final_pose": None if self.final_wMc is None else vec(matrix_to_pose(self.final_wMc)),
             "final_position_error_m": self.final_position_error,
             "final_rotation_error_rad": self.final_rotation_error,
@@ -269,6 +272,7 @@ def hybrid_servo_navigation(
         st = settings
         if budget is not None:
             if budget <= 0:
+                res.outcome = Outcome.BUDGET
                 res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
                 break
             st = dataclasses.replace(settings, eps_t=min(settings.eps_t, budget))
@@ -305,17 +309,18 @@ def hybrid_servo_navigation(
         if budget is not None:
             budget -= r.iterations
         if not r.converged:
-            res.reason = f"element {index}/{n - 1}: {r.reason}"
+            res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
         ratio = _neighbour_ratio(cam.frame, target, index, res.costs, positions, spacing)
         res.neighbour_ratios.append(ratio)
         if lost_ratio is not None and switching == "velocity" and ratio is not None and ratio > lost_ratio:
+            res.outcome = Outcome.LOST
             res.reason = (f"element {index}/{n - 1}: lost (converged on a cost {ratio:.2f} x the cost to "
                           f"the neighbouring element, above {lost_ratio}: a false minimum, not element "
                           f"{index})")
             break
         if last:
-            res.completed = True
+            res.completed, res.outcome = True, Outcome.COMPLETED
             res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
             break
         index += 1

@@ -37,6 +37,7 @@ from .camera import Camera
 from .features import FeatureSpec, normalize, preprocess
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory, camera_sensor, feature_info
+from .outcome import Outcome
 from .render import render
 from .scene import PlanarScene
 from .servo import ServoSettings, Target, positioning_task
@@ -293,10 +294,13 @@ class RepeatResult:
             switches += [n_iter + int(i) for i in leg.switch_iterations]
             n_iter += leg.iterations
         failed = next((leg for leg in legs if not leg.reached_goal), None)
+        not_started = {"reached_goal": False, "final_position_error_m": None, "reason": "not started",
+                       "outcome": Outcome.NOT_STARTED.value}
         dist = [leg.distance_travelled for leg in legs]
         out.update({
             "reached_goal": self.reached_goal,
             "reason": (failed or last).reason,
+            "outcome": (failed or last).outcome.value,
             "memory_updates": int(sum(leg.memory_updates for leg in legs)),
             "iterations": int(n_iter),
             "trajectory": trajectory,
@@ -312,11 +316,10 @@ class RepeatResult:
             "arrival_tolerance_m": self.tolerance,
             "legs": [
                 {"reached_goal": bool(leg.reached_goal), "final_position_error_m": leg.final_position_error,
-                 "reason": leg.reason, "iterations": int(leg.iterations),
+                 "reason": leg.reason, "outcome": leg.outcome.value, "iterations": int(leg.iterations),
                  "memory_updates": int(leg.memory_updates)}
                 for leg in legs
-            ] + [{"reached_goal": False, "final_position_error_m": None, "reason": "not started"}
-                 for _ in range(len(self.goals) - len(legs))],
+            ] + [dict(not_started) for _ in range(len(self.goals) - len(legs))],
         })
         return out
 
@@ -484,7 +487,7 @@ def hover_servo(
 
     r = positioning_task(_Guarded(robot, switch), target, st, "evaluation", goal_wMc, truth,
                          law=switch, on_iteration=log)
-    failed = switch.failure is not None or not r.reason.startswith("max iterations")
+    failed = switch.failure is not None or r.outcome is not Outcome.BUDGET  # held all the iterations
     reason = switch.failure or ("held for the whole experiment" if not failed else r.reason)
     return HoverServoResult(failed, reason, r.iterations, [float(c) for c in r.costs], switch.modes,
                             errors, r.seconds, r.iterations * st.dt)

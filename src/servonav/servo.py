@@ -34,6 +34,7 @@ from .features import (
     zn_interaction,
 )
 from .geometry import matrix_to_pose, pose_error
+from .outcome import Outcome
 from .render import plane_inverse_depth
 
 
@@ -172,11 +173,14 @@ def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
 
 @dataclass
 class ServoResult:
-    """Outcome of a positioning task; arrays are per iteration."""
+    """Outcome of a positioning task; arrays are per iteration.
+
+    ``outcome`` says how it ended (branch on it); ``reason`` says it in words, with the figures."""
 
     converged: bool
     reason: str
     iterations: int
+    outcome: Outcome = Outcome.BUDGET
     costs: list[float] = field(default_factory=list)
     velocities: list[np.ndarray] = field(default_factory=list)
     poses: list[np.ndarray] = field(default_factory=list)  # true poses (logger), if truth was given
@@ -189,11 +193,16 @@ class ServoResult:
     def ms_per_iteration(self) -> float:
         return 1e3 * self.seconds / max(self.iterations, 1)
 
+    def end(self, outcome: Outcome, reason: str) -> None:
+        """Record how the task ended; ``converged`` follows the outcome."""
+        self.outcome, self.reason, self.converged = outcome, reason, outcome.success
+
     def to_json(self) -> dict:
         rot = None if self.rotation_error is None else float(np.max(self.rotation_error))
         return {
             "converged": bool(self.converged),
             "reason": self.reason,
+            "outcome": self.outcome.value,
             "iterations": int(self.iterations),
             "final_pose": None if self.final_wMc is None else matrix_to_pose(self.final_wMc).tolist(),
             "position_error_m": self.position_error,
@@ -222,7 +231,8 @@ def positioning_task(
     ``criterion="evaluation"`` needs ``goal_wMc`` and ``truth``; ``"navigability"`` needs neither.
     ``stop(k, cost, u)``, called on every iteration that had an image, may end the task as a success:
     it returns the reason (a str) or None; the command ``u`` of that iteration is still executed (the
-    navigation stage uses it to switch memory elements without stopping the robot).
+    navigation stage uses it to switch memory elements without stopping the robot); the outcome is
+    then :attr:`~servonav.outcome.Outcome.SWITCHED`. ``ServoResult.outcome`` says how the task ended.
     """
     if criterion not in ("evaluation", "navigability"):
         raise ValueError(f"unknown criterion {criterion!r}")
@@ -233,7 +243,7 @@ def positioning_task(
     try:
         law = law or target.law(settings)
     except SingularTask as exc:
-        res.reason = f"singular interaction matrix: {exc}"
+        res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
     best, rising, stalled, prev_cost = np.inf, 0, 0, np.inf
     u = np.zeros(6)
@@ -243,7 +253,7 @@ def positioning_task(
             law.set_mu(settings.mu_final)
         fault = getattr(robot, "fault", None)
         if fault:
-            res.reason = f"robot fault: {fault}"
+            res.end(Outcome.FAULT, f"robot fault: {fault}")
             break
         frame = robot.image()
         if frame is not None:  # None: dropped frame, keep the last command
@@ -251,13 +261,14 @@ def positioning_task(
             e, common = current_error(target, img, mask)
             n_common = int(common.sum())
             if n_common < need_overlap:
-                res.reason = f"view left the texture ({n_common / max(law.n_support, 1):.0%} overlap)"
+                res.end(Outcome.LEFT_TEXTURE,
+                        f"view left the texture ({n_common / max(law.n_support, 1):.0%} overlap)")
                 break
             c = float(np.dot(e, e) / n_common)
             try:
                 u = law.velocity(e, common if n_common < law.n_support else None)
             except SingularTask as exc:
-                res.reason = f"singular interaction matrix: {exc}"
+                res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
                 break
             if log:
                 res.costs.append(c)
@@ -265,37 +276,38 @@ def positioning_task(
             rising = rising + 1 if c > prev_cost else 0
             prev_cost, best = c, min(best, c)
             if rising >= settings.patience:
-                res.reason = f"diverged (cost rose {rising} iterations in a row)"
+                res.end(Outcome.DIVERGED, f"diverged (cost rose {rising} iterations in a row)")
                 break
         res.iterations = k + 1
         if on_iteration is not None:
             on_iteration(k, prev_cost, u)
         if criterion == "navigability" and frame is not None and np.linalg.norm(u) < settings.eps_v:
-            res.converged, res.reason = True, "navigability criterion (|u| < eps_v)"
+            res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
             break
         if criterion == "evaluation":
             wMc = truth()
             dpos, drot = pose_error(wMc, goal_wMc)
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
-                res.converged, res.reason = True, "evaluation criteria (eps_d, eps_o)"
+                res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
                 break
             un = float(np.linalg.norm(u))
             if (settings.false_convergence and frame is not None
                     and un < settings.false_convergence_margin * settings.eps_v
                     and un * settings.dt < 0.2 * dpos):
-                res.reason = (f"false convergence: |u| = {un:.2g} near eps_v {dpos * 1e3:.2f} mm from "
-                              "the goal (the navigation stage could switch here)")
+                res.end(Outcome.FALSE_CONVERGENCE,
+                        f"false convergence: |u| = {un:.2g} near eps_v {dpos * 1e3:.2f} mm from "
+                        "the goal (the navigation stage could switch here)")
                 break
             stalled = stalled + 1 if np.linalg.norm(u) * settings.dt < settings.stall * settings.eps_d else 0
             if stalled >= 5:
-                res.reason = f"stalled {dpos * 1e3:.2f} mm from the goal (local minimum)"
+                res.end(Outcome.STALLED, f"stalled {dpos * 1e3:.2f} mm from the goal (local minimum)")
                 break
         why = stop(k, prev_cost, u) if stop is not None and frame is not None else None
         robot.command(u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
         if why:
-            res.converged, res.reason = True, why
+            res.end(Outcome.SWITCHED, why)
             break
     return _finish(res, truth, goal_wMc, t0)
 

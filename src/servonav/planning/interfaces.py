@@ -12,6 +12,8 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from ..outcome import Outcome
+
 
 class SensorModel(Protocol):
     """A sensor over a scene model.
@@ -48,6 +50,7 @@ class Verdict:
     position_error: float | None = None
     seconds: float = 0.0
     target_unusable: bool = False
+    outcome: Outcome | None = None  # how the task ended (servonav.outcome.Outcome)
 
 
 class NavigabilityChecker(Protocol):

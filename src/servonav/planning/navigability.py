@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..outcome import Outcome
 from ..servo import ServoSettings, positioning_task
 from ..worlds.kinematic import KinematicRobot
 from .interfaces import SensorModel, Verdict
@@ -54,9 +55,9 @@ class ServoNavigability:
             robot = self.robot_factory(wMc_a)
         res = positioning_task(robot, target, self.settings, "evaluation", wMc_b, robot.true_pose,
                                log=False)
-        unusable = (not res.converged and res.iterations == 0 and res.reason.startswith("singular"))
+        unusable = res.iterations == 0 and res.outcome is Outcome.SINGULAR
         return Verdict(bool(res.converged), res.reason, res.iterations, res.position_error,
-                       res.seconds, unusable)
+                       res.seconds, unusable, res.outcome)
 
     def judge_edge(self, wMc_a: np.ndarray, wMc_b: np.ndarray) -> Verdict:
         """Judge a -> b from scratch (target rendered at b)."""
