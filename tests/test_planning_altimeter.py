@@ -99,5 +99,5 @@ def test_heightmap_from_geotiff_pixel_scale_and_nodata(tmp_path):
     import tifffile
 
     tifffile.imwrite(str(tifffile_plain), h)
-    with pytest.raises(ValueError, match="ModelPixelScaleTag"):
+    with pytest.raises(ValueError, match="no georeference"):
         HeightMap.from_file(tifffile_plain)

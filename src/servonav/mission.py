@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
 from .features import FeatureSpec
+from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import pose_to_matrix
 from .scene import PlanarScene, SceneError
 
@@ -179,6 +180,42 @@ class PoseTable(_Strict):
     pose: Pose
 
 
+class GoalTable(_Strict):
+    """A goal or start: ``pose`` in the local frame, or a place on a georeferenced map — ``easting`` and
+    ``northing`` (the frame's CRS) or ``lat`` and ``lon`` (WGS84 degrees) — with ``altitude_m`` above
+    the plane and ``yaw_deg`` (0 = camera x axis east, counter-clockwise). Converted by
+    :func:`servonav.geo.goal_pose`."""
+
+    pose: Pose | None = None
+    easting: Finite | None = None
+    northing: Finite | None = None
+    lat: Annotated[float, Field(ge=-90, le=90)] | None = None
+    lon: Annotated[float, Field(ge=-180, le=180)] | None = None
+    altitude_m: Positive | None = None
+    yaw_deg: Finite | None = None
+
+    @model_validator(mode="after")
+    def _one_form(self):
+        forms = [name for name, keys in (("pose", ("pose",)), ("easting/northing", ("easting", "northing")),
+                                         ("lat/lon", ("lat", "lon")))
+                 if any(getattr(self, k) is not None for k in keys)]
+        if len(forms) != 1:
+            raise ValueError("give exactly one of pose, easting/northing or lat/lon"
+                             + (f" (got {' and '.join(forms)})" if forms else ""))
+        if forms[0] == "pose":
+            if self.altitude_m is not None or self.yaw_deg is not None:
+                raise ValueError("altitude_m and yaw_deg go with easting/northing or lat/lon, not pose")
+            return self
+        a, b = forms[0].split("/")
+        if getattr(self, a) is None or getattr(self, b) is None:
+            raise ValueError(f"{forms[0]} needs both {a} and {b}")
+        if self.altitude_m is None:
+            raise ValueError(f"{forms[0]} needs altitude_m (metres above the scene plane)")
+        if self.yaw_deg is None:
+            self.yaw_deg = 0.0
+        return self
+
+
 class PTRTable(_Strict):
     """Photometric Teach & Repeat parameters (thesis ch. 3)."""
 
@@ -197,8 +234,8 @@ class MissionFile(_Strict):
     servo: ServoTable = ServoTable()
     planning: PlanningTable = PlanningTable()
     ptr: PTRTable = PTRTable()
-    goals: list[PoseTable] = []
-    start: PoseTable | None = None
+    goals: list[GoalTable] = []
+    start: GoalTable | None = None
     initial: PoseTable | None = None
     desired: PoseTable | None = None
 
@@ -217,6 +254,7 @@ class Mission:
     initial: np.ndarray | None = None
     desired: np.ndarray | None = None
     world_scene: PlanarScene | None = None
+    frame: Frame = field(default_factory=Frame)  # the local metric frame on the map (servonav.geo)
 
     @property
     def planning(self) -> PlanningTable:
@@ -291,6 +329,26 @@ def _scene(path: Path, table: str, tex: str, size_m, gsd_m, rects) -> PlanarScen
         raise MissionError(path, f"{table}.texture", str(exc)) from None
 
 
+def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None):
+    """The ``[scene]`` (``frame`` None) or ``[world]`` texture placed by its georeference, with the
+    mission's frame; None when the file has no georeference."""
+    tex_path = (path.parent / tex).resolve()
+    if not tex_path.is_file():
+        raise MissionError(path, f"{table}.texture", f"file not found: {tex_path}")
+    try:
+        raster = read_raster(tex_path)
+        if raster.transform is None:
+            return None
+        if frame is None:
+            raster, frame = scene_frame(raster, tex_path)
+            center = (0.0, 0.0)
+        else:
+            raster, center = place_in_frame(raster, frame, tex_path)
+        return PlanarScene.from_raster(raster, rects, center, tex_path.stem), frame
+    except (RasterError, SceneError) as exc:
+        raise MissionError(path, f"{table}.texture", str(exc)) from None
+
+
 def load_mission(path: str | Path, need: str = "mission") -> Mission:
     """Read and validate a mission (``need="mission"``: goals required) or a task (``need="task"``)."""
     from .servo import ServoSettings
@@ -302,7 +360,12 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     except ValidationError as exc:
         raise _first_error(path, exc) from None
     sc = raw.scene
-    scene = _scene(path, "scene", sc.texture, sc.size_m, sc.gsd_m, sc.textureless)
+    placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, "scene", sc.texture, sc.textureless,
+                                                                  None)
+    if placed is None:
+        scene, frame = _scene(path, "scene", sc.texture, sc.size_m, sc.gsd_m, sc.textureless), Frame()
+    else:
+        scene, frame = placed
     c = raw.camera
     if c.fx is not None:
         camera = Camera(c.width, c.height, c.fx, c.fy or c.fx, c.cx, c.cy)
@@ -317,9 +380,15 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
         constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c,
     )
-    m = Mission(path, raw, scene, camera, settings)
+    m = Mission(path, raw, scene, camera, settings, frame=frame)
     w = raw.world
-    if w is not None and (w.texture or w.size_m or w.gsd_m or w.textureless):
+    if w is not None and w.texture and not (w.size_m or w.gsd_m) and frame.mapped:
+        placed = _georeferenced(path, "world", w.texture, w.textureless, frame)
+        if placed is None:
+            raise MissionError(path, "world.texture", "the scene is georeferenced but this texture is "
+                               "not: give the world's size_m or gsd_m (it is then centred on the scene)")
+        m.world_scene = placed[0]
+    elif w is not None and (w.texture or w.size_m or w.gsd_m or w.textureless):
         tex = w.texture or sc.texture
         size = w.size_m if (w.size_m or w.gsd_m) else (scene.size_m if w.texture is None else None)
         gsd = w.gsd_m if w.size_m is None else None
@@ -327,9 +396,9 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
             size = scene.size_m  # a newer image of the same place: same extent unless told
         m.world_scene = _scene(path, "world", tex, size, gsd, w.textureless)
     for i, g in enumerate(raw.goals):
-        m.goals.append(_pose(path, f"goals[{i}].pose", g.pose, scene, camera))
+        m.goals.append(_goal(path, f"goals[{i}]", g, m))
     if raw.start is not None:
-        m.start = _pose(path, "start.pose", raw.start.pose, scene, camera, strict=False)
+        m.start = _goal(path, "start", raw.start, m, strict=False)
     if raw.initial is not None:
         m.initial = _pose(path, "initial.pose", raw.initial.pose, scene, camera, strict=False)
     if raw.desired is not None:
@@ -342,7 +411,18 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     return m
 
 
-def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = True) -> np.ndarray:
+def _goal(path: Path, table: str, goal: GoalTable, m: Mission, strict: bool = True) -> np.ndarray:
+    """A goal table of any form -> wMc in the local frame, validated as :func:`_pose`."""
+    try:
+        pose, key = goal_pose(goal, m.frame)
+    except ValueError as exc:
+        form = "easting" if goal.easting is not None else "lat"
+        raise MissionError(path, f"{table}.{form}", str(exc)) from None
+    return _pose(path, f"{table}.{key}", pose, m.scene, m.camera, strict, m.frame)
+
+
+def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = True,
+          frame: Frame | None = None) -> np.ndarray:
     """Pose vector -> wMc, refusing a view that falls outside the scene (``strict``)."""
     from .render import ground_point
 
@@ -357,10 +437,15 @@ def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = Tr
             if p is None or not scene.contains(float(p[0]), float(p[1])):
                 where = "above the horizon" if p is None else f"at ({p[0]:.3g}, {p[1]:.3g}) m"
                 w, h = scene.size_m
+                on_map = ""
+                if frame is not None and frame.mapped:
+                    x0, y0, x1, y1 = scene.bounds
+                    (e0, n0), (e1, n1) = frame.to_map(np.array([[x0, y0], [x1, y1]]))
+                    on_map = f"; the raster covers easting {e0:.1f}..{e1:.1f}, northing {n0:.1f}..{n1:.1f}"
                 raise MissionError(
                     path, key,
                     f"view falls outside the scene (image corner {where}; scene is "
-                    f"{w:.4g} x {h:.4g} m centred on the origin)",
+                    f"{w:.4g} x {h:.4g} m centred on the origin{on_map})",
                 )
     return wMc
 

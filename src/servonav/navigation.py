@@ -408,6 +408,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
     out = res.to_json() | {
         "mission": str(mission.path.resolve()),
+        "frame": mission.frame.to_json(),
         "goal_tolerance_m": tol,
         "robot": mission.world.robot,
         "memory_size": len(memory),

@@ -1,6 +1,7 @@
 """Planar textured scene: an orthophoto draped on the plane Z = 0 of the world frame.
 
-The texture is centred on the world origin; texture columns run along +X (east) and texture rows along
+The texture is centred on the world origin (a georeferenced world raster: on its place in the
+mission's frame, :mod:`servonav.geo`); texture columns run along +X (east) and texture rows along
 -Y (image top = north). Texels are squares of the ground sampling distance (GSD) when the metric size
 keeps the aspect ratio; they may be rectangles otherwise.
 """
@@ -50,44 +51,42 @@ def to_grey(image: np.ndarray) -> np.ndarray:
 
 
 def read_texture(path: str | Path) -> tuple[np.ndarray, float | None]:
-    """Read an image file as grey float32 and, for a GeoTIFF, its ground sampling distance (m/px).
+    """Read an image file as grey float32 (no-data as NaN) and, for a GeoTIFF, its ground sampling
+    distance (m/px, geometric mean of the two pixel sides) — through :func:`servonav.geo.read_raster`.
 
     Returns ``(grey, gsd)`` where ``gsd`` is ``None`` when the file carries no georeferencing.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise SceneError(f"{path}: texture file not found")
-    gsd = None
-    if path.suffix.lower() in (".tif", ".tiff"):
-        import tifffile
+    raster = _read(path)
+    px = raster.pixel_size
+    return raster_grey(raster, path), (None if px is None else float(np.sqrt(px[0] * px[1])))
 
-        try:
-            with tifffile.TiffFile(path) as tif:
-                page = tif.pages[0]
-                data = page.asarray()
-                tag = page.tags.get("ModelPixelScaleTag")
-                if tag is not None:
-                    sx, sy = float(tag.value[0]), float(tag.value[1])
-                    if sx > 0 and sy > 0:
-                        gsd = (sx, sy)
-        except Exception as exc:  # tifffile raises many types on bad files
-            raise SceneError(f"{path}: cannot read TIFF ({exc})") from exc
-        if data.ndim == 3 and data.shape[0] in (3, 4) and data.shape[2] > 4:  # planar bands
-            data = np.moveaxis(data, 0, -1)
-    else:
-        data = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        if data is None:
-            raise SceneError(f"{path}: not a readable image (PNG/JPEG/TIFF expected)")
-        if data.ndim == 3:
-            data = cv2.cvtColor(data, cv2.COLOR_BGRA2RGBA if data.shape[2] == 4 else cv2.COLOR_BGR2RGB)
+
+def _read(path: str | Path):
+    from .geo import RasterError, read_raster
+
+    try:
+        return read_raster(path)
+    except RasterError as exc:
+        raise SceneError(str(exc)) from None
+
+
+def raster_grey(raster, path: str | Path = "texture") -> np.ndarray:
+    """Grey float32 texture of a :class:`~servonav.geo.Raster`, NaN on its no-data pixels."""
+    data = raster.data
     if data.ndim not in (2, 3) or min(data.shape[:2]) < 2:
         raise SceneError(f"{path}: image of shape {data.shape} is not a 2-D texture")
-    return to_grey(data), (None if gsd is None else float(np.sqrt(gsd[0] * gsd[1])))
+    grey = to_grey(data)
+    if not raster.valid.all():
+        if not raster.valid.any():
+            raise SceneError(f"{path}: every pixel is no-data")
+        grey[~raster.valid] = np.nan
+    return grey
 
 
 @dataclass
 class PlanarScene:
-    """A textured plane Z = 0 of metric size ``size_m = (width, height)`` centred on the origin.
+    """A textured plane Z = 0 of metric size ``size_m = (width, height)`` centred on ``center_m``
+    (the origin, except for a world raster placed by its georeference, see :mod:`servonav.geo`).
 
     ``texture`` is grey float32, rows x cols. ``textureless`` rectangles ``(x0, y0, x1, y1)`` in metres
     are painted with a uniform grey (the mean of the texture, or ``fill``).
@@ -98,6 +97,7 @@ class PlanarScene:
     textureless: list[Rect] = field(default_factory=list)
     fill: float | None = None
     name: str = "scene"
+    center_m: tuple[float, float] = (0.0, 0.0)  # where the texture's centre lies in the frame (m)
 
     def __post_init__(self) -> None:
         tex = np.asarray(self.texture, dtype=np.float32)
@@ -107,9 +107,10 @@ class PlanarScene:
         if not (np.isfinite(w) and np.isfinite(h) and w > 0 and h > 0):
             raise SceneError(f"scene size must be positive and finite, got {self.size_m}")
         self.size_m = (w, h)
+        self.center_m = (float(self.center_m[0]), float(self.center_m[1]))
         tex = np.ascontiguousarray(tex.copy())
         if self.textureless:
-            value = float(np.mean(tex)) if self.fill is None else float(self.fill)
+            value = float(np.nanmean(tex)) if self.fill is None else float(self.fill)
             for rect in self.textureless:
                 r0, r1, c0, c1 = self.rect_to_texels(rect)
                 tex[r0:r1, c0:c1] = value
@@ -135,6 +136,23 @@ class PlanarScene:
             size_m = (cols * gsd, rows * gsd)
         return cls(grey, tuple(size_m), list(textureless or []), name=Path(path).stem)
 
+    @classmethod
+    def from_raster(
+        cls,
+        raster,
+        textureless: list[Rect] | None = None,
+        center_m: tuple[float, float] = (0.0, 0.0),
+        name: str = "scene",
+    ) -> PlanarScene:
+        """A scene from a north-up :class:`~servonav.geo.Raster`: its pixel size gives the metric size
+        (rectangular texels allowed), ``center_m`` where its centre lies in the frame."""
+        px = raster.pixel_size
+        if px is None:
+            raise SceneError(f"{name}: no georeference: give size_m or gsd_m")
+        rows, cols = raster.shape
+        return cls(raster_grey(raster, name), (cols * px[0], rows * px[1]), list(textureless or []),
+                   name=name, center_m=center_m)
+
     # -- coordinates --------------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
@@ -154,12 +172,14 @@ class PlanarScene:
         """
         rows, cols = self.shape
         sx, sy = cols / self.size_m[0], rows / self.size_m[1]
-        return np.array([[sx, 0.0, cols / 2.0 - 0.5], [0.0, -sy, rows / 2.0 - 0.5], [0.0, 0.0, 1.0]])
+        x0, y0 = self.center_m
+        return np.array([[sx, 0.0, cols / 2.0 - 0.5 - sx * x0], [0.0, -sy, rows / 2.0 - 0.5 + sy * y0],
+                         [0.0, 0.0, 1.0]])
 
     def rect_to_texels(self, rect: Rect) -> tuple[int, int, int, int]:
         """Texel slice bounds ``(r0, r1, c0, c1)`` covering a metric rectangle ``(x0, y0, x1, y1)``."""
-        x0, x1 = sorted(rect[0::2])
-        y0, y1 = sorted(rect[1::2])
+        x0, x1 = (v - self.center_m[0] for v in sorted(rect[0::2]))
+        y0, y1 = (v - self.center_m[1] for v in sorted(rect[1::2]))
         (w, h), (rows, cols) = self.size_m, self.shape
         c0 = int(np.clip(np.floor((x0 + w / 2) / w * cols), 0, cols))
         c1 = int(np.clip(np.ceil((x1 + w / 2) / w * cols), 0, cols))
@@ -170,7 +190,13 @@ class PlanarScene:
     def contains(self, x: float, y: float, margin: float = 0.0) -> bool:
         """Whether the world point ``(x, y)`` lies on the texture, ``margin`` metres inside its edge."""
         w, h = self.size_m
-        return abs(x) <= w / 2 - margin and abs(y) <= h / 2 - margin
+        return abs(x - self.center_m[0]) <= w / 2 - margin and abs(y - self.center_m[1]) <= h / 2 - margin
+
+    @property
+    def bounds(self) -> tuple[float, float, float, float]:
+        """``(x0, y0, x1, y1)`` metres: the texture's rectangle in the frame."""
+        (w, h), (cx, cy) = self.size_m, self.center_m
+        return cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
 
     def level(self, k: int) -> np.ndarray:
         """Texture pyramid level ``k`` (0 = full resolution), built on first use."""
@@ -183,4 +209,4 @@ class PlanarScene:
 
     def with_texture(self, texture: np.ndarray) -> PlanarScene:
         """A scene of the same size and textureless zones with another texture."""
-        return PlanarScene(texture, self.size_m, list(self.textureless), self.fill, self.name)
+        return PlanarScene(texture, self.size_m, list(self.textureless), self.fill, self.name, self.center_m)

@@ -51,7 +51,7 @@ def run(args) -> int:
 
     with progress("planning") as update:
         plan, memory = plan_mission(mission, progress=update)
-    plan_json = plan.to_json()
+    plan_json = plan.to_json() | {"frame": mission.frame.to_json()}
     write_json(out / "plan.json", plan_json)
     print(f"plan: {plan.reason}; d_min {plan.d_min * 1e3:.1f} mm, {plan_json['nodes_initial']} lattice "
           f"nodes, {plan_json['edges_evaluated']} edges evaluated ({plan_json['edges_rejected']} rejected), "

@@ -36,7 +36,8 @@ def run(args) -> int:
         res = mission_domain(m, args.config, settings,
                              lambda j: update(info=f"{j + 1}/{n_dirs} directions"))
     out = Path(args.out)
-    write_json(out / "domain.json", res.to_json() | {"mission": str(Path(args.mission).resolve())})
+    write_json(out / "domain.json", res.to_json() | {"mission": str(Path(args.mission).resolve()),
+                                                     "frame": m.frame.to_json()})
     ext = " ".join(f"{e * 1e3:.1f}" for e in res.extents)
     print(f"{args.config} {len(settings.dof)} DoF: extents (mm, direction 0 = +X, counter-clockwise): "
           f"{ext}; d_min {res.d_min * 1e3:.1f} mm; {res.tasks} tasks in {res.seconds:.1f} s")

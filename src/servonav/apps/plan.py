@@ -17,7 +17,7 @@ def run(args) -> int:
     out = Path(args.out)
     with progress("planning") as update:
         res, memory = plan_mission(m, update)
-    data = res.to_json()
+    data = res.to_json() | {"frame": m.frame.to_json()}
     if memory is not None:
         memory.save(out / "memory")
         data["memory"] = str((out / "memory").resolve())

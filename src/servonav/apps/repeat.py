@@ -40,7 +40,8 @@ def run(args) -> int:
         res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
                      truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
                      max_iterations=st.eps_t * len(memory), on_element=tick)
-    data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "robot": m.world.robot,
+    data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
+                            "robot": m.world.robot,
                             "memory_size": len(memory), "eps_e": m.raw.ptr.eps_e,
                             "frames_dropped": getattr(world, "dropped", 0)}
     out = Path(args.out)

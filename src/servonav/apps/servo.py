@@ -23,7 +23,8 @@ def run(args) -> int:
     robot = make_robot(m, world, m.initial)
     res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose)
     out = Path(args.out)
-    data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve())}
+    data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve()),
+                            "frame": m.frame.to_json()}
     write_json(out / "servo.json", data)
     state = "converged" if res.converged else "did not converge"
     print(f"{state} after {res.iterations} iterations ({res.reason}); "

@@ -30,7 +30,8 @@ def run(args) -> int:
     out = Path(args.out)
     res.memory.save(out / "memory")
     data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
-                            "mission": str(Path(args.mission).resolve()), "step_m": p.step,
+                            "mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
+                            "step_m": p.step,
                             "eps_d": p.eps_d, "feature": {"kind": spec.kind, "sigma": spec.sigma}}
     write_json(out / "teach.json", data)
     print(f"visual memory of {len(res.memory)} GZN images from {len(res.candidates)} candidates "

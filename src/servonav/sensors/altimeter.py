@@ -49,27 +49,20 @@ class HeightMap:
         """A DEM/DSM GeoTIFF (first band), or any single-band TIFF of heights in metres.
 
         Extent: ``size_m = (width, height)`` or ``gsd_m`` (metres per pixel) when given, else the
-        GeoTIFF ModelPixelScaleTag (33550). No-data: the GDAL_NODATA tag (42113), ``nodata``, and
-        non-finite values become NaN — masked (a beam footprint touching one measures nothing), never
-        used as a height. Raises ValueError when the extent is unknown or no height is valid.
+        GeoTIFF pixel size (read by :func:`servonav.geo.read_raster`). No-data: the file's no-data
+        value (GDAL_NODATA), ``nodata``, and non-finite values become NaN — masked (a beam footprint
+        touching one measures nothing), never used as a height. Raises ValueError when the extent is
+        unknown or no height is valid.
         """
-        import tifffile
+        from ..geo import read_raster
 
-        with tifffile.TiffFile(str(path)) as tif:
-            page = tif.pages[0]
-            data = page.asarray().astype(np.float32)
-            tags = {t.code: t.value for t in page.tags.values()}
+        raster = read_raster(path)  # GeoTIFF no-data (the GDAL_NODATA tag) is in raster.valid
+        data = raster.data.astype(np.float32)
         if data.ndim == 3:
-            data = data[..., 0] if data.shape[-1] < data.shape[0] else data[0]
-        bad = ~np.isfinite(data)
-        for nd in (nodata, tags.get(42113)):
-            if nd is None:
-                continue
-            try:
-                nd = float(str(nd).strip().strip("\x00"))
-            except ValueError:
-                continue
-            bad |= np.isclose(data, nd, rtol=0.0, atol=1e-3 * max(1.0, abs(nd)))
+            data = data[..., 0]
+        bad = ~raster.valid | ~np.isfinite(data)
+        if nodata is not None:
+            bad |= np.isclose(data, nodata, rtol=0.0, atol=1e-3 * max(1.0, abs(nodata)))
         if bad.all():
             raise ValueError(f"{path}: no valid height (every pixel is no-data)")
         data[bad] = np.nan
@@ -77,11 +70,10 @@ class HeightMap:
         if size_m is None:
             if gsd_m is not None:
                 size_m = (cols * gsd_m, rows * gsd_m)
-            elif 33550 in tags:
-                sx, sy = (float(v) for v in tags[33550][:2])
-                size_m = (cols * sx, rows * sy)
+            elif raster.pixel_size is not None:
+                size_m = (cols * raster.pixel_size[0], rows * raster.pixel_size[1])
             else:
-                raise ValueError(f"{path}: no ModelPixelScaleTag; give size_m or gsd_m")
+                raise ValueError(f"{path}: no georeference (pixel size); give size_m or gsd_m")
         return cls(data, tuple(float(v) for v in size_m))
 
     @property

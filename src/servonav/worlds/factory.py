@@ -45,6 +45,9 @@ def _mujoco_robot(mission, world: World, wMc: np.ndarray):
     reason = unavailable_reason()
     if reason:
         raise mission.error("world.robot", reason)
+    if world.scene.center_m != (0.0, 0.0):
+        raise mission.error("world.texture", "the MuJoCo worlds need the world texture centred on the "
+                            "scene's: give the world's size_m or gsd_m")
     try:
         lighting = Lighting.from_table(w.lighting)
     except ValueError as exc:
