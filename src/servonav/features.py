@@ -9,11 +9,19 @@ Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data
 
 Features are flattened row-major to ``(N,)`` float32, with a boolean mask of the same length; masked
 entries hold 0 and never take part in a cost, a mean or a control law.
+
+**Image mappings** (ViSP 3.7's luminance mappings): a feature may be taken on a *mapping* of the
+camera image rather than on the image itself, through a small interface (:class:`ImageMapping`):
+``map(I, mask) -> (I', mask')`` gives the image the feature is computed on and ``camera(K) -> K'`` the
+intrinsics of that image, so that the photometric interaction matrix of the mapped image follows from
+its own gradients (``L_I' = -∇I'ᵀ L_x(K')``, Eq. 2.24). :class:`PyramidLevel` (a Gaussian pyramid
+level) is the one mapping used by the coarse-to-fine positioning task (:mod:`servonav.servo`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Protocol
 
 import cv2
 import numpy as np
@@ -175,3 +183,62 @@ def zn_interaction(L_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: flo
     out = np.zeros_like(L_I)
     out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)
     return out
+
+
+class ImageMapping(Protocol):
+    """A mapping of the camera image on which a feature is taken (module doc).
+
+    ``map(image, mask)`` takes a ``(H, W)`` float32 image (NaN = no data) and its bool mask and returns
+    the mapped ``(H', W')`` image and mask; ``camera(camera)`` the intrinsics of the mapped image.
+    """
+
+    def map(self, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+
+    def camera(self, camera: Camera) -> Camera: ...
+
+
+@dataclass(frozen=True)
+class PyramidLevel:
+    """Level ``level`` (≥ 1) of a Gaussian pyramid: the image halved ``level`` times by ``cv2.pyrDown``
+    (5x5 Gaussian, then every other pixel), so output pixel ``i`` sits on input pixel ``2 i``.
+
+    A mapped pixel is valid only when all the input pixels of its 5x5 kernel were (NaN propagates);
+    the camera of level ``l`` is the input camera with ``fx, fy, cx, cy`` divided by ``2**l``.
+    """
+
+    level: int
+
+    def __post_init__(self) -> None:
+        if self.level < 1:
+            raise ValueError(f"a pyramid level is >= 1, got {self.level}")
+
+    def map(self, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        full = bool(mask.all())
+        out = image.astype(np.float32, copy=False) if full else \
+            np.where(mask, image, np.nan).astype(np.float32)
+        for _ in range(self.level):
+            out = cv2.pyrDown(out)
+        return out, (np.ones(out.shape, bool) if full else np.isfinite(out))
+
+    def camera(self, camera: Camera) -> Camera:
+        s = 0.5**self.level
+        w, h = camera.width, camera.height
+        for _ in range(self.level):
+            w, h = (w + 1) // 2, (h + 1) // 2
+        return Camera(w, h, camera.fx * s, camera.fy * s, camera.cx * s, camera.cy * s)
+
+
+def pyramid_levels(levels: int, shape: tuple[int, int], min_side: int = 12) -> list[PyramidLevel]:
+    """The coarse levels of a ``levels``-level pyramid of an image of ``shape`` (coarsest first).
+
+    Level 0 (the image itself) is not included; levels whose smaller side would fall under
+    ``min_side`` pixels are dropped (too few pixels inside the border for a feature).
+    """
+    out = []
+    h, w = shape
+    for lv in range(1, max(int(levels), 1)):
+        h, w = (h + 1) // 2, (w + 1) // 2
+        if min(h, w) < min_side:
+            break
+        out.append(PyramidLevel(lv))
+    return out[::-1]

@@ -152,6 +152,7 @@ class ServoTable(_Strict):
     switching: Literal["velocity", "error", "cost", "blend"] = "velocity"
     robust: Literal["none", "huber", "tukey"] = "none"  # M-estimator in the control law (IRLS)
     robust_c: Positive | None = None  # its tuning constant in MAD units (None: 1.345 / 4.685)
+    levels: Annotated[int, Field(ge=1, le=8)] = 1  # coarse to fine: Gaussian-pyramid levels (servo.py)
 
     @field_validator("dof")
     @classmethod
@@ -378,7 +379,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         dof=s.dof, feature=FeatureSpec(s.feature, s.sigma), law=s.law, gain=s.gain, mu=s.mu,
         mu_switch=s.mu_switch, mu_final=s.mu_final,
         eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
-        constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c,
+        constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c, levels=s.levels,
     )
     m = Mission(path, raw, scene, camera, settings, frame=frame)
     w = raw.world

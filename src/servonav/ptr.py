@@ -478,7 +478,7 @@ def hover_servo(
     cost reaches ``eps_max`` (failed) or the robot faults. ``truth`` is read by the logger only.
     """
     st = dataclasses.replace(settings, eps_t=int(iterations), eps_d=0.0, stall=0.0, patience=10**9,
-                             min_overlap=0.0)
+                             min_overlap=0.0, levels=1)
     switch = HoverSwitch(target.law(st), eps_min, eps_max, servo)
     errors: list[float] = []
 

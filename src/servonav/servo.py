@@ -12,6 +12,16 @@ The loop (thesis Eq. 4.1, 4.2, 6.1) is given
 It iterates image -> feature -> error -> u -> robot until a success criterion holds:
 ``evaluation`` (position error < ε_d and each angle error < ε_o, needs ``truth``) or ``navigability``
 (‖u‖ < ε_v), within ε_t iterations, or until it diverges (the reason is reported).
+
+**Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
+same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
+``mapping`` is a :class:`~servonav.features.PyramidLevel`), precomputed when the target is made. The
+loop starts on the coarsest level and moves one level finer when the **level-switch rule** holds: the
+level's best cost has not fallen by more than ``level_tol`` (2 %) for ``level_patience`` (3)
+consecutive images, i.e. the level has converged as far as its resolution lets it, or its image lost
+too much of the desired support, or it ran ``eps_t / levels`` iterations. Every criterion that ends a
+task (‖u‖ < ε_v, ``stop``, stall, false convergence, divergence) is judged on the finest level only,
+which is the plain feature, target and control law: its accuracy is unchanged.
 """
 
 from __future__ import annotations
@@ -27,10 +37,12 @@ from .camera import Camera
 from .control import ControlLaw, SingularTask, dof_indices
 from .features import (
     FeatureSpec,
+    ImageMapping,
     gradients,
     luminance_interaction,
     normalize,
     preprocess,
+    pyramid_levels,
     zn_interaction,
 )
 from .geometry import matrix_to_pose, pose_error
@@ -78,6 +90,10 @@ class ServoSettings:
     # robust_c: its tuning constant in units of the MAD scale (None: 1.345 Huber, 4.685 Tukey).
     robust: str = "none"
     robust_c: float | None = None
+    # Coarse to fine (module doc): pyramid levels (1 = the plain feature) and the level-switch rule.
+    levels: int = 1
+    level_tol: float = 0.1
+    level_patience: int = 3
 
     @classmethod
     def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
@@ -86,7 +102,11 @@ class ServoSettings:
 
 @dataclass
 class Target:
-    """A desired feature ``s*`` with its support mask and interaction matrix ``L`` (N x 6)."""
+    """A desired feature ``s*`` with its support mask and interaction matrix ``L`` (N x 6).
+
+    ``mapping`` (None: the image itself) maps a current image to the one this feature is taken on
+    (a pyramid level); ``coarse`` holds the targets of the coarser levels, coarsest first (module doc).
+    """
 
     s: np.ndarray
     support: np.ndarray
@@ -94,6 +114,14 @@ class Target:
     spec: FeatureSpec
     image: np.ndarray | None = None
     pose: np.ndarray | None = None  # the pose the desired image was taken from, if known
+    mapping: ImageMapping | None = None
+    coarse: tuple[Target, ...] = ()
+    depth: float | None = None  # depth (m) of the scene at the image centre, when known
+
+    @property
+    def levels(self) -> tuple[Target, ...]:
+        """Coarse-to-fine targets: the coarse levels, then this one."""
+        return (*self.coarse, self)
 
     @property
     def weight(self) -> np.ndarray:
@@ -108,30 +136,44 @@ class Target:
                           robust=settings.robust, robust_c=settings.robust_c)
 
 
+def coarsest_side(dof: Sequence[int]) -> int:
+    """Smallest image side (pixels) of a coarse level: 12, or 24 when the tilts wx, wy are controlled
+    (their coupling with vy, vx is ill-conditioned on fewer pixels and a coarse step overshoots)."""
+    return 24 if (3 in dof or 4 in dof) else 12
+
+
 def make_target(
     settings: ServoSettings,
     camera: Camera,
     image: np.ndarray,
     mask: np.ndarray | None = None,
     wMc: np.ndarray | None = None,
+    mapping: ImageMapping | None = None,
 ) -> Target:
-    """Desired feature and its interaction matrix from a desired image.
+    """Desired feature and its interaction matrix from a desired image ``(H, W)`` float32.
 
     Depth: the exact plane depth at ``wMc`` when ``settings.depth == "plane"`` and ``wMc`` is known,
     else the constant ``settings.constant_z`` (or the camera height of ``wMc``, or 1 m).
+    ``mapping``: take the feature on ``mapping.map(image)`` seen by ``mapping.camera(camera)``; without
+    it, the coarse levels of ``settings.levels`` are made too (``Target.coarse``).
     """
     spec = settings.feature
     if mask is None:
         mask = np.isfinite(image)
+    full_image, full_mask, full_camera = image, mask, camera
+    if mapping is not None:
+        image, mask = mapping.map(image, mask)
+        camera = mapping.camera(camera)
     pre, pmask = preprocess(spec, image, mask)
     gu, gv, gmask = gradients(pre, pmask)
     if settings.depth == "plane" and wMc is not None:
         a, h = plane_inverse_depth(camera, wMc)
         x, y = camera.normalized_grid
         inv_z = a[0] * x + a[1] * y + a[2]
+        depth = 1.0 / float(a[2]) if a[2] > 0 else None
     else:
         z = settings.constant_z or (float(wMc[2, 3]) if wMc is not None else 1.0)
-        inv_z = 1.0 / z
+        inv_z, depth = 1.0 / z, z
     L = luminance_interaction(camera, gu, gv, inv_z)
     support = (gmask & pmask).reshape(-1)
     flat = pre.reshape(-1)
@@ -142,14 +184,20 @@ def make_target(
         s = np.where(support, flat, 0.0).astype(np.float32)
     L[~support] = 0.0
     pose = None if wMc is None else matrix_to_pose(wMc)
-    return Target(s, support, L, spec, image, pose)
+    coarse = () if mapping is not None else tuple(
+        make_target(settings, full_camera, full_image, full_mask, wMc, lv)
+        for lv in pyramid_levels(settings.levels, full_mask.shape, coarsest_side(settings.dof)))
+    return Target(s, support, L, spec, full_image, pose, mapping, coarse, depth)
 
 
 def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
     """Error ``e = s - s*`` (N,) float32, zero off the common support, and that support (bool).
 
-    Vectorised with weighted dot products (no fancy indexing): about 0.3 ms at 320x240.
+    Vectorised with weighted dot products (no fancy indexing): about 0.3 ms at 320x240. The image is
+    first mapped by ``target.mapping`` (a pyramid level) when the target has one.
     """
+    if target.mapping is not None:
+        image, mask = target.mapping.map(image, mask)
     pre, pmask = preprocess(target.spec, image, mask)
     flat = pre.reshape(-1)
     if pmask.all():
@@ -188,6 +236,7 @@ class ServoResult:
     position_error: float | None = None
     rotation_error: np.ndarray | None = None
     seconds: float = 0.0
+    level_switches: list[int] = field(default_factory=list)  # coarse to fine: iteration of each switch
 
     @property
     def ms_per_iteration(self) -> float:
@@ -209,6 +258,7 @@ class ServoResult:
             "rotation_error_rad": rot,
             "seconds": self.seconds,
             "ms_per_iteration": self.ms_per_iteration,
+            "level_switches": [int(k) for k in self.level_switches],
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -245,9 +295,9 @@ def positioning_task(
     except SingularTask as exc:
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
-    best, rising, stalled, prev_cost = np.inf, 0, 0, np.inf
+    ladder = CoarseToFine(target, law, settings)
+    rising, stalled, prev_cost = 0, 0, np.inf
     u = np.zeros(6)
-    need_overlap = settings.min_overlap * law.n_support
     for k in range(settings.eps_t):
         if k == settings.mu_switch and settings.law == "levenberg-marquardt":
             law.set_mu(settings.mu_final)
@@ -257,31 +307,29 @@ def positioning_task(
             break
         frame = robot.image()
         if frame is not None:  # None: dropped frame, keep the last command
-            img, mask = frame
-            e, common = current_error(target, img, mask)
-            n_common = int(common.sum())
-            if n_common < need_overlap:
-                res.end(Outcome.LEFT_TEXTURE,
-                        f"view left the texture ({n_common / max(law.n_support, 1):.0%} overlap)")
+            step = _level_step(ladder, frame, settings.min_overlap)
+            if isinstance(step, tuple) and isinstance(step[0], Outcome):
+                res.end(*step)
                 break
-            c = float(np.dot(e, e) / n_common)
-            try:
-                u = law.velocity(e, common if n_common < law.n_support else None)
-            except SingularTask as exc:
-                res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
-                break
+            u, c = step
             if log:
                 res.costs.append(c)
                 res.velocities.append(u.copy())
-            rising = rising + 1 if c > prev_cost else 0
-            prev_cost, best = c, min(best, c)
+            if ladder.observe(c, u):  # moved one level finer: costs of two levels do not compare
+                res.level_switches.append(k + 1)
+                rising, prev_cost = 0, np.inf
+            else:
+                rising = rising + 1 if c > prev_cost else 0
+                prev_cost = c
             if rising >= settings.patience:
                 res.end(Outcome.DIVERGED, f"diverged (cost rose {rising} iterations in a row)")
                 break
+        fine = ladder.finest
         res.iterations = k + 1
         if on_iteration is not None:
             on_iteration(k, prev_cost, u)
-        if criterion == "navigability" and frame is not None and np.linalg.norm(u) < settings.eps_v:
+        if (criterion == "navigability" and fine and frame is not None
+                and np.linalg.norm(u) < settings.eps_v):
             res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
             break
         if criterion == "evaluation":
@@ -291,18 +339,18 @@ def positioning_task(
                 res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
                 break
             un = float(np.linalg.norm(u))
-            if (settings.false_convergence and frame is not None
+            if (settings.false_convergence and fine and frame is not None
                     and un < settings.false_convergence_margin * settings.eps_v
                     and un * settings.dt < 0.2 * dpos):
                 res.end(Outcome.FALSE_CONVERGENCE,
                         f"false convergence: |u| = {un:.2g} near eps_v {dpos * 1e3:.2f} mm from "
                         "the goal (the navigation stage could switch here)")
                 break
-            stalled = stalled + 1 if np.linalg.norm(u) * settings.dt < settings.stall * settings.eps_d else 0
+            stalled = stalled + 1 if fine and un * settings.dt < settings.stall * settings.eps_d else 0
             if stalled >= 5:
                 res.end(Outcome.STALLED, f"stalled {dpos * 1e3:.2f} mm from the goal (local minimum)")
                 break
-        why = stop(k, prev_cost, u) if stop is not None and frame is not None else None
+        why = stop(k, prev_cost, u) if stop is not None and fine and frame is not None else None
         robot.command(u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
@@ -310,6 +358,88 @@ def positioning_task(
             res.end(Outcome.SWITCHED, why)
             break
     return _finish(res, truth, goal_wMc, t0)
+
+
+class CoarseToFine:
+    """The levels of a positioning task and the level-switch rule (module doc).
+
+    ``target``/``law`` are those of the current level; the finest level runs ``law`` (the task's own,
+    possibly a wrapper such as the navigation's look-ahead), the coarse ones a plain law of
+    ``settings`` on ``target.coarse``, made when first needed; a singular coarse level is skipped.
+    """
+
+    def __init__(self, target: Target, law, settings: ServoSettings) -> None:
+        self.settings = settings
+        self.targets = target.levels if settings.levels > 1 else (target,)
+        self.fine_law = law
+        self.index = -1
+        self.finer()
+
+    @property
+    def finest(self) -> bool:
+        return self.index == len(self.targets) - 1
+
+    @property
+    def target(self) -> Target:
+        return self.targets[self.index]
+
+    def finer(self) -> bool:
+        """Move to the next finer usable level; False when already on the finest."""
+        while not self.finest:
+            self.index += 1
+            self.best, self.waited, self.used, self.u_max = np.inf, 0, 0, 0.0
+            if self.finest:
+                self.law = self.fine_law
+                return True
+            try:
+                self.law = self.target.law(self.settings)
+                return True
+            except SingularTask:
+                continue
+        return False
+
+    def observe(self, cost: float, u: np.ndarray) -> bool:
+        """Record the cost and command of the current level's last image; move finer when the rule
+        holds."""
+        if self.finest:
+            return False
+        st = self.settings
+        self.used += 1
+        un = float(np.linalg.norm(u))
+        self.u_max = max(self.u_max, un)
+        if cost < self.best:
+            self.best, self.waited = cost, 0
+        else:
+            self.waited += 1
+        cap = max(1, st.eps_t // len(self.targets))
+        if (self.waited >= st.level_patience or self.used >= cap
+                or (self.used > 1 and un <= st.level_tol * self.u_max)):
+            return self.finer()
+        return False
+
+
+def _level_step(ladder: CoarseToFine, frame, min_overlap: float
+                ) -> tuple[np.ndarray, float] | tuple[Outcome, str]:
+    """Error, cost and command on the ladder's current level for one frame; a coarse level that lost
+    the view or is singular hands over to the next finer one. Returns ``(u, cost)``, or the outcome
+    and reason of the failure."""
+    img, mask = frame
+    while True:
+        target, law = ladder.target, ladder.law
+        e, common = current_error(target, img, mask)
+        n_common = int(common.sum())
+        if n_common < min_overlap * law.n_support:
+            if ladder.finer():
+                continue
+            return (Outcome.LEFT_TEXTURE,
+                    f"view left the texture ({n_common / max(law.n_support, 1):.0%} overlap)")
+        try:
+            u = law.velocity(e, common if n_common < law.n_support else None)
+        except SingularTask as exc:
+            if ladder.finer():
+                continue
+            return Outcome.SINGULAR, f"singular interaction matrix: {exc}"
+        return u, float(np.dot(e, e) / n_common)
 
 
 def _finish(res: ServoResult, truth, goal_wMc, t0: float) -> ServoResult:
