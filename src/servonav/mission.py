@@ -153,6 +153,8 @@ class ServoTable(_Strict):
     robust: Literal["none", "huber", "tukey"] = "none"  # M-estimator in the control law (IRLS)
     robust_c: Positive | None = None  # its tuning constant in MAD units (None: 1.345 / 4.685)
     levels: Annotated[int, Field(ge=1, le=8)] = 1  # coarse to fine: Gaussian-pyramid levels (servo.py)
+    bootstrap: bool = False  # one gated global registration when a task starts (registration.py)
+    bootstrap_psr: Positive = 8.0  # its least peak-to-sidelobe ratio
 
     @field_validator("dof")
     @classmethod
@@ -380,6 +382,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         mu_switch=s.mu_switch, mu_final=s.mu_final,
         eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
         constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c, levels=s.levels,
+        bootstrap=s.bootstrap, bootstrap_psr=s.bootstrap_psr,
     )
     m = Mission(path, raw, scene, camera, settings, frame=frame)
     w = raw.world

@@ -34,6 +34,7 @@ from .control import SingularTask
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
+from .registration import bootstrap_gate
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
@@ -270,12 +271,14 @@ def hybrid_servo_navigation(
     while True:
         last = index == n - 1
         st = settings
+        if settings.bootstrap and settings.bootstrap_max is None:  # gate: the hop the plan expects
+            st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
         if budget is not None:
             if budget <= 0:
                 res.outcome = Outcome.BUDGET
                 res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
                 break
-            st = dataclasses.replace(settings, eps_t=min(settings.eps_t, budget))
+            st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
         law = None
         stop = None
         if not last and switching in ("cost", "blend"):

@@ -13,6 +13,11 @@ It iterates image -> feature -> error -> u -> robot until a success criterion ho
 ``evaluation`` (position error < ε_d and each angle error < ε_o, needs ``truth``) or ``navigability``
 (‖u‖ < ε_v), within ε_t iterations, or until it diverges (the reason is reported).
 
+**Bootstrap** (``bootstrap``, beyond the thesis): on the first image, one global registration of the
+current image against the desired one (:func:`servonav.registration.bootstrap`: phase correlation,
+and log-polar yaw and scale when vz and wz are controlled) becomes one twist, applied only when its
+gate accepts it; the decision is logged in :attr:`ServoResult.bootstrap` either way.
+
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
 ``mapping`` is a :class:`~servonav.features.PyramidLevel`), precomputed when the target is made. The
@@ -47,6 +52,7 @@ from .features import (
 )
 from .geometry import matrix_to_pose, pose_error
 from .outcome import Outcome
+from .registration import bootstrap
 from .render import plane_inverse_depth
 
 
@@ -94,6 +100,12 @@ class ServoSettings:
     levels: int = 1
     level_tol: float = 0.1
     level_patience: int = 3
+    # Bootstrap (registration.py): one registration when the task starts, applied as one twist when
+    # its peak-to-sidelobe ratio is at least bootstrap_psr, it lowers the cost and its displacement is
+    # within bootstrap_max metres (None: no bound; the navigation stage sets the memory spacing).
+    bootstrap: bool = False
+    bootstrap_psr: float = 8.0
+    bootstrap_max: float | None = None
 
     @classmethod
     def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
@@ -117,6 +129,7 @@ class Target:
     mapping: ImageMapping | None = None
     coarse: tuple[Target, ...] = ()
     depth: float | None = None  # depth (m) of the scene at the image centre, when known
+    camera: Camera | None = None  # intrinsics of ``image`` (the bootstrap's registration needs them)
 
     @property
     def levels(self) -> tuple[Target, ...]:
@@ -187,7 +200,7 @@ def make_target(
     coarse = () if mapping is not None else tuple(
         make_target(settings, full_camera, full_image, full_mask, wMc, lv)
         for lv in pyramid_levels(settings.levels, full_mask.shape, coarsest_side(settings.dof)))
-    return Target(s, support, L, spec, full_image, pose, mapping, coarse, depth)
+    return Target(s, support, L, spec, full_image, pose, mapping, coarse, depth, full_camera)
 
 
 def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
@@ -237,6 +250,7 @@ class ServoResult:
     rotation_error: np.ndarray | None = None
     seconds: float = 0.0
     level_switches: list[int] = field(default_factory=list)  # coarse to fine: iteration of each switch
+    bootstrap: dict | None = None  # the bootstrap's measurement and gate decision, when it ran
 
     @property
     def ms_per_iteration(self) -> float:
@@ -259,6 +273,7 @@ class ServoResult:
             "seconds": self.seconds,
             "ms_per_iteration": self.ms_per_iteration,
             "level_switches": [int(k) for k in self.level_switches],
+            "bootstrap": self.bootstrap,
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -306,6 +321,13 @@ def positioning_task(
             res.end(Outcome.FAULT, f"robot fault: {fault}")
             break
         frame = robot.image()
+        if frame is not None and settings.bootstrap and res.bootstrap is None:
+            twist, decision = _bootstrap(target, frame, settings)
+            res.bootstrap = decision
+            if twist is not None:
+                res.iterations = k + 1
+                robot.command(twist, settings.dt)
+                continue
         if frame is not None:  # None: dropped frame, keep the last command
             step = _level_step(ladder, frame, settings.min_overlap)
             if isinstance(step, tuple) and isinstance(step[0], Outcome):
@@ -416,6 +438,22 @@ class CoarseToFine:
                 or (self.used > 1 and un <= st.level_tol * self.u_max)):
             return self.finer()
         return False
+
+
+def _bootstrap(target: Target, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
+    """The bootstrap twist (None if refused) and its decision (a dict, for the log)."""
+    if target.image is None or target.camera is None or target.depth is None:
+        return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
+    img, mask = frame
+    current = np.where(mask, img, np.nan).astype(np.float32)
+    dof = settings.dof
+    twist, dec = bootstrap(target.image, current, target.camera, target.depth,
+                           rotation_and_scale=2 in dof and 5 in dof, spec=settings.feature,
+                           min_psr=settings.bootstrap_psr, max_displacement=settings.bootstrap_max,
+                           dt=settings.dt)
+    if twist is not None:
+        twist = np.where(np.isin(np.arange(6), dof), twist, 0.0)
+    return twist, dec.to_json()
 
 
 def _level_step(ladder: CoarseToFine, frame, min_overlap: float

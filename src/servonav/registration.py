@@ -1,0 +1,349 @@
+"""Global registration for the bootstrap of a positioning task (beyond the thesis).
+
+When a task starts far from its target (outside the photometric basin), one registration of the
+current image against the desired one gives the in-plane similarity between them — translation by
+phase correlation, yaw and scale by the log-polar (Fourier–Mellin) transform of the amplitude
+spectra — which, for a camera above a plane, is a camera displacement: one twist that brings the
+robot near the target, where the servo takes over. :func:`bootstrap` gates it: it is applied only
+when the correlation peak is significant, the registered images agree better than the unregistered
+ones, and the displacement is within what the plan expects; the decision is always returned.
+
+Images are ``(height, width)`` float32 grey levels, NaN = no data. Pixel shifts ``(du, dv)`` are
+such that ``moving(p) ≈ reference(p - (du, dv))`` (the content moved by ``(du, dv)``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import cv2
+import numpy as np
+
+from .camera import Camera
+from .features import FeatureSpec, image_cost
+from .geometry import homogeneous, rotation_from_thetau, skew
+
+
+@dataclass(frozen=True)
+class PhaseCorrelation:
+    """Result of :func:`phase_correlation`: ``shift`` (du, dv) pixels, the peak-to-sidelobe ratio
+    ``psr`` (a z-score of the peak over the rest of the correlation surface) and the ``peak`` value."""
+
+    shift: tuple[float, float]
+    psr: float
+    peak: float
+
+
+def _prepare(image: np.ndarray, window: np.ndarray) -> np.ndarray:
+    valid = np.isfinite(image)
+    fill = float(image[valid].mean()) if valid.any() else 0.0
+    a = np.where(valid, image, fill).astype(np.float64)
+    return (a - fill) * window
+
+
+def phase_correlation(
+    reference: np.ndarray, moving: np.ndarray, bandwidth: float = 0.5
+) -> PhaseCorrelation:
+    """Translation between two images by phase correlation, with a significance measure.
+
+    Parameters
+    ----------
+    reference, moving : (H, W) float arrays
+        Grey images of the same shape; NaN pixels (no data) are filled with the mean.
+    bandwidth : float, optional
+        Standard deviation of the Gaussian low-pass applied to the normalised cross-power spectrum,
+        as a fraction of the Nyquist frequency (``1`` = no real attenuation).
+
+    Returns
+    -------
+    PhaseCorrelation
+        ``shift = (du, dv)`` in pixels (sub-pixel by a parabola through the peak and its neighbours)
+        with ``moving(p) ≈ reference(p - shift)``, within half the image size; ``psr``, the peak minus
+        the mean of the surface outside a window around the peak, over its standard deviation.
+
+    Notes
+    -----
+    Hanning-windowed images, cross-power spectrum normalised to unit amplitude (phase only), as
+    ``cv2.phaseCorrelate`` and ``skimage.registration.phase_cross_correlation`` do; the phase
+    normalisation makes the peak insensitive to illumination and contrast changes between dates, but
+    weights every frequency equally, so fine detail that changed between the images (or that the
+    sensor never resolved) adds noise: the low-pass keeps the frequencies that persist. The whole
+    surface is computed here (those functions return only the peak) so that the peak-to-sidelobe
+    ratio, a detection statistic that does not depend on the image content, can gate the result.
+    A shift of more than half the image wraps around.
+
+    References
+    ----------
+    .. [1] Kuglin, C. D. and Hines, D. C., "The phase correlation image alignment method", Proc.
+           IEEE Int. Conf. Cybernetics and Society, 1975.
+    .. [2] Bolme, D. S. et al., "Visual object tracking using adaptive correlation filters", CVPR
+           2010 (the peak-to-sidelobe ratio).
+    """
+    reference = np.asarray(reference, dtype=np.float64)
+    moving = np.asarray(moving, dtype=np.float64)
+    if reference.shape != moving.shape or reference.ndim != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
+    if not bandwidth > 0:
+        raise ValueError(f"bandwidth must be positive, got {bandwidth}")
+    h, w = reference.shape
+    window = cv2.createHanningWindow((w, h), cv2.CV_64F)
+    cross = np.conj(np.fft.rfft2(_prepare(reference, window))) * np.fft.rfft2(_prepare(moving, window))
+    cross /= np.maximum(np.abs(cross), 1e-12)
+    f0 = 0.5 * bandwidth
+    fy, fx = np.fft.fftfreq(h)[:, None], np.fft.rfftfreq(w)[None, :]
+    cross *= np.exp(-0.5 * (fx * fx + fy * fy) / (f0 * f0))
+    surface = np.fft.irfft2(cross, s=(h, w))
+    iy, ix = np.unravel_index(int(np.argmax(surface)), surface.shape)
+    peak = float(surface[iy, ix])
+    # Peak-to-sidelobe ratio outside ±4 standard deviations of the low-passed peak.
+    rad = max(2, int(np.ceil(4.0 / (2.0 * np.pi * f0))))
+    centred = np.roll(surface, (h // 2 - iy, w // 2 - ix), axis=(0, 1))
+    keep = np.ones(centred.shape, bool)
+    keep[max(0, h // 2 - rad):h // 2 + rad + 1, max(0, w // 2 - rad):w // 2 + rad + 1] = False
+    side = centred[keep]
+    psr = float((peak - side.mean()) / max(side.std(), 1e-12)) if side.size > 1 else 0.0
+
+    def vertex(a: float, b: float, c: float) -> float:
+        d = a - 2.0 * b + c
+        return float(np.clip(0.5 * (a - c) / d, -0.5, 0.5)) if abs(d) > 1e-12 else 0.0
+
+    sx = vertex(surface[iy, (ix - 1) % w], peak, surface[iy, (ix + 1) % w])
+    sy = vertex(surface[(iy - 1) % h, ix], peak, surface[(iy + 1) % h, ix])
+    du = (ix if ix <= w // 2 else ix - w) + sx
+    dv = (iy if iy <= h // 2 else iy - h) + sy
+    return PhaseCorrelation((float(du), float(dv)), psr, peak)
+
+
+@dataclass(frozen=True)
+class Similarity:
+    """In-plane similarity ``moving(p) ≈ reference(q)``, ``p = scale R(angle) (q - c) + c + shift``
+    about the principal point ``c``; ``psr`` of the translation peak (see :func:`phase_correlation`)."""
+
+    shift: tuple[float, float]
+    angle: float = 0.0
+    scale: float = 1.0
+    psr: float = 0.0
+
+    def matrix(self, center: tuple[float, float]) -> np.ndarray:
+        """2x3 affine matrix of ``q -> p`` (pixels)."""
+        c, s = self.scale * np.cos(self.angle), self.scale * np.sin(self.angle)
+        A = np.array([[c, -s], [s, c]])
+        ctr = np.asarray(center, dtype=float)
+        t = ctr - A @ ctr + np.asarray(self.shift, dtype=float)
+        return np.hstack([A, t[:, None]])
+
+
+def _log_polar_spectrum(image: np.ndarray, size: int) -> np.ndarray:
+    """Log-polar resampling of the high-pass-weighted amplitude spectrum (translation-invariant)."""
+    h, w = image.shape
+    window = cv2.createHanningWindow((w, h), cv2.CV_64F)
+    amp = np.abs(np.fft.fftshift(np.fft.fft2(_prepare(image, window))))
+    fy, fx = np.meshgrid(np.fft.fftshift(np.fft.fftfreq(h)), np.fft.fftshift(np.fft.fftfreq(w)),
+                         indexing="ij")
+    amp *= np.sqrt(fx * fx + fy * fy)  # ramp high-pass: the low frequencies carry no angle
+    amp = cv2.resize(np.log1p(amp).astype(np.float32), (size, size), interpolation=cv2.INTER_AREA)
+    radius = size / 2.0
+    return cv2.warpPolar(amp, (size, size), (size / 2.0, size / 2.0), radius,
+                         cv2.WARP_POLAR_LOG | cv2.INTER_LINEAR)
+
+
+def rotation_scale(reference: np.ndarray, moving: np.ndarray, size: int = 128) -> tuple[float, float]:
+    """Yaw (radians, counter-clockwise in the image) and scale of ``moving`` w.r.t. ``reference``.
+
+    Parameters
+    ----------
+    reference, moving : (H, W) float arrays
+        Grey images of one shape (NaN filled with the mean).
+    size : int, optional
+        Side of the square log-polar grid (angle and log-radius samples).
+
+    Returns
+    -------
+    angle, scale : float
+        ``moving`` ≈ ``reference`` rotated by ``angle`` and scaled by ``scale`` about the centre,
+        up to a translation. The angle is defined modulo π (the amplitude spectrum is symmetric):
+        :func:`similarity_registration` resolves it by the translation peak.
+
+    Notes
+    -----
+    Fourier–Mellin: a rotation and a scaling of an image rotate and inversely scale its amplitude
+    spectrum, which does not depend on translation; in log-polar coordinates both become shifts,
+    found by :func:`phase_correlation`. Resolution ``π / size`` in angle and
+    ``exp(log(size / 2) / size)`` in scale.
+
+    References
+    ----------
+    .. [1] Reddy, B. S. and Chatterji, B. N., "An FFT-based technique for translation, rotation,
+           and scale-invariant image registration", IEEE Trans. Image Processing 5(8), 1996.
+    """
+    a = _log_polar_spectrum(np.asarray(reference, dtype=np.float64), size)
+    b = _log_polar_spectrum(np.asarray(moving, dtype=np.float64), size)
+    pc = phase_correlation(a, b, bandwidth=1.0)
+    d_rho, d_theta = pc.shift  # warpPolar: columns = log radius, rows = angle
+    angle = 2.0 * np.pi * d_theta / size  # the spectrum rotates with the image
+    log_base = np.log(size / 2.0) / size
+    scale = float(np.exp(-d_rho * log_base))  # the spectrum shrinks when the image grows
+    angle = float((angle + np.pi / 2) % np.pi - np.pi / 2)
+    return angle, scale
+
+
+def similarity_registration(
+    reference: np.ndarray,
+    moving: np.ndarray,
+    center: tuple[float, float],
+    rotation_and_scale: bool = False,
+    bandwidth: float = 0.5,
+) -> Similarity:
+    """Similarity (translation; with ``rotation_and_scale``, yaw and scale too) of ``moving`` w.r.t.
+    ``reference`` about ``center`` (pixels): :func:`rotation_scale`, then :func:`phase_correlation`
+    of ``moving`` against ``reference`` warped by that rotation and scale, for both angles modulo π;
+    the one with the stronger translation peak is returned.
+    """
+    if not rotation_and_scale:
+        pc = phase_correlation(reference, moving, bandwidth)
+        return Similarity(pc.shift, 0.0, 1.0, pc.psr)
+    angle, scale = rotation_scale(reference, moving)
+    h, w = reference.shape
+    best = None
+    for a in (angle, angle + np.pi):
+        M = Similarity((0.0, 0.0), a, scale).matrix(center)
+        warped = cv2.warpAffine(np.asarray(reference, np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
+                                borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        pc = phase_correlation(warped, moving, bandwidth)
+        if best is None or pc.psr > best.psr:
+            a_wrapped = float((a + np.pi) % (2 * np.pi) - np.pi)
+            best = Similarity(pc.shift, a_wrapped, scale, pc.psr)
+    return best
+
+
+def similarity_displacement(sim: Similarity, camera: Camera, depth: float) -> np.ndarray:
+    """``cMd`` (4x4): the desired camera frame in the current one, for a camera at ``depth`` metres
+    over a fronto-parallel plane when the desired image maps onto the current one by ``sim``.
+
+    A ground point at normalized ``x_d`` in the desired view is at ``x_c = (Z* R x_d + t) / (Z* + t_z)``
+    in the current one, so ``scale = Z* / (Z* + t_z)``, the shift is ``f t_xy / (Z* + t_z)`` and the
+    angle is the yaw ``R``."""
+    tz = depth * (1.0 / sim.scale - 1.0)
+    zc = depth + tz
+    t = np.array([sim.shift[0] * zc / camera.fx, sim.shift[1] * zc / camera.fy, tz])
+    # The similarity is about the principal point: R (q - c) + c + shift. With the camera frame at
+    # the principal point that is exactly the model above.
+    R = rotation_from_thetau([0.0, 0.0, sim.angle])
+    return homogeneous(R, t)
+
+
+def displacement_twist(cMd: np.ndarray, dt: float) -> np.ndarray:
+    """Constant twist (6,) that moves a camera by ``cMd`` in ``dt`` seconds (SE(3) logarithm of a
+    displacement whose rotation is about one axis, inverse of :func:`~servonav.geometry.exponential_map`)."""
+    from .geometry import thetau_from_rotation
+
+    w = thetau_from_rotation(cMd[:3, :3])
+    theta = float(np.linalg.norm(w))
+    if theta < 1e-9:
+        V = np.eye(3) + 0.5 * skew(w)
+    else:
+        k = skew(w)
+        V = np.eye(3) + (1.0 - np.cos(theta)) / theta**2 * k + (theta - np.sin(theta)) / theta**3 * (k @ k)
+    v = np.linalg.solve(V, cMd[:3, 3])
+    return np.concatenate([v, w]) / dt
+
+
+@dataclass
+class BootstrapDecision:
+    """What the bootstrap measured and decided (logged in the task's result)."""
+
+    applied: bool
+    reason: str
+    shift_px: tuple[float, float] = (0.0, 0.0)
+    angle_rad: float = 0.0
+    scale: float = 1.0
+    psr: float = 0.0
+    displacement_m: float = 0.0
+    cost_before: float | None = None
+    cost_after: float | None = None
+    max_displacement_m: float | None = None
+
+    def to_json(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def bootstrap(
+    desired: np.ndarray,
+    current: np.ndarray,
+    camera: Camera,
+    depth: float,
+    *,
+    rotation_and_scale: bool,
+    spec: FeatureSpec,
+    min_psr: float,
+    max_displacement: float | None,
+    dt: float = 1.0,
+) -> tuple[np.ndarray | None, BootstrapDecision]:
+    """One-shot registration of ``current`` to ``desired`` turned into a twist, and its gate.
+
+    Parameters
+    ----------
+    desired, current : (H, W) float32
+        The desired image (from the model) and the current one (NaN = no data).
+    camera : Camera
+        Intrinsics of both images.
+    depth : float
+        Scene depth (m) at the image centre at the desired pose.
+    rotation_and_scale : bool
+        Estimate yaw and scale too (4 and 6 DoF), else only the translation.
+    spec : FeatureSpec
+        The servo's feature; the registered and unregistered images are compared by its cost.
+    min_psr : float
+        Least peak-to-sidelobe ratio of the translation peak.
+    max_displacement : float or None
+        Largest camera displacement (m) the plan expects here (e.g. the memory spacing); None: any.
+    dt : float
+        Seconds the twist is held.
+
+    Returns
+    -------
+    twist, decision
+        The twist (6,), or None when the gate refused it; the :class:`BootstrapDecision` either way.
+
+    Notes
+    -----
+    The gate applies the registration only when (1) the peak is significant (``psr >= min_psr``),
+    (2) the current image warped by it matches the desired one better than unwarped (the servo's
+    own cost falls), and (3) the displacement is within ``max_displacement``. A repetitive scene
+    (crop rows, parking lots) can give a strong peak one period away: (3) refuses it when the plan
+    says the target is near. A refusal leaves the robot where it is; the servo starts from there.
+    """
+    h, w = desired.shape
+    center = (float(camera.cx), float(camera.cy))
+    sim = similarity_registration(desired, current, center, rotation_and_scale)
+    cMd = similarity_displacement(sim, camera, depth)
+    dist = float(np.linalg.norm(cMd[:3, 3]))
+    dec = BootstrapDecision(False, "", sim.shift, sim.angle, sim.scale, sim.psr, dist,
+                            max_displacement_m=max_displacement)
+    if not np.isfinite(sim.psr) or sim.psr < min_psr:
+        dec.reason = f"refused: weak correlation peak (psr {sim.psr:.1f} < {min_psr:g})"
+        return None, dec
+    if max_displacement is not None and dist > max_displacement:
+        dec.reason = (f"refused: displacement {dist:.3g} m beyond the {max_displacement:.3g} m the plan "
+                      "expects (a peak elsewhere)")
+        return None, dec
+    # Current image brought into the desired view: p_current = M q_desired.
+    M = sim.matrix(center)
+    back = cv2.warpAffine(np.asarray(current, np.float32), M, (w, h),
+                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+    dec.cost_before = image_cost(spec, current, desired)
+    dec.cost_after = image_cost(spec, back, desired)
+    if not dec.cost_after < dec.cost_before:
+        dec.reason = (f"refused: registered cost {dec.cost_after:.3g} not below the unregistered "
+                      f"{dec.cost_before:.3g}")
+        return None, dec
+    dec.applied, dec.reason = True, f"applied: {dist:.3g} m (psr {sim.psr:.1f})"
+    return displacement_twist(cMd, dt), dec
+
+
+def bootstrap_gate(positions: np.ndarray, index: int, spacing: float, factor: float = 1.5) -> float:
+    """Largest bootstrap displacement (m) accepted when the task to element ``index`` starts:
+    ``factor`` times the hop from the previous element (the median spacing for the first one)."""
+    hop = float(np.linalg.norm(positions[index] - positions[index - 1])) if index > 0 else spacing
+    return factor * max(hop, 1e-12)

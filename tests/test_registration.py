@@ -1,0 +1,117 @@
+"""Global bootstrap: registration (phase correlation, log-polar yaw and scale), its twist and gate."""
+
+import numpy as np
+import pytest
+
+from servonav.camera import Camera
+from servonav.features import FeatureSpec
+from servonav.geometry import inverse, matrix_to_pose, nadir, pose_to_matrix
+from servonav.registration import (
+    bootstrap,
+    phase_correlation,
+    similarity_displacement,
+    similarity_registration,
+)
+from servonav.render import render
+from servonav.servo import ServoSettings, make_target, positioning_task
+from servonav.worlds.kinematic import KinematicRobot
+
+CAM = Camera(160, 120, 150.0, 150.0)
+GOAL = nadir(-0.2, -0.1, 0.25)
+
+
+@pytest.fixture(scope="module")
+def shipped_scene():
+    from importlib.resources import files
+
+    from servonav.scene import PlanarScene
+
+    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
+
+
+def test_phase_correlation_finds_a_shift_and_rejects_noise():
+    rng = np.random.default_rng(0)
+    a = rng.random((120, 160)).astype(np.float32)
+    b = np.roll(a, (7, -12), axis=(0, 1))
+    pc = phase_correlation(a, b)
+    assert pc.shift == pytest.approx((-12, 7), abs=0.3)
+    assert pc.psr > 20
+    noise = phase_correlation(a, rng.random((120, 160)).astype(np.float32))
+    assert noise.psr < 8
+    with pytest.raises(ValueError):
+        phase_correlation(a, a[:, :100])
+
+
+@pytest.mark.parametrize("offset", [
+    [0.05, 0.02, 0, 0, 0, 0],
+    [0.03, -0.04, 0.03, 0, 0, 0.3],
+    [-0.06, 0.0, -0.02, 0, 0, -0.5],
+])
+def test_registration_recovers_translation_yaw_scale(shipped_scene, offset):
+    """The displacement from the current camera to the desired one, from the two images alone."""
+    start = GOAL @ pose_to_matrix(offset)
+    desired, _ = render(shipped_scene, CAM, GOAL)
+    current, _ = render(shipped_scene, CAM, start)
+    yaw_scale = offset[2] != 0 or offset[5] != 0
+    sim = similarity_registration(desired, current, (CAM.cx, CAM.cy), yaw_scale)
+    got = matrix_to_pose(similarity_displacement(sim, CAM, 0.25))
+    want = matrix_to_pose(inverse(start) @ GOAL)
+    assert np.linalg.norm(got[:3] - want[:3]) < 0.004  # 4 mm of a 7 cm offset (2.4 px)
+    assert abs(got[5] - want[5]) < 0.01
+
+
+def _bootstrap(scene, start, **kw):
+    desired, _ = render(scene, CAM, GOAL)
+    current, _ = render(scene, CAM, start)
+    return bootstrap(desired, current, CAM, 0.25, rotation_and_scale=False, spec=FeatureSpec("zn"),
+                     min_psr=8.0, **kw)
+
+
+def test_gate_refuses_weak_or_too_far_peaks_and_says_so(shipped_scene):
+    near = GOAL @ pose_to_matrix([0.05, 0.02, 0, 0, 0, 0])
+    twist, dec = _bootstrap(shipped_scene, near, max_displacement=0.1)
+    assert twist is not None and dec.applied and dec.cost_after < dec.cost_before
+    assert np.linalg.norm(twist[:2] - [-0.05, -0.02]) < 0.003
+    twist, dec = _bootstrap(shipped_scene, near, max_displacement=0.02)  # the plan expects 2 cm
+    assert twist is None and not dec.applied and "beyond" in dec.reason
+    elsewhere = nadir(0.3, 0.2, 0.25)  # no overlap with the desired view: no true peak
+    twist, dec = _bootstrap(shipped_scene, elsewhere, max_displacement=None)
+    assert twist is None and not dec.applied and dec.reason.startswith("refused")
+
+
+@pytest.mark.parametrize("dof", [2, 4, 6])
+def test_bootstrap_then_pyramid_from_a_quarter_of_the_view(shipped_scene, dof):
+    """From 6.7 cm (a quarter of the 27 cm view), plain ZN fails; bootstrap + pyramid arrives, and
+    the result logs the gate's decision."""
+    off = [0.047, 0.047, 0, 0, 0, 0]
+    if dof >= 4:
+        off[2], off[5] = 0.02, 0.3
+    if dof == 6:
+        off[3], off[4] = 0.03, -0.02
+    start = GOAL @ pose_to_matrix(off)
+    view = lambda M: render(shipped_scene, CAM, M)  # noqa: E731
+    out = {}
+    for name, kw in (("plain", {}), ("bootstrap", {"levels": 4, "bootstrap": True})):
+        st = ServoSettings.make(dof=dof, feature=FeatureSpec("zn"), eps_o=1e-3, **kw)
+        target = make_target(st, CAM, *view(GOAL), GOAL)
+        robot = KinematicRobot(view, start)
+        out[name] = positioning_task(robot, target, st, "navigability", GOAL, robot.true_pose, log=False)
+    assert out["plain"].position_error > 0.005
+    res = out["bootstrap"]
+    assert res.converged and res.position_error < 5e-4
+    assert res.bootstrap["applied"] and res.bootstrap["reason"].startswith("applied")
+    assert res.to_json()["bootstrap"]["psr"] > 8
+
+
+def test_refused_bootstrap_leaves_the_robot_to_the_servo(shipped_scene):
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), eps_o=1e-3, bootstrap=True,
+                            bootstrap_max=0.01)
+    view = lambda M: render(shipped_scene, CAM, M)  # noqa: E731
+    target = make_target(st, CAM, *view(GOAL), GOAL)
+    start = GOAL @ pose_to_matrix([0.02, 0.0, 0, 0, 0, 0])
+    robot = KinematicRobot(view, start)
+    res = positioning_task(robot, target, st, "evaluation", GOAL, robot.true_pose)
+    assert not res.bootstrap["applied"] and "beyond" in res.bootstrap["reason"]
+    assert res.converged  # the servo alone, from where the robot was
+    first = res.poses[0][:3]
+    assert np.linalg.norm(first - start[:3, 3]) < 0.005  # no 2 cm jump on the first iteration
