@@ -23,12 +23,18 @@ COMMANDS: dict[str, str] = {
     "navigate": "SNA navigation stage: servo through the visual memory in the world.",
     "teach": "PT&R teach: straight-line visual memory with the GZN selection criterion.",
     "repeat": "PT&R repeat: hybrid GZN navigation with the update criterion (round trips).",
+    "replay": "Replay recorded frames through the navigation stage (open loop): commands, cost, element.",
     "report": "Gather the figures and JSON of an output folder into one report.html.",
 }
 
 
 def _mission_arg(p: argparse.ArgumentParser, what: str = "MISSION") -> None:
     p.add_argument("mission", metavar=f"{what}.toml", help=f"{what.lower()} file (TOML, see INTERFACE.md)")
+
+
+def _mcap_arg(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--mcap", metavar="FILE", default=None,
+                   help="also record an MCAP log (ROS 2 messages: images, commands, true pose, cost)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,6 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder; servo.json is written there")
     p.add_argument("--config", choices=("virtual", "hybrid", "real"), default="virtual",
                    help="virtual: model only; hybrid: world images to a model target; real: both world")
+    _mcap_arg(p)
 
     p = add("domain")
     _mission_arg(p)
@@ -72,6 +79,18 @@ def build_parser() -> argparse.ArgumentParser:
                    help="memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
                         "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
 
+    _mcap_arg(p)
+
+    p = add("replay")
+    _mission_arg(p)
+    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    p.add_argument("--frames", required=True,
+                   help="recorded frames: a folder of images (optional times.csv) or an MCAP file")
+    p.add_argument("--topic", default="/camera/image", help="image topic of an MCAP file")
+    p.add_argument("--out", required=True, help="output folder; replay.json is written there")
+    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None,
+                   help="memory access criterion (default: [servo] switching)")
+
     p = add("teach")
     _mission_arg(p)
     p.add_argument("--out", required=True, help="output folder; memory/ and teach.json are written there")
@@ -81,6 +100,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--memory", required=True, help="visual memory folder written by teach")
     p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
     p.add_argument("--round-trip", action="store_true", help="go to the last goal and come back")
+    _mcap_arg(p)
 
     p = add("report")
     p.add_argument("dir", help="an output folder of demo/plan/navigate/servo/teach/repeat")

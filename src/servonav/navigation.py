@@ -388,17 +388,21 @@ def goal_tolerance(settings: ServoSettings) -> float:
 
 
 def navigate_mission(mission, memory: SensoryMemory, switching: str | None = None,
-                     max_iterations: int | None = None, on_iteration=None) -> tuple[NavigationResult, dict]:
+                     max_iterations: int | None = None, on_iteration=None,
+                     wrap_robot: Callable | None = None) -> tuple[NavigationResult, dict]:
     """Experiment harness: the robot of ``[world]`` at ``mission.start`` (default: the first goal)
     navigates through ``memory``; returns the result and its navigation.json dictionary.
 
-    The harness, not the navigation stage, reads the ground truth (trajectory, final error)."""
+    The harness, not the navigation stage, reads the ground truth (trajectory, final error).
+    ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder)."""
     from .worlds.factory import make_robot, make_world
 
     switching = switching or mission.raw.servo.switching
     world = make_world(mission)
     start = mission.start if mission.start is not None else mission.goals[0]
     robot = make_robot(mission, world, start)
+    if wrap_robot is not None:
+        robot = wrap_robot(robot)
     st = mission.settings
     goal = mission.goals[-1]
     budget = max_iterations or st.eps_t * len(memory)

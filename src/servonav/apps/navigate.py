@@ -2,21 +2,24 @@
 
 Loads the memory (refused if it was planned for another mission, camera or feature), puts the robot
 of ``[world]`` at ``[start]`` (default: the first goal) and runs hybrid servo navigation through the
-memory; writes ``DIR2/navigation.json``. A mission that runs but misses its goal exits 0.
+memory; writes ``DIR2/navigation.json`` and ``DIR2/navigation.geojson`` (map coordinates), and with
+``--mcap FILE`` an MCAP log of the flight (ROS 2 messages). A mission that runs but misses its goal exits 0.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from ..gis import write_geojson
 from ..io import write_json
+from ..mcaplog import open_recorder
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
 from ..navigation import navigate_mission
 from ..progress import progress
 
 
-def navigate_with_progress(mission, memory, switching: str | None = None):
+def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
     """:func:`~servonav.navigation.navigate_mission` with a progress bar over the memory elements."""
     with progress("navigating", total=len(memory)) as update:
         state = {"index": 0}
@@ -26,19 +29,26 @@ def navigate_with_progress(mission, memory, switching: str | None = None):
                 update(index - state["index"], info=f"element {index}/{len(memory) - 1}")
                 state["index"] = index
 
-        return navigate_mission(mission, memory, switching=switching, on_iteration=tick)
+        return navigate_mission(mission, memory, switching=switching, on_iteration=tick,
+                                wrap_robot=wrap_robot)
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
     memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
                                 feature=feature_info(m.settings.feature))
-    res, data = navigate_with_progress(m, memory, getattr(args, "switching", None))
+    rec = open_recorder(getattr(args, "mcap", None))
+    res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
+                                       None if rec is None else rec.wrap)
     out = Path(args.out)
     write_json(out / "navigation.json", data)
+    write_geojson(out / "navigation.geojson", data)
+    if rec is not None:
+        counts = rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+        print(f"wrote {rec.path} ({sum(counts.values())} messages on {len(counts)} topics)")
     verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
     err = res.final_position_error
     print(f"{verdict}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} iterations, "
           f"final error {err * 1e3:.3f} mm, travelled {res.distance_travelled:.4f} m in {res.seconds:.2f} s")
-    print(f"wrote {out / 'navigation.json'}")
+    print(f"wrote {out / 'navigation.json'} and {out / 'navigation.geojson'}")
     return 0

@@ -1,10 +1,12 @@
 """``servonav plan MISSION.toml --out DIR``: SNA path-planning stage -> ``DIR/memory/`` (the visual
-memory) and ``DIR/plan.json``."""
+memory), ``DIR/plan.json`` and ``DIR/plan.geojson`` (memory poses, path, lattice, rejected edges,
+goals in map coordinates)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from ..gis import write_geojson
 from ..io import write_json
 from ..mission import load_mission
 from ..planning import plan_mission
@@ -22,6 +24,7 @@ def run(args) -> int:
         memory.save(out / "memory")
         data["memory"] = str((out / "memory").resolve())
     write_json(out / "plan.json", data)
+    write_geojson(out / "plan.geojson", data)
     split = ", ".join(f"{b} {res.time_split[b]:.2f}" for b in BLOCKS)
     print(f"d_min {res.d_min:.4g} m; {data['nodes_initial']} nodes initially, "
           f"{data['reinitializations']} re-initializations; {data['edges_evaluated']} edges judged, "
@@ -32,5 +35,5 @@ def run(args) -> int:
         print(f"planning failed: {res.reason}")
     else:
         print(f"wrote {out / 'memory'}")
-    print(f"wrote {out / 'plan.json'}")
+    print(f"wrote {out / 'plan.json'} and {out / 'plan.geojson'}")
     return 0

@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
+from ..mcaplog import open_recorder
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
 from ..progress import progress
@@ -25,7 +26,10 @@ def run(args) -> int:
                                 feature=feature_info(ptr_feature(m)))
     world = make_world(m)
     start = m.start if m.start is not None else m.goals[0]
+    rec = open_recorder(getattr(args, "mcap", None))
     robot = make_robot(m, world, start)
+    if rec is not None:
+        robot = rec.wrap(robot)
     st = ptr_settings(m)
     n_legs, n = (2 if args.round_trip else 1), len(memory)
     with progress("repeating", total=n_legs * n) as update:
@@ -46,6 +50,8 @@ def run(args) -> int:
                             "frames_dropped": getattr(world, "dropped", 0)}
     out = Path(args.out)
     write_json(out / "navigation.json", data)
+    if rec is not None:
+        rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]
         err_s = "n/a" if err is None else f"{err * 1e3:.2f} mm"

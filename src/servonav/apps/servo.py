@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
+from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..servo import make_target, positioning_task
 from ..worlds.factory import make_robot, make_world
@@ -20,8 +21,13 @@ def run(args) -> int:
     source = world if config == "real" else model
     img, mask = source.view(m.desired)
     target = make_target(m.settings, m.camera, img, mask, m.desired)
+    rec = open_recorder(getattr(args, "mcap", None))
     robot = make_robot(m, world, m.initial)
+    if rec is not None:
+        robot = rec.wrap(robot)
     res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose)
+    if rec is not None:
+        rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
     out = Path(args.out)
     data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve()),
                             "frame": m.frame.to_json()}

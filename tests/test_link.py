@@ -1,0 +1,86 @@
+"""The robot link over real sockets on 127.0.0.1: MAVLink velocity setpoints (pymavlink) out, framed
+images in, the simulated quadrotor at the other end at the camera rate. A short mission completes;
+a dropped link ends the mission with a stated reason within the timeout."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from servonav.camera import Camera
+from servonav.features import FeatureSpec
+from servonav.geometry import nadir, pose_error
+from servonav.navigation import hybrid_servo_navigation
+from servonav.outcome import Outcome
+from servonav.scene import PlanarScene
+from servonav.servo import ServoSettings
+from servonav.synth import aerial_texture
+from servonav.worlds.quadrotor import QuadrotorRobot
+from servonav.worlds.world import World
+
+pytest.importorskip("pymavlink")
+from test_navigation import line_memory  # noqa: E402
+
+from servonav.link import LinkRobot, VehicleSim, body_to_camera, camera_to_body  # noqa: E402
+
+RATE_HZ = 60.0
+DT = 1.0 / 30.0  # robot seconds per camera period (a 30 Hz camera, simulated 2x faster than real time)
+
+
+@pytest.fixture(scope="module")
+def setup():
+    scene = PlanarScene(aerial_texture(800, 600, seed=5), (4.0, 3.0))
+    camera = Camera(80, 60, 100.0, 100.0)
+    spec = FeatureSpec("zn")
+    mem, poses = line_memory(scene, camera, spec, n=4, step=0.05, z=1.0, x0=-0.1)
+    st = ServoSettings.make(dof=4, feature=spec, gain=1.0, dt=DT, eps_v=5e-3, eps_t=600)
+    return scene, camera, mem, poses, st
+
+
+def _fly(setup, drop_after=None, drop="close", timeout_s=1.0):
+    scene, camera, mem, poses, st = setup
+    start = nadir(-0.08, 0.015, 1.0)
+    drone = QuadrotorRobot(World(scene, camera, seed=2), start, latency_s=0.0, latency_std_s=0.0)
+    sim = VehicleSim(drone, DT, RATE_HZ, drop_after=drop_after, drop=drop).start()
+    link = LinkRobot(sim.mavlink_address, sim.image_address, camera.shape, timeout_s=timeout_s)
+    t0 = time.monotonic()
+    try:
+        res = hybrid_servo_navigation(link, mem, camera, st, switching="cost", max_iterations=2000)
+    finally:
+        wall = time.monotonic() - t0
+        sim.stop()
+        sim.join(5.0)
+        link.close()
+    return res, sim, link, drone, wall, poses
+
+
+def test_camera_body_mapping_round_trips():
+    u = np.array([0.1, -0.2, 0.3, 0.0, 0.0, 0.05])
+    np.testing.assert_allclose(body_to_camera(*camera_to_body(u)), u)
+    assert camera_to_body([0.0, -1.0, 0, 0, 0, 0])[:2] == (1.0, 0.0)  # image up = body forward
+
+
+def test_mission_over_mavlink_and_a_tcp_image_stream(setup):
+    res, sim, link, drone, wall, poses = _fly(setup)
+    assert res.completed, res.reason
+    dpos, _ = pose_error(drone.true_pose(), poses[-1])
+    assert dpos < 0.02  # metres, at 1 m altitude over a 4 x 3 m print
+    assert sim.error is None and not sim.thread.is_alive()
+    assert res.iterations - 1 <= link.commands <= res.iterations  # the converged iteration sends none
+    assert sim.setpoints >= 0.9 * link.commands
+    rate = link.frames / wall
+    assert rate > 0.5 * RATE_HZ  # frames per wall second: the camera rate, not a lock-step
+    print(f"link: {res.iterations} iterations, {link.frames} frames ({link.skipped} skipped), "
+          f"{sim.setpoints} setpoints, {sim.hover_periods} hover periods, {rate:.1f} frames/s, "
+          f"final error {dpos * 1e3:.1f} mm, {wall:.1f} s")
+
+
+@pytest.mark.parametrize("drop, words", [("close", "closed by the vehicle"),
+                                         ("silent", "no image for 0.5 s")])
+def test_dropped_link_ends_the_mission_with_a_reason(setup, drop, words):
+    res, sim, link, drone, wall, _ = _fly(setup, drop_after=25, drop=drop, timeout_s=0.5)
+    assert not res.completed and res.outcome is Outcome.FAULT
+    assert "link lost" in res.reason and words in res.reason, res.reason
+    assert link.frames <= 25 and wall < 10.0
