@@ -225,9 +225,11 @@ class PTRTable(_Strict):
     step: Positive = 0.01  # Δ, metres between candidate images on the line
     eps_d: Positive = 1.0  # selection: threshold on dC/ds, C = RMS GZN difference, per metre
     eps_e: Positive = 0.1  # update: GZN error threshold (per-pixel cost)
-    eps_min: Positive = 0.02  # positioning (3.6.1): hover while the per-pixel cost C <= eps_min
-    eps_max: Positive = 1.5  # ... servo while eps_min < C < eps_max; C >= eps_max: failed
-    settle: Annotated[int, Field(ge=0)] = 0  # null twists after each memory update (thesis: 20)
+    # positioning (3.6.1): hover while the per-pixel cost C <= eps_min (default: the thesis' ratio,
+    # ptr.HOVER_RATIO x eps_max), servo while eps_min < C < eps_max; C >= eps_max: failed
+    eps_min: Positive | None = None
+    eps_max: Positive = 1.5
+    settle: Annotated[int, Field(ge=0)] = 20  # null twists after each memory update (ptr.SETTLE_ITERATIONS)
 
 
 class MissionFile(_Strict):

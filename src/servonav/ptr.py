@@ -231,6 +231,13 @@ def ptr_settings(mission) -> ServoSettings:
 
 # -- repeat ---------------------------------------------------------------------------------------------
 
+# Thesis defaults. 3.5: "a null control input is sent to the robot each visual memory update during 20
+# iterations" (against the 184 ms image latency). 3.6.1: the servo/hover thresholds were set to
+# ε_min = 1.4e5 and ε_max = 2e5 in the thesis' cost units; only their ratio carries over to our
+# per-pixel cost.
+SETTLE_ITERATIONS = 20
+HOVER_RATIO = 1.4e5 / 2e5  # ε_min / ε_max
+
 
 class _Settle:
     """Robot wrapper: after each memory update, send ``n`` null twists (thesis 3.5: 20 iterations at
@@ -333,7 +340,7 @@ def repeat(
     *,
     round_trip: bool = False,
     truth: Callable[[], np.ndarray] | None = None,
-    settle_iterations: int = 0,
+    settle_iterations: int = SETTLE_ITERATIONS,
     tolerance: float | None = None,
     max_iterations: int | None = None,
     on_element: Callable[[int, int], None] | None = None,
@@ -465,7 +472,7 @@ def hover_servo(
     robot,
     target: Target,
     settings: ServoSettings,
-    eps_min: float,
+    eps_min: float | None,
     eps_max: float,
     iterations: int,
     truth: Callable[[], np.ndarray],
@@ -476,7 +483,9 @@ def hover_servo(
 
     Runs the one positioning-task loop with the :class:`HoverSwitch` law; it ends early only when the
     cost reaches ``eps_max`` (failed) or the robot faults. ``truth`` is read by the logger only.
+    ``eps_min=None`` takes the thesis' ratio, :data:`HOVER_RATIO` × ``eps_max``.
     """
+    eps_min = HOVER_RATIO * eps_max if eps_min is None else eps_min
     st = dataclasses.replace(settings, eps_t=int(iterations), eps_d=0.0, stall=0.0, patience=10**9,
                              min_overlap=0.0, levels=1)
     switch = HoverSwitch(target.law(st), eps_min, eps_max, servo)
