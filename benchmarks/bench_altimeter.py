@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import save
 
 from servonav.geometry import matrix_to_pose, nadir
 from servonav.memory import SensoryMemory
@@ -101,11 +102,13 @@ def main() -> None:
                   f"{j['edges_rejected']}, memory {j['memory_size']}, success {res.success}; time (s): "
                   + ", ".join(f"{b} {res.time_split[b]:.2f}" for b in BLOCKS))
             if not res.success:
-                rows.append((name, cost, res.d_min, j["nodes_final"], 0, res.seconds, None, 0, 0.0, False))
+                rows.append((name, cost, res.d_min, j["nodes_final"], 0, res.seconds, None, 0, 0.0, False,
+                             j["edges_rejected"], j["edges_evaluated"]))
                 continue
             err, iters, t_nav, done = navigate(sensor, st, res.path_poses)
             rows.append((name, cost, res.d_min, j["nodes_final"], j["memory_size"], res.seconds, err,
-                         iters, t_nav, done and err < 10 * st.eps_d))
+                         iters, t_nav, done and err < 10 * st.eps_d, j["edges_rejected"],
+                         j["edges_evaluated"]))
     print("\n| model | cost | d_min (m) | nodes | memory | planning (s) | final error (m) | iterations "
           "| navigation (s) | reached |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -113,6 +116,22 @@ def main() -> None:
         e = "-" if r[6] is None else f"{r[6]:.3f}"
         print(f"| {r[0]} | {r[1]} | {r[2]:.0f} | {r[3]} | {r[4]} | {r[5]:.2f} | {e} | {r[7]} | "
               f"{r[8]:.2f} | {r[9]} |")
+    keys = ("model", "cost", "d_min_m", "nodes", "memory", "planning_s", "final_error_m", "iterations",
+            "navigation_s", "reached", "edges_rejected", "edges_evaluated")
+    table = [dict(zip(keys, r, strict=True)) for r in rows]
+    parts = []
+    for r in table:
+        if r["cost"] != "distance":
+            continue
+        err = "not planned" if r["final_error_m"] is None else \
+            f"{'reached' if r['reached'] else 'not reached'}, {r['final_error_m'] * 1e3:.0f} mm final error"
+        parts.append(f"{r['model'].upper()}: {r['nodes']} nodes, {r['edges_rejected']} of "
+                     f"{r['edges_evaluated']} edges rejected, {r['memory']} elements, "
+                     f"{r['planning_s']:.2f} s, {err}")
+    save("bench_altimeter", table, summary="; ".join(parts) + " (16×16 beams, 2 DoF)",
+         what="a non-camera SNA sensor: a range-beam array over the real DSM/DTM, planned and navigated "
+              "by the same code", meta={"workers": args.workers, "altitude_m": Z, "noise_m": NOISE,
+                                        "eps_v": EPS_V})
 
 
 if __name__ == "__main__":

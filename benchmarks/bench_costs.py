@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import save
 
 from servonav.camera import Camera
 from servonav.features import normalize, smooth
@@ -161,12 +162,16 @@ def main(argv=None) -> int:
           f"{'half-height mm':>15s} {'argmin mm':>10s} {'min C / max C':>14s}"
     print(hdr)
     print("-" * len(hdr))
+    rows = []
     for c in COSTS:
         for lit in (False, True):
             for axis in ("x", "y"):
                 v = prof[(axis, lit)][c]
                 width, at = basin_width(offsets, v)
                 cw, hw = convex_width(offsets, v), half_height_width(offsets, v)
+                rows.append({"cost": c, "illumination_change": lit, "axis": axis, "monotone_m": width,
+                             "convex_m": cw, "half_height_m": hw, "argmin_m": at,
+                             "min_over_max": float(v.min() / v.max())})
                 print(f"{c:8s} {'yes' if lit else 'no':6s} {axis:4s} {width * 1e3:12.0f} {cw * 1e3:10.0f} "
                       f"{hw * 1e3:15.0f} {at * 1e3:10.0f} {v.min() / v.max():14.3f}")
     plot(out / "costs_fig3_2.png", offsets, prof,
@@ -174,6 +179,20 @@ def main(argv=None) -> int:
          "gamma 0.8)")
     print()
     print(f"wrote {out / 'costs_fig3_2.png'}")
+
+    def pick(c, lit, key):
+        return next(r[key] for r in rows if r["cost"] == c and r["illumination_change"] == lit
+                    and r["axis"] == "x")
+
+    summary = ("convex basin along x (mm): " + ", ".join(f"{c} {pick(c, False, 'convex_m') * 1e3:.0f}"
+                                                        for c in COSTS)
+               + "; min C / max C under the light change: "
+               + ", ".join(f"{c} {pick(c, True, 'min_over_max'):.3f}" for c in COSTS)
+               + f" ({camera.width}×{camera.height}, translations only)")
+    save("bench_costs", rows, summary=summary,
+         what="thesis fig. 3.2: SSD, GSSD, ZNSSD, GZNSSD around a pose, with and without a light change",
+         meta={"image": f"{camera.width}x{camera.height}", "altitude_m": args.altitude,
+               "sigma_px": args.sigma, "illumination": ILLUMINATION})
     return 0
 
 

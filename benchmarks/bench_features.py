@@ -13,6 +13,8 @@ from __future__ import annotations
 import time
 from importlib.resources import files
 
+from _results import save
+
 from servonav.camera import Camera
 from servonav.features import FeatureSpec
 from servonav.geometry import matrix_to_pose, nadir
@@ -32,6 +34,7 @@ def main() -> None:
     cam = Camera(160, 120, 150.0, 150.0)
     print("| spacing | feature | world | DoF | reached (< 0.5 mm) | final error (mm) | iterations | s |")
     print("|---|---|---|---|---|---|---|---|")
+    rows = []
     for step, dof in ((0.01, 2), (0.01, 4), (0.02, 2), (0.02, 4)):
         poses = [nadir(-0.1 + step * k, 0.02, 0.25) for k in range(int(round(0.2 / step)) + 1)]
         images = [render(scene, cam, M)[0] for M in poses]
@@ -46,8 +49,19 @@ def main() -> None:
                                               goal_wMc=poses[-1])
                 err = res.final_position_error
                 ok = res.completed and err < st.eps_d
+                rows.append({"spacing_m": step, "feature": kind, "world": world_name, "dof": dof,
+                             "reached": bool(ok), "completed": res.completed, "final_error_m": err,
+                             "iterations": res.iterations, "reason": res.reason,
+                             "seconds": time.perf_counter() - t0})
                 print(f"| {step * 100:.0f} cm | {kind} | {world_name} | {dof} | {'yes' if ok else 'no'} | "
                       f"{err * 1e3:.3f} | {res.iterations} | {time.perf_counter() - t0:.1f} |", flush=True)
+    hard = [r for r in rows if r["spacing_m"] == 0.02 and r["dof"] == 4 and r["world"] == "changed"]
+    summary = "2 cm memory, 4 DoF, changed light: " + ", ".join(
+        f"{r['feature']} {'reached' if r['reached'] else 'not reached'} ({r['final_error_m'] * 1e3:.3f} mm)"
+        for r in hard) + f"; {sum(r['reached'] for r in rows)}/{len(rows)} runs reach (160×120)"
+    save("bench_features", rows, summary=summary,
+         what="luminance / ZN / GZN when the world's light changes (gain 1.3, offset −20, γ 0.8, noise 3, "
+              "blur 0.8)", meta={"image": f"{cam.width}x{cam.height}", "changed": CHANGED})
 
 
 if __name__ == "__main__":

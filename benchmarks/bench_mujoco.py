@@ -23,6 +23,7 @@ import tempfile
 import time
 
 import numpy as np
+from _results import save
 
 from servonav.mission import load_mission
 from servonav.navigation import navigate_mission
@@ -91,9 +92,13 @@ def navigate(p: dict) -> dict:
     """Navigate a planned mission with the timed robot; prints its table row."""
     mission, j = p["mission"], p["plan"].to_json()
     head = f"| {p['name']} | {mission.planning.domain} | {1e3 * j['d_min_m']:.0f} | {j['nodes_initial']} | "
+    row = {"mission": p["name"], "domain": str(mission.planning.domain), "d_min_m": j["d_min_m"],
+           "nodes": j["nodes_initial"], "memory": j["memory_size"], "plan_s": p["plan_s"],
+           "image": f"{mission.camera.width}x{mission.camera.height}", "dof": len(mission.settings.dof),
+           "workers": p["plan"].workers}
     if p["memory"] is None:
         print(head + f"planning failed: {p['plan'].reason} |")
-        return p
+        return p | {"row": row | {"reached": False, "reason": p["plan"].reason}}
     with Instrumented() as inst:
         t0 = time.perf_counter()
         res, out = navigate_mission(mission, p["memory"])
@@ -105,7 +110,12 @@ def navigate(p: dict) -> dict:
     print(head + f"{j['memory_size']} | {p['plan_s']:.1f} | {res.iterations} | "
           f"{'yes' if out['reached_goal'] else 'NO'} | {1e3 * out['final_position_error_m']:.3f} | "
           f"{render:.2f} | {servo:.2f} | {physics:.2f} | {1e3 * total / n:.2f} |")
-    return p | {"robot": timed.robot, "result": res, "json": out}
+    if not out["reached_goal"]:
+        print(f"  {p['name']}: {res.reason}")
+    row |= {"iterations": res.iterations, "reached": out["reached_goal"], "reason": res.reason,
+            "final_error_m": out["final_position_error_m"], "render_ms": render, "servo_ms": servo,
+            "physics_ms": physics, "total_ms_per_iteration": 1e3 * total / n}
+    return p | {"robot": timed.robot, "result": res, "json": out, "row": row}
 
 
 def main() -> int:
@@ -123,6 +133,9 @@ def main() -> int:
         # from a process that has not rendered yet
         plans = [plan(f"UR5e bench {dof} DoF, 40 cm", bench_mission(tmp, dof=dof, size=(w, h)))
                  for dof in (2, 4)]
+        # the thesis' 6-DoF mission (goals 495 mm apart) on the UR5e with its real joint ranges
+        plans.append(plan("UR5e bench 6 DoF, 49.5 cm",
+                          bench_mission(tmp, dof=6, distance=0.495, size=(w, h), name="six.toml")))
         if not args.no_hybrid:
             plans += [plan(f"UR5e bench {dof} DoF, 40 cm",
                            bench_mission(tmp, dof=dof, domain="hybrid", size=(w, h))) for dof in (2, 4)]
@@ -143,6 +156,7 @@ def main() -> int:
                   f"{p['plan'].workers} workers): {p['plan'].time_split['domain']:.1f} s for "
                   f"{dom['tasks']} tasks, {dom['iterations']} iterations; extents (mm) "
                   f"{[round(1e3 * e) for e in dom['extents_m']]}")
+    rows = [p["row"] for p in done]
     drone = next((p for p in done if p["name"].startswith("quadrotor 100") and "robot" in p), None)
     if drone:
         lat = drone["robot"].latency()
@@ -154,6 +168,25 @@ def main() -> int:
               f"median {lat['pipeline_ms_median']:.2f} ms, p90 {lat['pipeline_ms_p90']:.2f} ms, max "
               f"{lat['pipeline_ms_max']:.2f} ms; simulated latency {lat['simulated_latency_s'] * 1e3:.0f} ms "
               f"-> image age {lat['image_age_s'] * 1e3:.1f} ms (the thesis' quadrotor: 184 ms)")
+        rows[done.index(drone)]["pipeline_ms_median"] = lat["pipeline_ms_median"]
+
+    def mm(r):
+        return "not planned" if "final_error_m" not in r else (
+            f"{1e3 * r['final_error_m']:.3f} mm" + ("" if r["reached"] else f" NOT reached ({r['reason']})"))
+
+    arm = [r for r in rows if r["mission"].startswith("UR5e") and r["domain"] == "virtual"]
+    quad = next((r for r in rows if r["mission"].startswith("quadrotor 100")), None)
+    its = [r["total_ms_per_iteration"] for r in arm if "total_ms_per_iteration" in r]
+    summary = ("UR5e (real joint ranges): " + "; ".join(f"{r['dof']} DoF {mm(r)}" for r in arm)
+               + (f"; {min(its):.0f}–{max(its):.0f} ms per iteration" if its else ""))
+    if quad is not None:
+        summary += f"; drone: {mm(quad)}"
+        if "pipeline_ms_median" in quad:
+            summary += f", camera pipeline {quad['pipeline_ms_median']:.1f} ms"
+    save("bench_mujoco", rows, summary=summary + f" ({w}×{h})",
+         what="MuJoCo UR5e at the thesis bench (40 cm, and the 6-DoF mission at 49.5 cm, at 15 cm over "
+              "a 1 m print) and a drone at 100 m, memories planned on our renderer",
+         meta={"image": f"{w}x{h}", "hybrid": not args.no_hybrid})
     return 0
 
 

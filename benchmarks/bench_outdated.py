@@ -29,6 +29,7 @@ from importlib.resources import files
 from pathlib import Path
 
 import cv2
+from _results import save
 
 from servonav.camera import Camera
 from servonav.features import FeatureSpec
@@ -180,8 +181,11 @@ def main() -> None:
     print("## ms per iteration, 6 DoF ZN: control law alone / whole iteration (median of 50)\n")
     print("| image | " + " | ".join(ROBUST) + " | robust / plain (whole iteration) |")
     print("|---|---|---|---|---|")
+    rows = []
     for w, h in ((320, 240), (640, 512)):
         t = iteration_times(w, h)
+        rows += [{"part": "ms per iteration", "image": f"{w}x{h}", "robust": r, "control_ms": t[r][0],
+                  "iteration_ms": t[r][1]} for r in ROBUST]
         cells = " | ".join(f"{t[r][0]:.3f} / {t[r][1]:.3f}" for r in ROBUST)
         ratio = ", ".join(f"{r} {t[r][1] / t['none'][1]:.2f}x" for r in ROBUST[1:])
         print(f"| {w}x{h} | {cells} | {ratio} |", flush=True)
@@ -192,7 +196,8 @@ def main() -> None:
           f"(goals {2e3 * half:.0f} mm apart; thesis: failed after 225 of 495 mm)\n")
     print(HEADER)
     for amount in (0.4, 1.0):
-        run(demo_mission(tmp, amount, half, delta), f"demo newer, change {amount:.1f}")
+        rows += [{"part": "demo", "change": amount, **r}
+                 for r in run(demo_mission(tmp, amount, half, delta), f"demo newer, change {amount:.1f}")]
 
     print("\n## (b) NAIP 2009 model, later summers as the world\n")
     tifs = sorted(NAIP.glob("*.tif")) if NAIP.is_dir() else []
@@ -214,8 +219,30 @@ def main() -> None:
             if world is None:
                 print(f"| {y} | — | no file | | | | | | |")
                 continue
-            run(naip_mission(tmp, model, world, nhalf), f"2009 → {y} ({int(y) - 2009} y)", scale_mm=0.0)
+            rows += [{"part": "naip", "world_year": int(y), **r} for r in
+                     run(naip_mission(tmp, model, world, nhalf), f"2009 → {y} ({int(y) - 2009} y)",
+                         scale_mm=0.0)]
     print(f"\ntotal {time.perf_counter() - t0:.1f} s (missions in {tmp})")
+    save("bench_outdated", rows, summary=summary(rows),
+         what="robust M-estimators (Huber, Tukey) against plain ZN on outdated meshes (demo survey; NAIP "
+              "2009 model against 2010–2020 worlds)", meta={"quick": args.quick, "years": args.years,
+                                                             "image": "160x120"})
+
+
+def summary(rows: list[dict]) -> str:
+    demo = [r for r in rows if r["part"] == "demo"]
+    naip = [r for r in rows if r["part"] == "naip"]
+    out = f"demo: {sum(r['reached'] for r in demo)}/{len(demo)} runs reach"
+    if naip:
+        ok = [r for r in naip if r["reached"]]
+        best = min(naip, key=lambda r: r["error"])
+        out += (f"; NAIP: {len(ok)}/{len(naip)} runs reach within {0.005 * NAIP_SCALE:.0f} m (best: "
+                f"{best['label']}, {best['robust']}, {best['error']:.1f} m)")
+    times = {r["robust"]: r["iteration_ms"] for r in rows if r["part"] == "ms per iteration"
+             and r["image"] == "320x240"}
+    if times:
+        out += ("; whole iteration at 320×240: " + ", ".join(f"{k} {v:.2f} ms" for k, v in times.items()))
+    return out + " (160×120 missions, 2 DoF)"
 
 
 if __name__ == "__main__":

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import save
 
 from servonav.camera import Camera
 from servonav.geometry import nadir
@@ -85,15 +86,34 @@ def main() -> None:
         y = np.array([p[1] for p in j["path_poses"]])
         print(f"path: {len(y)} poses, max |y| off the straight line {np.max(np.abs(y)):.1f} m")
         rows.append((name, res.d_min, j["nodes_initial"], j["memory_size"], j["edges_evaluated"],
-                     res.seconds))
+                     res.seconds, j["edges_rejected"], res.workers, res.success))
     print("\n| scene | d_min (m) | nodes | memory | edges judged | planning (s) |")
     print("|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r[0]} | {r[1]:.1f} | {r[2]} | {r[3]} | {r[4]} | {r[5]:.1f} |")
     print("thesis (C++, one task at a time): 1369 nodes, 37 images in 145.1 s; ex situ 35 images "
           "in 2286.5 s")
-    if not args.no_3d:
-        kinggraph3(args.workers)
+    keys = ("scene", "d_min_m", "nodes", "memory", "edges_judged", "planning_s", "edges_rejected",
+            "workers", "success")
+    table = [dict(zip(keys, r, strict=True), image="320x240", dof=2, graph="kinggraph-2") for r in rows]
+    kg3 = [] if args.no_3d else kinggraph3(args.workers)
+    first = table[0]
+    parts = [f"{first['nodes']} nodes, {first['memory']} images in {first['planning_s']:.1f} s "
+             f"(320×240, 2 DoF, {first['workers']} workers; thesis 1369 nodes, 37 images in 145.1 s at "
+             "640×512, 2 DoF, one task at a time)"]
+    for r in table[1:]:
+        label = "given d_min" if "given" in r["scene"] else "NAIP 2020"
+        parts.append(f"{label}: {r['nodes']} nodes, {r['edges_rejected']} edges rejected, "
+                     f"{r['memory']} images in {r['planning_s']:.1f} s")
+    if kg3:
+        r = kg3[0]
+        parts.append(f"kinggraph-3 (4 DoF): {r['nodes']} nodes, {r['memory']} images in "
+                     f"{r['planning_s']:.1f} s, reached {r['reached']}")
+    save("bench_planning", table + kg3, summary="; ".join(parts),
+         what="500 m mission at 150 m over a 4 × 3 km aerial texture (320×240, 300 px, 2 DoF, ZN); NAIP "
+              "2020; kinggraph-3", meta={"workers": args.workers, "thesis": {
+                  "nodes": 1369, "memory": 37, "planning_s": 145.1, "image": "640x512", "dof": 2,
+                  "workers": 1}})
 
 
 KG3_MISSION = """
@@ -123,7 +143,7 @@ pose = [250.0, 0.0, 200.0, 3.141592653589793, 0.0, 0.0]
 """
 
 
-def kinggraph3(workers: int) -> None:
+def kinggraph3(workers: int) -> list[dict]:
     """The kinggraph-3 aerial mission, planned with each cost and navigated (module doc)."""
     import tempfile
 
@@ -164,6 +184,10 @@ def kinggraph3(workers: int) -> None:
         e = "-" if r[4] is None else f"{r[4]:.4f}"
         print(f"| {r[0]} | {r[1]} | {r[2]} | {r[3]:.1f} | {r[8]:.0f} | {e} | {r[5]} | {r[6]:.1f} | {r[7]} |")
     print("(planning of the memory and energy rows reuses the d_min of the distance row)")
+    keys = ("cost", "nodes", "memory", "planning_s", "final_error_m", "iterations", "navigation_s",
+            "reached", "climb_m")
+    return [dict(zip(keys, r, strict=True), scene="kinggraph-3 synthetic", image="320x240", dof=4,
+                 graph="kinggraph-3") for r in rows]
 
 
 if __name__ == "__main__":

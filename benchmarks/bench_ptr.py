@@ -21,13 +21,14 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from _results import save
 
 from servonav.camera import Camera
 from servonav.features import FeatureSpec
 from servonav.geometry import nadir
 from servonav.io import write_json
 from servonav.mission import load_mission
-from servonav.ptr import hover_servo, ptr_feature, ptr_settings, repeat, teach
+from servonav.ptr import HOVER_RATIO, hover_servo, ptr_feature, ptr_settings, repeat, teach
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, make_target
@@ -43,11 +44,13 @@ PI = np.pi
 
 
 def positioning(out: Path) -> list[dict]:
-    """The three positioning experiments, each with pure hover as the baseline."""
+    """The three positioning experiments, each with pure hover as the baseline, and the switch with
+    the thesis' threshold ratio (ε_min = 0.7 ε_max) and with ours (ε_min = 0.01: servo on any change)."""
     rows = []
     spec = FeatureSpec("gzn", 3.0)
     st = ServoSettings.make(4, feature=spec, gain=1.0, dt=1 / 30)
-    eps_min, eps_max, seconds = 0.01, 1.8, 60.0
+    eps_max, seconds = 1.8, 60.0
+    thresholds = {"thesis ratio": HOVER_RATIO * eps_max, "ours": 0.01}
     n = int(seconds * 30)
     indoor = PlanarScene(aerial_texture(1024, 1024, seed=7), (4.0, 4.0))
     outdoor = PlanarScene(aerial_texture(2048, 2048, seed=11), (60.0, 60.0))
@@ -64,12 +67,14 @@ def positioning(out: Path) -> list[dict]:
         g = nadir(0.0, 0.0, alt)
         img, mask = render(scene, cam, g)
         target = make_target(st, cam, img, mask, g)
-        for servo in (False, True):
+        for servo, label in ((False, "ours"), (True, "thesis ratio"), (True, "ours")):
+            eps_min = thresholds[label]
             world = World(scene, cam, seed=3, occluders=occ, **photo)
             robot = QuadrotorRobot(world, g, **dist)
             r = hover_servo(robot, target, st, eps_min, eps_max, n, robot.true_pose, g, servo=servo)
             costs = np.asarray(r.costs)
-            row = {"experiment": name, "mode": "servo/hover switch" if servo else "hover only",
+            row = {"experiment": name, "eps_min": eps_min, "eps_max": eps_max,
+                   "mode": f"switch, ε_min {eps_min:.2g} ({label})" if servo else "hover only",
                    "held_s": r.iterations / 30, "failed": r.failed, "reason": r.reason,
                    "servo_fraction": r.servo_fraction, "median_error_m": float(np.median(r.position_errors)),
                    "max_error_m": r.max_error, "max_cost": float(costs.max()), "seconds": r.seconds}
@@ -79,18 +84,18 @@ def positioning(out: Path) -> list[dict]:
                 row["servo_while_occluded"] = (sum(r.modes[k] == "servo" for k in vis if k < len(r.modes))
                                                / max(len(vis), 1))
             rows.append(row)
-    hdr = (f"{'experiment':36s} {'mode':19s} {'held s':>7s} {'servo %':>8s} {'median mm':>10s} "
+    hdr = (f"{'experiment':36s} {'mode':30s} {'held s':>7s} {'servo %':>8s} {'median mm':>10s} "
            f"{'max mm':>8s} {'max C':>6s}  outcome")
     print(hdr)
     print("-" * len(hdr))
     for r in rows:
-        print(f"{r['experiment']:36s} {r['mode']:19s} {r['held_s']:7.1f} {100 * r['servo_fraction']:8.0f} "
+        print(f"{r['experiment']:36s} {r['mode']:30s} {r['held_s']:7.1f} {100 * r['servo_fraction']:8.0f} "
               f"{r['median_error_m'] * 1e3:10.1f} {r['max_error_m'] * 1e3:8.1f} {r['max_cost']:6.2f}  "
               f"{r['reason']}")
         if "occluded_s" in r:
             print(f"{'':36s} pedestrian in view {r['occluded_s']:.1f} s; servoing during "
                   f"{100 * r['servo_while_occluded']:.0f} % of it")
-    print(f"(ε_min = {eps_min}, ε_max = {eps_max}, per-pixel GZN cost σ = {spec.sigma} px; 4 DoF, gain 1, "
+    print(f"(ε_max = {eps_max}, per-pixel GZN cost σ = {spec.sigma} px; 4 DoF, gain 1, "
           "30 Hz, latency 184 ± 11 ms)")
     write_json(out / "positioning.json", rows)
     return rows
@@ -167,7 +172,7 @@ def round_trips(out: Path) -> dict:
     tex = aerial_texture(1024, 1024, seed=7).astype(np.float32)
     indoor = write_mission(
         out / "indoor", tex, (4.0, 4.0), cam, [(-0.275, 0.0, 0.9), (0.275, 0.0, 0.9)],
-        ptr={"step": 0.01, "eps_d": 6.0, "eps_e": 0.05, "settle": 20},
+        ptr={"step": 0.01, "eps_d": 6.0, "eps_e": 0.05},  # settle: the thesis' 20 (default)
         servo={"feature": "gzn", "sigma": 3.0, "dof": 4, "gain": 1.0, "dt": 1 / 30, "eps_t": 600},
         world={"robot": "quadrotor", "gain": 1.2, "offset": -15.0, "noise_std": 2.0, "wind_std": 0.01,
                "seed": 1},
@@ -184,7 +189,7 @@ def round_trips(out: Path) -> dict:
     ocam = Camera(160, 120, 125.0, 125.0)
     outdoor = write_mission(
         out / "outdoor", snap, snap_size, ocam, [(-4.0, 0.0, 13.0), (4.0, 0.0, 13.0)],
-        ptr={"step": 0.1, "eps_d": 0.5, "eps_e": 0.05, "settle": 20},
+        ptr={"step": 0.1, "eps_d": 0.5, "eps_e": 0.05},
         servo={"feature": "gzn", "sigma": 2.0, "dof": 4, "gain": 1.0, "dt": 1 / 30, "eps_t": 900},
         world={"robot": "quadrotor", "gain": 0.9, "offset": 10.0, "noise_std": 2.0, "wind_std": 0.1,
                "seed": 2},
@@ -275,17 +280,41 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     only = set(args.only.split(","))
+    rows, parts = [], []
     if "positioning" in only:
         print("== positioning experiments (3.6.1) ==")
-        positioning(out)
+        pos = positioning(out)
+        rows += [{"part": "positioning", **r} for r in pos]
+        modes = dict.fromkeys(r["mode"] for r in pos)
+        held = {m: sum(not r["failed"] for r in pos if r["mode"] == m) for m in modes}
+        parts.append("positioning held 60 s: " + ", ".join(f"{m} {k}/3" for m, k in held.items()))
         print()
     if "roundtrip" in only:
         print("== round trips (3.6.2) ==")
-        round_trips(out)
+        trips = round_trips(out)
+        for name, res in trips.items():
+            legs = [leg for trip in res["trips"] for leg in trip["legs"]]
+            errs = [e for e in (leg["final_position_error_m"] for leg in legs) if e is not None]
+            rows.append({"part": "round trip", "mission": name, "memory": res["memory_size"],
+                         "legs": legs, "wall_s": res["wall_s"]})
+            ok = sum(leg["reached_goal"] for leg in legs)
+            parts.append(f"{name} round trips: {ok}/{len(legs)} legs reached"
+                         + (f" ({min(errs) * 1e3:.0f}–{max(errs) * 1e3:.0f} mm)" if errs else ""))
         print()
     if "pns" in only:
         print("== PT&R against PNS, textureless zone ==")
-        ptr_vs_pns(out)
+        vs = ptr_vs_pns(out)
+        if vs:
+            rows += [{"part": "PT&R vs PNS", "system": k, **v} for k, v in vs.items()]
+            parts.append("textureless zone: " + ", ".join(
+                f"{k} {'reached' if v['reached'] else 'not reached'}"
+                + ("" if v["error_m"] is None else f" ({v['error_m'] * 1e3:.0f} mm off)")
+                for k, v in vs.items()))
+    if only == {"positioning", "roundtrip", "pns"}:
+        save("bench_ptr", rows, summary="; ".join(parts) + " (160×120, quadrotor 4 DoF, 184 ms latency)",
+             what="PT&R: servo/hover switch (drift, gusts, pedestrian; thesis and our thresholds), indoor "
+                  "55 cm and outdoor 8 m round trips (20 null commands after an update), PT&R vs PNS on a "
+                  "textureless zone")
     return 0
 
 

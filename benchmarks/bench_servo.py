@@ -24,6 +24,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _results import save
 
 from servonav.camera import Camera
 from servonav.features import FeatureSpec
@@ -109,6 +110,7 @@ def main() -> None:
     args = ap.parse_args()
 
     print("## ViSP photometric servoing scenario (6 DoF, success = 0.5 mm and 0.5 mrad)\n")
+    rows, ref, stages = [], None, {}
     if KLIMT.is_file():
         rows = [ours("luminance"), ours("zn"), ours("zn", "gauss-newton")]
         ref = None if args.no_visp else visp()
@@ -133,8 +135,27 @@ def main() -> None:
     print("|---|---|---|---|---|")
     for w, h in ((320, 240), (640, 512)):
         t = stage_times(w, h, args.repeats)
+        stages[f"{w}x{h}"] = sum(t.values())
         print(f"| {w}x{h} | {t['render']:.3f} | {t['feature']:.3f} | {t['control']:.3f} | "
               f"{sum(t.values()):.3f} |")
+    table = [{"table": "visp scenario", "image": "320x240", "dof": 6, "workers": 1, **r} for r in rows]
+    table += [{"table": "stage times", "image": k, "dof": 6, "workers": 1, "ms_per_iteration": v}
+              for k, v in stages.items()]
+    parts = []
+    if rows:
+        zn = rows[1]
+        parts.append(f"ZN + LM: {zn['iterations']} iterations at {zn['ms_per_iteration']:.2f} ms")
+    if ref is not None:
+        parts.append(f"ViSP: {ref['iterations']} iterations at {ref['ms_per_iteration']:.1f} ms "
+                     f"({ref['ms_per_iteration'] / rows[1]['ms_per_iteration']:.1f}x per iteration)")
+    elif rows:
+        parts.append("ViSP not installed here")
+    summary = (", ".join(parts) + " (both 320×240, 6 DoF, one process); " if parts else "") + \
+        "; ".join(f"{k.replace('x', '×')} iteration {v:.2f} ms" for k, v in stages.items())
+    save("bench_servo", table, summary=summary,
+         what="ViSP's photometric-servoing scenario (Klimt, 6 DoF, to 0.5 mm / 0.5 mrad), ViSP 3.5 run "
+              "in the same command; ms per iteration by stage",
+         meta={"repeats": args.repeats})
 
 
 if __name__ == "__main__":

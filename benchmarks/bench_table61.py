@@ -6,7 +6,12 @@ Goals 495 mm apart, δ = 2 mm, ε_d = 0.5 mm, ε_o = 1.74e-6 rad, ε_t = 500, ZN
 with 10.6 µm binned pixels); we keep its field of view at half the resolution (320x256 px, 613 px
 focal), 0.5 m above a 1.2 m x 0.9 m print (1 mm per texel) of the synthetic aerial texture: a
 0.26 m x 0.21 m footprint. The thesis' print and altitude are not given, so the extents compare in
-shape (anisotropy, 4/6 DoF vs 2 DoF), not to the millimetre.
+shape (anisotropy, 4/6 DoF vs 2 DoF), not to the millimetre. ``--full-res`` runs the thesis' 640x512.
+
+Each configuration runs twice: under the thesis' evaluation criteria alone (ε_d, ε_o, ε_t) and with
+our false-convergence rule (``[planning] false_convergence``, on by default in planning), which also
+fails a task whose ‖u‖ falls under 3 ε_v far from its goal. Only the first row compares with the
+thesis; the second shows the rule's effect.
 
 The "world" standing in for the thesis' real bench is the same print under other light and through a
 real camera: gain 1.15, offset -10, gamma 0.9, Gaussian noise σ = 2 grey levels, blur σ = 0.6 px.
@@ -19,6 +24,9 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import os
+
+from _results import save
 
 from servonav.camera import Camera
 from servonav.control import dof_indices
@@ -31,6 +39,7 @@ from servonav.synth import aerial_texture
 from servonav.worlds.kinematic import KinematicRobot
 from servonav.worlds.world import World
 
+CRITERIA = {False: "thesis (ε_d, ε_o, ε_t)", True: "+ false convergence"}
 THESIS = {
     "real 2 DoF": [16, 14, 22, 46, 20, 18, 24, 30],
     "hybrid 2 DoF": [16, 14, 18, 42, 24, 20, 28, 36],
@@ -52,45 +61,71 @@ def main() -> None:
     base = ServoSettings.make(dof=2, eps_d=5e-4, eps_o=1.74e-6, eps_t=500)
     center = nadir(0.0, 0.0, 0.5)  # midpoint of goals (-0.2475, 0) and (0.2475, 0)
     dirs = lattice_directions(2)
-    ours = {}
     world = World(scene, cam, gain=1.15, offset=-10.0, gamma=0.9, noise_std=2.0, blur_sigma=0.6, seed=0)
+    workers = max(1, args.workers or os.cpu_count() or 1)
+    image = f"{cam.width}x{cam.height}"
 
     def in_world(wMc):
         return KinematicRobot(world.view, wMc)
 
-    st2 = dataclasses.replace(base, dof=dof_indices(2))
-    for config, checker in (
-        ("real", ServoNavigability(CameraSensor(scene, cam, view=world.view), st2, in_world)),
-        ("hybrid", ServoNavigability(sensor, st2, in_world)),
-    ):
-        dom = convergence_domain(checker, center, dirs, 0.002, args.cap, args.workers, config, st2.dof)
-        ours[f"{config} 2 DoF"] = dom
-        print(f"{config} 2 DoF: {dom.tasks} tasks, {dom.iterations} iterations, {dom.seconds:.1f} s")
-    print(f"camera {cam.width}x{cam.height}, f = {cam.fx:.0f} px, footprint "
-          f"{cam.ground_footprint(0.5)[0] * 1e3:.0f} x {cam.ground_footprint(0.5)[1] * 1e3:.0f} mm")
-    for dof in (2, 4, 6):
+    configs = [("real", 2, CameraSensor(scene, cam, view=world.view), in_world),
+               ("hybrid", 2, sensor, in_world)] + [("virtual", d, sensor, None) for d in (2, 4, 6)]
+    ours: dict[tuple[str, bool], object] = {}
+    print(f"camera {image}, f = {cam.fx:.0f} px, footprint {cam.ground_footprint(0.5)[0] * 1e3:.0f} x "
+          f"{cam.ground_footprint(0.5)[1] * 1e3:.0f} mm; {workers} workers (directions in parallel)")
+    for config, dof, desired, robot in configs:
         st = dataclasses.replace(base, dof=dof_indices(dof))
-        dom = convergence_domain(ServoNavigability(sensor, st), center, dirs, 0.002, args.cap,
-                                 args.workers, "virtual", st.dof)
-        ours[f"virtual {dof} DoF"] = dom
-        print(f"virtual {dof} DoF: {dom.tasks} tasks, {dom.iterations} iterations, "
-              f"{dom.seconds:.1f} s ({1e3 * dom.seconds / max(dom.iterations, 1):.2f} ms/iteration "
-              f"wall); capped {sum(dom.capped)}")
-    print("\nextents (mm), direction 0 = +X then counter-clockwise; '>' = reached the cap\n")
-    print("| configuration | " + " | ".join(str(j) for j in range(8)) + " | min |")
-    print("|---" * 10 + "|")
+        for fc in (False, True):
+            checker = ServoNavigability(desired, st, robot, false_convergence=fc)
+            dom = convergence_domain(checker, center, dirs, 0.002, args.cap, args.workers, config, st.dof)
+            name = f"{config} {dof} DoF"
+            ours[(name, fc)] = dom
+            why = sorted({r.split(":")[0] for r in dom.reasons})
+            print(f"{name}, {CRITERIA[fc]}: {dom.tasks} tasks, {dom.iterations} iterations, "
+                  f"{dom.seconds:.1f} s ({1e3 * dom.seconds / max(dom.iterations, 1):.2f} ms/iteration "
+                  f"wall); capped {sum(dom.capped)}; first failures: {why}", flush=True)
+    print("\nextents (mm), direction 0 = +X then counter-clockwise; '>' = reached the cap. Thesis: 640x512, "
+          f"one task at a time; ours: {image}, {workers} workers\n")
+    print("| configuration | criteria | " + " | ".join(str(j) for j in range(8)) + " | min |")
+    print("|---" * 11 + "|")
+    rows = []
     for name, ext in THESIS.items():
-        print(f"| thesis {name} | " + " | ".join(str(e) for e in ext) + f" | {min(ext)} |")
-    for name, dom in ours.items():
-        cells = [(">" if c else "") + f"{e * 1e3:.0f}" for e, c in zip(dom.extents, dom.capped,
-                                                                        strict=True)]
-        print(f"| ours {name} | " + " | ".join(cells) + f" | {dom.d_min * 1e3:.0f} |")
-    r = ours["virtual 2 DoF"].d_min
-    print(f"d_min ratio hybrid / virtual 2 DoF (r of Eq. 7.1): ours {ours['hybrid 2 DoF'].d_min / r:.2f}, "
-          f"thesis {14 / 18:.2f}")
-    for dof in (4, 6):
-        print(f"d_min ratio {dof} DoF / 2 DoF: ours {ours[f'virtual {dof} DoF'].d_min / r:.2f}, "
-              f"thesis {16 / 18:.2f}")
+        print(f"| thesis {name} | thesis | " + " | ".join(str(e) for e in ext) + f" | {min(ext)} |")
+        rows.append({"who": "thesis", "configuration": name, "criteria": CRITERIA[False],
+                     "extents_m": [e / 1e3 for e in ext], "d_min_m": min(ext) / 1e3, "image": "640x512",
+                     "dof": int(name.split()[1]), "workers": 1})
+        for fc in (False, True):
+            dom = ours[(name, fc)]
+            cells = [(">" if c else "") + f"{e * 1e3:.0f}" for e, c in zip(dom.extents, dom.capped,
+                                                                            strict=True)]
+            print(f"| ours {name} | {CRITERIA[fc]} | " + " | ".join(cells) + f" | {dom.d_min * 1e3:.0f} |")
+            rows.append({"who": "ours", "configuration": name, "criteria": CRITERIA[fc],
+                         "false_convergence": fc, "extents_m": dom.extents, "d_min_m": dom.d_min,
+                         "capped": dom.capped, "failure_reasons": dom.reasons, "tasks": dom.tasks,
+                         "iterations": dom.iterations, "seconds": dom.seconds, "image": image,
+                         "dof": int(name.split()[1]), "workers": workers})
+    for fc in (False, True):
+        r = ours[("virtual 2 DoF", fc)].d_min
+        h = ours[("hybrid 2 DoF", fc)].d_min
+        print(f"{CRITERIA[fc]}: d_min ratio hybrid / virtual 2 DoF (r of Eq. 7.1) ours "
+              f"{h / r if r else float('nan'):.2f}, thesis {14 / 18:.2f}; 4 DoF / 2 DoF ours "
+              f"{ours[('virtual 4 DoF', fc)].d_min / r if r else float('nan'):.2f}, 6 DoF / 2 DoF ours "
+              f"{ours[('virtual 6 DoF', fc)].d_min / r if r else float('nan'):.2f}, thesis {16 / 18:.2f}")
+
+    def mins(fc):
+        return " / ".join(f"{ours[(n, fc)].d_min * 1e3:.0f}" for n in THESIS)
+
+    seconds = sum(d.seconds for d in ours.values())
+    summary = (f"d_min real / hybrid 2 DoF, virtual 2 / 4 / 6 DoF: thesis criteria {mins(False)} mm, with "
+               f"the false-convergence rule {mins(True)} mm; thesis "
+               + " / ".join(str(min(e)) for e in THESIS.values())
+               + f" mm (ours {image}, {workers} workers, {seconds:.0f} s for all ten; thesis 640×512, "
+               "one task at a time)")
+    save("bench_table61", rows, summary=summary,
+         what="Table 6.1: convergence-domain extents, real / hybrid (2 DoF) and virtual 2 / 4 / 6 DoF, "
+              "goals 495 mm apart, δ = 2 mm, thesis criteria and with our false-convergence rule",
+         meta={"image": image, "focal_px": cam.fx, "workers": workers, "cap_steps": args.cap,
+               "altitude_m": 0.5, "print_m": [1.2, 0.9]})
 
 
 if __name__ == "__main__":
