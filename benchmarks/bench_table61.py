@@ -80,7 +80,7 @@ def main() -> None:
             dom = convergence_domain(checker, center, dirs, 0.002, args.cap, args.workers, config, st.dof)
             name = f"{config} {dof} DoF"
             ours[(name, fc)] = dom
-            why = sorted({r.split(":")[0] for r in dom.reasons})
+            why = sorted({" ".join(r.split(":")[0].split()[:2]) for r in dom.reasons})
             print(f"{name}, {CRITERIA[fc]}: {dom.tasks} tasks, {dom.iterations} iterations, "
                   f"{dom.seconds:.1f} s ({1e3 * dom.seconds / max(dom.iterations, 1):.2f} ms/iteration "
                   f"wall); capped {sum(dom.capped)}; first failures: {why}", flush=True)

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..control import SingularTask
 from ..outcome import Outcome
 from ..registration import bootstrap_gate
 from ..servo import ServoSettings, positioning_task
@@ -48,6 +49,15 @@ class ServoNavigability:
     def target(self, wMc_b: np.ndarray):
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)
+
+    def informative(self, wMc: np.ndarray) -> bool:
+        """Whether the measurement at ``wMc`` can be servoed to at all (its interaction matrix is not
+        singular; a textureless view's is). Uses the sensor model only: no robot is built."""
+        try:
+            self.target(wMc).law(self.settings)
+        except SingularTask:
+            return False
+        return True
 
     def judge(self, wMc_a: np.ndarray, target, wMc_b: np.ndarray) -> Verdict:
         if self.robot_factory is None:
