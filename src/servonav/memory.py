@@ -27,7 +27,8 @@ from .io import atomic_directory, write_bytes_atomic
 from .mission import MissionError
 
 FORMAT = "servonav-sensory-memory"
-VERSION = 1
+VERSION = 2  # 2: lost_calibration (per-element neighbour costs); version 1 memories still load
+READABLE = (1, 2)
 
 
 def _sha256(data: bytes) -> str:
@@ -55,6 +56,9 @@ class SensoryMemory:
     mission_digest: str = ""
     goal_indices: list[int] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
+    # The lost check's calibration (navigation.neighbour_costs): per element, the model's own cost
+    # to the neighbouring element; None where not computed (version 1 memories, range sensors).
+    lost_calibration: list[float | None] | None = None
 
     def __post_init__(self) -> None:
         if len(self.poses) != len(self.measurements):
@@ -83,6 +87,7 @@ class SensoryMemory:
                 "poses": [np.asarray(p, dtype=float).tolist() for p in self.poses],
                 "elements": files,
                 "info": self.info,
+                "lost_calibration": self.lost_calibration,
             }
             write_bytes_atomic(tmp / "manifest.json", json.dumps(manifest, indent=1).encode())
         return path
@@ -109,9 +114,9 @@ class SensoryMemory:
             raise MissionError(mpath, "", f"corrupt manifest ({exc})") from None
         if not isinstance(man, dict) or man.get("format") != FORMAT:
             raise MissionError(mpath, "format", f"not a servonav memory (expected {FORMAT!r})")
-        if man.get("version") != VERSION:
+        if man.get("version") not in READABLE:
             raise MissionError(mpath, "version", f"unsupported version {man.get('version')!r} "
-                               f"(this servonav reads version {VERSION})")
+                               f"(this servonav reads versions {', '.join(map(str, READABLE))})")
         for key in ("poses", "elements", "sensor", "feature"):
             if key not in man:
                 raise MissionError(mpath, key, "missing")
@@ -142,8 +147,14 @@ class SensoryMemory:
         poses = [np.asarray(p, dtype=float) for p in man["poses"]]
         if any(p.shape != (6,) or not np.all(np.isfinite(p)) for p in poses):
             raise MissionError(mpath, "poses", "every pose must be 6 finite numbers")
+        calib = man.get("lost_calibration")
+        if calib is not None and (not isinstance(calib, list) or len(calib) != len(poses) or any(
+                c is not None and not (isinstance(c, (int, float)) and np.isfinite(c) and c >= 0)
+                for c in calib)):
+            raise MissionError(mpath, "lost_calibration", "must be one cost >= 0 (or null) per element")
         return cls(poses, measurements, man["sensor"], man["feature"], man.get("mission_digest", ""),
-                   list(man.get("goal_indices", [])), man.get("info", {}))
+                   list(man.get("goal_indices", [])), man.get("info", {}),
+                   None if calib is None else [None if c is None else float(c) for c in calib])
 
 
 def camera_sensor(camera) -> dict[str, Any]:

@@ -31,6 +31,7 @@ import numpy as np
 
 from .camera import Camera
 from .control import SingularTask
+from .features import PyramidLevel, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
@@ -38,7 +39,8 @@ from .registration import bootstrap_gate
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
-LOST_RATIO = 0.8  # the lost check: see hybrid_servo_navigation
+LOST_RATIO = 0.8  # the lost check without calibration: see hybrid_servo_navigation
+LOST_CONTRAST = 0.5  # the calibrated lost check: see hybrid_servo_navigation
 COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next)
 BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
 
@@ -73,6 +75,7 @@ class NavigationResult:
     memory_poses: list[np.ndarray] = field(default_factory=list)
     goal_poses: list[np.ndarray] = field(default_factory=list)
     neighbour_ratios: list[float | None] = field(default_factory=list)  # the lost check, per element
+    place_contrasts: list[float | None] = field(default_factory=list)  # calibrated lost check, per element
 
     @property
     def mean_speed(self) -> float | None:
@@ -108,6 +111,7 @@ class NavigationResult:
             "distance_travelled_m": self.distance_travelled,
             "switching": self.switching,
             "neighbour_ratios": [None if r is None else float(r) for r in self.neighbour_ratios],
+            "place_contrasts": [None if r is None else float(r) for r in self.place_contrasts],
         }
 
 
@@ -219,6 +223,7 @@ def hybrid_servo_navigation(
     start_index: int = 0,
     target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
     lost_ratio: float | None = LOST_RATIO,
+    lost_contrast: float = LOST_CONTRAST,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -240,7 +245,17 @@ def hybrid_servo_navigation(
             cost to the next element (the previous one for the last element). A robot that stopped in a
             false minimum far from the path sees both as unrelated images (ratio near 1) and the mission
             ends as lost instead of reporting a false completion. Applied with the thesis' ``velocity``
-            switching, when the neighbour lies at least half the median element spacing away.
+            switching, when the neighbour lies at least half the median element spacing away, and only
+            where the memory has no calibration (non-normalized features).
+        lost_contrast: the *calibrated* lost check, used instead of ``lost_ratio`` for ZN/GZN
+            camera memories: :func:`place_contrast` of the last image, on the coarse
+            :func:`lost_level`, must reach ``lost_contrast``. Its calibration, the model's own cost
+            between each element and its neighbour on that level, comes from the
+            memory manifest (``lost_calibration``, written at planning time) or, for an older memory,
+            from the memory's images (the same computation). A robot correctly at an element of a
+            world that changed since the model sees the neighbour as much more different than the
+            element, as the model predicts (contrast near 1) even when both costs are high; in a false
+            minimum it sees both alike (contrast near 0).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -260,6 +275,11 @@ def hybrid_servo_navigation(
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
     target = memory_targets(memory, camera, settings, target_of)
+    lost_target = (lost_targets(memory, camera, settings)
+                   if target_of is None and settings.feature.normalized and lost_ratio is not None else None)
+    calibration = memory.lost_calibration
+    if lost_target is not None and (calibration is None or len(calibration) != n):
+        calibration = neighbour_costs(memory, lost_target)
     positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
     spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
@@ -314,13 +334,10 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
-        ratio = _neighbour_ratio(cam.frame, target, index, res.costs, positions, spacing)
-        res.neighbour_ratios.append(ratio)
-        if lost_ratio is not None and switching == "velocity" and ratio is not None and ratio > lost_ratio:
-            res.outcome = Outcome.LOST
-            res.reason = (f"element {index}/{n - 1}: lost (converged on a cost {ratio:.2f} x the cost to "
-                          f"the neighbouring element, above {lost_ratio}: a false minimum, not element "
-                          f"{index})")
+        why = _lost(cam.frame, target, lost_target, index, res, positions, spacing, calibration,
+                    lost_ratio if switching == "velocity" else None, lost_contrast)
+        if why:
+            res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break
         if last:
             res.completed, res.outcome = True, Outcome.COMPLETED
@@ -342,25 +359,117 @@ def hybrid_servo_navigation(
     return res
 
 
-def _neighbour_ratio(frame, target, index: int, costs: list[float], positions: np.ndarray,
-                     spacing: float) -> float | None:
-    """Cost of ``frame`` to element ``index`` over its cost to the next (or previous) element; None
-    when there is no frame or the neighbour is too close to tell the two apart."""
+def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,
+          spacing: float, calibration: list[float | None] | None, lost_ratio: float | None,
+          lost_contrast: float) -> str | None:
+    """The lost check on the last frame of element ``index`` (see :func:`hybrid_servo_navigation`):
+    logs the neighbour-cost ratio and the place contrast, returns why the robot is lost or None."""
     n = len(positions)
-    if frame is None or n < 2 or not costs:
+    other = neighbour_index(index, n)
+    ratio = contrast = None
+    if (frame is not None and n > 1 and res.costs
+            and np.linalg.norm(positions[other] - positions[index]) >= 0.5 * spacing):
+        c_other = frame_cost(target(other), frame)
+        if c_other is not None:
+            cost = res.costs[-1]
+            ratio = cost / max(c_other, 1e-12)
+            c_m = calibration[index] if calibration is not None and lost_target is not None else None
+            if c_m is not None:
+                c_k, c_o = frame_cost(lost_target(index), frame), frame_cost(lost_target(other), frame)
+                if c_k is not None and c_o is not None:
+                    contrast = place_contrast(c_k, c_o, c_m)
+    res.neighbour_ratios.append(ratio)
+    res.place_contrasts.append(contrast)
+    if lost_ratio is None or ratio is None:
         return None
-    other = index + 1 if index + 1 < n else index - 1
-    if np.linalg.norm(positions[other] - positions[index]) < 0.5 * spacing:
+    if contrast is not None:
+        if contrast < lost_contrast:
+            return (f"lost (the neighbouring element differs {contrast:.2f} x as much as the model "
+                    f"predicts at element {index}, under {lost_contrast}: a false minimum)")
         return None
+    if ratio > lost_ratio:
+        return (f"lost (converged on a cost {ratio:.2f} x the cost to the neighbouring element, above "
+                f"{lost_ratio}: a false minimum, not element {index})")
+    return None
+
+
+def neighbour_index(index: int, n: int) -> int:
+    """The element the lost check compares element ``index`` with: the next one (the previous one for
+    the last element)."""
+    return index + 1 if index + 1 < n else index - 1
+
+
+def frame_cost(target: Target, frame) -> float | None:
+    """Per-pixel feature cost of ``frame`` ``(image, mask)`` to ``target``; None without overlap."""
     try:
-        e, common = current_error(target(other), *frame)
+        e, common = current_error(target, *frame)
     except SingularTask:
         return None
     n_common = int(common.sum())
-    if n_common == 0:
+    return float(np.dot(e, e)) / n_common if n_common else None
+
+
+def lost_level(shape: tuple[int, int]) -> PyramidLevel | None:
+    """The Gaussian-pyramid level the calibrated lost check compares images on: the coarsest whose
+    smaller side keeps 24 pixels (40 x 30 for 160 x 120 and 320 x 240 images). Pixel noise and fine
+    detail that changed since the model average out there; the layout of the place does not."""
+    levels = pyramid_levels(16, shape, min_side=24)
+    return levels[0] if levels else None
+
+
+def lost_targets(memory: SensoryMemory, camera: Camera, settings: ServoSettings
+                 ) -> Callable[[int], Target] | None:
+    """``k -> Target`` of memory element ``k`` on :func:`lost_level` (cached, bounded), or None when
+    the images are too small for a coarser level."""
+    if len(memory) == 0:
         return None
-    c_other = float(np.dot(e, e)) / n_common
-    return costs[-1] / max(c_other, 1e-12)
+    level = lost_level(np.shape(memory.measurements[0]))
+    if level is None:
+        return None
+    plain = dataclasses.replace(settings, levels=1)
+    cache: dict[int, Target] = {}
+
+    def get(k: int) -> Target:
+        if k not in cache:
+            img = np.asarray(memory.measurements[k], dtype=np.float32)
+            cache[k] = make_target(plain, camera, img, np.isfinite(img), pose_to_matrix(memory.poses[k]),
+                                   level)
+            for old in [i for i in cache if abs(i - k) > 1]:
+                del cache[old]
+        return cache[k]
+
+    return get
+
+
+def neighbour_costs(memory: SensoryMemory, target: Callable[[int], Target]) -> list[float | None]:
+    """Calibration of the lost check (model against itself): per element ``k``, the cost of its own
+    image to the neighbouring element's target (:func:`neighbour_index`), with ``target`` from
+    :func:`lost_targets`. Stored in the memory manifest at planning time (``lost_calibration``)."""
+    n = len(memory)
+    out: list[float | None] = []
+    for k in range(n):
+        other = target(neighbour_index(k, n)) if n > 1 else None
+        if other is None or not other.spec.normalized:  # the 2 (1 - ρ) model holds for ZN costs
+            out.append(None)
+            continue
+        img = np.asarray(memory.measurements[k], dtype=np.float32)
+        out.append(frame_cost(other, (img, np.isfinite(img))))
+    return out
+
+
+def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: float) -> float:
+    """How much more the current image differs from the neighbouring element than from the element it
+    converged on, as a fraction of what the model predicts for a robot at that element (1: as
+    predicted, 0: no difference at all, the images are unrelated to both).
+
+    ZN costs are ``2 (1 - ρ)`` (ρ = correlation). With the appearance correlation ``α = 1 - cost / 2``
+    measured on the element, a robot at it would see the neighbour at a cost
+    ``cost + α c_m`` (``c_m`` = the model's own cost between the two elements), so the contrast is
+    ``(cost_neighbour - cost) / (α c_m)``."""
+    alpha = float(np.clip(1.0 - cost / 2.0, 0.0, 1.0))
+    if alpha * model_neighbour_cost <= 1e-12:
+        return 0.0
+    return (cost_neighbour - cost) / (alpha * model_neighbour_cost)
 
 
 def evaluate_arrival(res: NavigationResult, tolerance: float) -> NavigationResult:

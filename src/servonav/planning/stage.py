@@ -435,4 +435,9 @@ def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | No
     memory = build_memory(sensor, mission.settings, res.path_poses, res.goal_indices,
                           planner.measurements, mission.digest(),
                           {"planner": "sna-kinggraph-astar", "d_min_m": res.d_min})
+    from ..navigation import lost_targets, neighbour_costs
+
+    lost_target = lost_targets(memory, mission.camera, mission.settings)
+    if lost_target is not None and mission.settings.feature.normalized:
+        memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
     return res, memory

@@ -1,0 +1,281 @@
+"""Navigation on real imagery from another date: the NAIP 2009 orthophoto as the model, each later
+summer as the world, for four positioning methods.
+
+Methods (all in the one servo loop, 2 DoF, Gauss-Newton): plain ZN; GZN (σ = 1 px); 4-level
+pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``).
+
+Scene as benchmarks/bench_outdated.py (b): 160 x 120 camera, f = 75 px, 250 m above the 5 m GSD
+NAIP tiles: a 533 x 400 m view at 3.3 m per image pixel. Success = final error within 2 ground
+pixels (2 x 3.3 m) of the goal.
+
+(a) Single tasks: seeded goals, starts at a fraction of the view's smaller side (400 m) in a seeded
+    direction; the robot renders the world, the target is rendered from the model (hybrid
+    configuration); the task ends on ‖u‖ < ε_v (no ground truth).
+(b) Chains: memory images rendered from the model every ``spacing`` (a fraction of the view's
+    smaller side) along seeded polylines, navigated by the navigation stage (thesis ‖u‖ < ε_v
+    switching, lost check on); reached, lost, false completion (completed but not at the end).
+(c) Missions (unless ``--no-missions``): bench_outdated's NAIP mission with goals ``--half`` x 2 apart,
+    planned on the model with each method's law (virtual domain), navigated in each world.
+
+    python benchmarks/bench_crossdate.py [--years 2010,2015,2020] [--tasks 6] [--paths 2] [--no-missions]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _results import save  # noqa: E402
+from bench_outdated import NAIP, NAIP_FX, NAIP_SCALE, naip_mission  # noqa: E402
+
+from servonav.features import FeatureSpec  # noqa: E402
+from servonav.geometry import matrix_to_pose, nadir  # noqa: E402
+from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
+from servonav.mission import load_mission  # noqa: E402
+from servonav.navigation import hybrid_servo_navigation, navigate_mission  # noqa: E402
+from servonav.planning import plan_mission  # noqa: E402
+from servonav.render import render  # noqa: E402
+from servonav.servo import make_target, positioning_task  # noqa: E402
+from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
+
+YEARS = "2010,2012,2014,2015,2016,2017,2018,2019,2020"
+METHODS = {
+    "ZN": {"feature": FeatureSpec("zn")},
+    "GZN": {"feature": FeatureSpec("gzn", 1.0)},
+    "pyramid ZN": {"feature": FeatureSpec("zn"), "levels": 4},
+    "bootstrap + pyramid": {"feature": FeatureSpec("zn"), "levels": 4, "bootstrap": True},
+}
+
+
+def world_files(years: list[str]) -> tuple[Path | None, dict[str, Path]]:
+    tifs = sorted(NAIP.glob("*.tif")) if NAIP.is_dir() else []
+    model = next((t for t in tifs if "_2009" in t.stem), None)
+    worlds = {y: t for y in years for t in tifs if f"_{y}" in t.stem}
+    return model, worlds
+
+
+def random_goals(scene, view: tuple[float, float], margin: float, n: int, rng) -> list[np.ndarray]:
+    """``n`` nadir poses whose view, moved by up to ``margin`` metres, stays on the scene."""
+    w, h = scene.size_m
+    hx, hy = w / 2 - view[0] / 2 - margin, h / 2 - view[1] / 2 - margin
+    return [nadir(float(rng.uniform(-hx, hx)), float(rng.uniform(-hy, hy)), 0.25 * NAIP_SCALE)
+            for _ in range(n)]
+
+
+def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[float, dict]:
+    """Success rate (final error < 2 ground pixels) of hybrid tasks from each offset (metres)."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    view = cam.ground_footprint(z)
+    tol = 2 * z / cam.fx
+    out = {}
+    for off in offsets:
+        rng = np.random.default_rng(seed)
+        errs, iters, secs, refused = [], 0, 0.0, 0
+        for goal in random_goals(m.scene, view, off, n, rng):
+            a = rng.uniform(0, 2 * np.pi)
+            start = goal.copy()
+            start[:2, 3] += off * np.array([np.cos(a), np.sin(a)])
+            target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
+            robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
+            r = positioning_task(robot, target, settings, "navigability", goal, robot.true_pose,
+                                 log=False)
+            errs.append(r.position_error)
+            iters += r.iterations
+            secs += r.seconds
+            refused += bool(r.bootstrap is not None and not r.bootstrap.get("applied"))
+        errs = np.asarray(errs)
+        out[off] = {"success": float(np.mean(errs < tol)), "median_error_m": float(np.median(errs)),
+                    "ms": 1e3 * secs / max(iters, 1), "bootstrap_refused": refused, "tasks": n}
+    return out
+
+
+def polyline(start_xy, heading: float, spacing: float, hops: int, rng) -> list[np.ndarray]:
+    """Positions every ``spacing`` m along a path that turns by up to ±30° at each hop."""
+    p = np.asarray(start_xy, float)
+    out = [p.copy()]
+    for _ in range(hops):
+        heading += rng.uniform(-np.pi / 6, np.pi / 6)
+        p = p + spacing * np.array([np.cos(heading), np.sin(heading)])
+        out.append(p.copy())
+    return out
+
+
+def chains(m, settings, spacing: float, length: float, paths: int, seed: int) -> list[dict]:
+    """Memories rendered from the model along seeded paths, navigated in the world."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    view = cam.ground_footprint(z)
+    tol = 2 * z / cam.fx
+    hops = max(1, round(length / spacing))
+    rows = []
+    rng = np.random.default_rng(seed)
+    w, h = m.scene.size_m
+    for _ in range(paths):
+        # A path that stays on the scene: start near the centre, head anywhere.
+        for _try in range(50):
+            xy = rng.uniform(-0.25, 0.25, 2) * np.array([w, h])
+            pts = polyline(xy, float(rng.uniform(0, 2 * np.pi)), spacing, hops, rng)
+            if all(abs(p[0]) < w / 2 - view[0] and abs(p[1]) < h / 2 - view[1] for p in pts):
+                break
+        poses = [nadir(p[0], p[1], z) for p in pts]
+        images = [render(m.scene, cam, M)[0] for M in poses]
+        memory = SensoryMemory([matrix_to_pose(M) for M in poses], images, camera_sensor(cam),
+                               feature_info(settings.feature))
+        robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), poses[0])
+        res = hybrid_servo_navigation(robot, memory, cam, settings, truth=robot.true_pose,
+                                      goal_wMc=poses[-1], max_iterations=settings.eps_t * len(poses))
+        err = res.final_position_error
+        rows.append({"completed": res.completed, "reached": bool(res.completed and err < tol),
+                     "lost": "lost" in res.reason, "false_completion": bool(res.completed and err >= tol),
+                     "elements": len(poses), "followed": res.memory_updates, "final_error_m": err,
+                     "ms": 1e3 * res.seconds / max(res.iterations, 1), "reason": res.reason})
+    return rows
+
+
+def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, methods) -> list[dict]:
+    """Plan bench_outdated's NAIP mission on the model with each method's law; navigate every world."""
+    rows = []
+    first = next(iter(worlds.values()))
+    for name, kw in methods.items():
+        m = load_mission(naip_mission(tmp, model, first, half))
+        m.settings = dataclasses.replace(m.settings, **kw)
+        t0 = time.perf_counter()
+        plan, memory = plan_mission(m)
+        plan_s = time.perf_counter() - t0
+        print(f"  {name}: plan {plan_s:.0f} s, d_min {plan.d_min:.1f} m, "
+              f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
+              f"rejected", flush=True)
+        for year, world in worlds.items():
+            wm = load_mission(naip_mission(tmp, model, world, half))
+            wm.settings = m.settings
+            if memory is None:
+                rows.append({"method": name, "year": year, "planned": False, "reason": plan.reason})
+                continue
+            t1 = time.perf_counter()
+            res, _ = navigate_mission(wm, memory)
+            err = res.final_position_error
+            tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
+            rows.append({"method": name, "year": year, "planned": True, "d_min_m": plan.d_min,
+                         "images": len(memory), "edges_rejected": plan.to_json()["edges_rejected"],
+                         "plan_s": plan_s, "completed": res.completed, "reached_2px": bool(err < tol),
+                         "false_completion": bool(res.completed and err >= tol),
+                         "lost": "lost" in res.reason, "final_error_m": err,
+                         "ms": 1e3 * (time.perf_counter() - t1) / max(res.iterations, 1),
+                         "reason": res.reason})
+            r = rows[-1]
+            print(f"| {name} | {year} | {'yes' if r['reached_2px'] else 'no'} | {err:.1f} m | "
+                  f"{'lost' if r['lost'] else ''} | {r['ms']:.2f} | {res.reason[:60]} |", flush=True)
+    return rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--years", default=YEARS)
+    ap.add_argument("--tasks", type=int, default=6, help="single tasks per year and offset")
+    ap.add_argument("--paths", type=int, default=2, help="chains per year")
+    ap.add_argument("--half", type=float, default=400.0, help="missions: half the goal distance (m)")
+    ap.add_argument("--no-missions", action="store_true")
+    ap.add_argument("--no-save", action="store_true")
+    args = ap.parse_args()
+    years = [y.strip() for y in args.years.split(",") if y.strip()]
+    model, worlds = world_files(years)
+    if model is None or not worlds:
+        print(f"skipped: no NAIP 2009 model and later GeoTIFFs in {NAIP}")
+        return
+    tmp = Path(tempfile.mkdtemp(prefix="servonav-crossdate-"))
+    t0 = time.perf_counter()
+    z, fx = 0.25 * NAIP_SCALE, NAIP_FX
+    side = 120 * z / fx
+    fractions = (0.1, 0.25)
+    spacing_fraction, length = 0.1, 400.0
+    print(f"NAIP 2009 model, worlds {', '.join(worlds)}; 160 x 120 px, f = {fx:.0f} px at {z:.0f} m "
+          f"(view {160 * z / fx:.0f} x {side:.0f} m, {z / fx:.2f} m per pixel), 2 DoF, Gauss-Newton; "
+          f"success = final error < {2 * z / fx:.1f} m (2 ground pixels)\n")
+    rows = []
+    print("## (a) single tasks: success rate against the offset (fraction of the 400 m side), "
+          f"{args.tasks} seeded tasks per year and offset\n")
+    print("| method | " + " | ".join(f"{f:.2f} view ({f * side:.0f} m)" for f in fractions)
+          + " | ms/iteration |\n|---|" + "---|" * (len(fractions) + 1))
+    for name, kw in METHODS.items():
+        per = {f: [] for f in fractions}
+        ms = []
+        for year, world in worlds.items():
+            m = load_mission(naip_mission(tmp, model, world, args.half))
+            st = dataclasses.replace(m.settings, **kw)
+            res = single_tasks(m, st, [f * side for f in fractions], args.tasks, seed=int(year))
+            for f in fractions:
+                r = res[f * side]
+                per[f].append(r["success"])
+                ms.append(r["ms"])
+                rows.append({"part": "single", "method": name, "year": year, "offset_fraction": f,
+                             "offset_m": f * side} | r)
+        print(f"| {name} | " + " | ".join(f"{100 * np.mean(per[f]):.0f} %" for f in fractions)
+              + f" | {statistics.median(ms):.2f} |", flush=True)
+
+    print(f"\n## (b) chains: memory every {spacing_fraction:.2f} view ({spacing_fraction * side:.0f} m) "
+          f"along {args.paths} seeded {length:.0f} m paths per year\n")
+    print("| method | reached | lost | false completions | median final error | ms/iteration |")
+    print("|---|---|---|---|---|---|")
+    for name, kw in METHODS.items():
+        out = []
+        for year, world in worlds.items():
+            m = load_mission(naip_mission(tmp, model, world, args.half))
+            st = dataclasses.replace(m.settings, **kw)
+            for r in chains(m, st, spacing_fraction * side, length, args.paths, seed=int(year)):
+                out.append(r)
+                rows.append({"part": "chain", "method": name, "year": year} | r)
+        n = len(out)
+        print(f"| {name} | {sum(r['reached'] for r in out)}/{n} | {sum(r['lost'] for r in out)}/{n} | "
+              f"{sum(r['false_completion'] for r in out)} | "
+              f"{np.median([r['final_error_m'] for r in out]):.1f} m | "
+              f"{np.median([r['ms'] for r in out]):.2f} |", flush=True)
+
+    if not args.no_missions:
+        print(f"\n## (c) missions: goals {2 * args.half:.0f} m apart, planned on the model per method, "
+              "navigated in each world\n")
+        print("| method | world | reached (2 px) | final error | lost | ms/iteration | why it ended |")
+        print("|---|---|---|---|---|---|---|")
+        for r in missions(model, worlds, tmp, args.half, METHODS):
+            rows.append({"part": "mission"} | r)
+
+    total = time.perf_counter() - t0
+    print(f"\ntotal {total:.0f} s")
+    if args.no_save:
+        return
+    single = [r for r in rows if r["part"] == "single" and r["offset_fraction"] == 0.25]
+    chain = [r for r in rows if r["part"] == "chain"]
+    mis = [r for r in rows if r["part"] == "mission"]
+
+    def rate(rs, name):
+        v = [r["success"] for r in rs if r["method"] == name]
+        return f"{100 * np.mean(v):.0f} %" if v else "—"
+
+    def reached(rs, name, key):
+        v = [r for r in rs if r["method"] == name]
+        return f"{sum(bool(r.get(key)) for r in v)}/{len(v)}"
+
+    summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}" for k in METHODS)
+               + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in METHODS)
+               + (("; missions within 2 px: " + ", ".join(f"{k} {reached(mis, k, 'reached_2px')}"
+                                                        for k in METHODS)) if mis else "")
+               + f"; false completions {sum(bool(r.get('false_completion')) for r in chain + mis)}")
+    save("bench_crossdate", rows, summary=summary,
+         what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
+               "pyramid ZN, bootstrap + pyramid; single tasks, memory chains, planned missions"),
+         meta={"years": list(worlds), "tasks_per_offset": args.tasks, "paths": args.paths,
+               "offset_fractions": list(fractions), "spacing_fraction": spacing_fraction,
+               "image": [160, 120], "fx": fx, "altitude_m": z, "dof": 2, "workers": 1,
+               "missions_goal_distance_m": None if args.no_missions else 2 * args.half,
+               "seconds": total})
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,79 @@
+"""The calibrated lost check: a robot following a chain through a changed world is not lost, a robot
+in a false minimum still is; the calibration travels in the memory manifest (version 2)."""
+
+import json
+
+import numpy as np
+import pytest
+
+from servonav.features import FeatureSpec
+from servonav.geometry import matrix_to_pose, nadir
+from servonav.memory import SensoryMemory
+from servonav.mission import MissionError
+from servonav.navigation import hybrid_servo_navigation, memory_targets, neighbour_costs, place_contrast
+from servonav.render import render
+from servonav.scene import PlanarScene
+from servonav.servo import ServoSettings
+from servonav.synth import aerial_texture
+from servonav.worlds.kinematic import KinematicRobot
+
+
+def _chain(scene, camera, step=0.008, n=8):
+    poses = [nadir(-0.1 + step * k, 0.0, 0.25) for k in range(n)]
+    return SensoryMemory([matrix_to_pose(M) for M in poses],
+                         [render(scene, camera, M)[0] for M in poses], {}, {}), poses
+
+
+def test_place_contrast_model():
+    assert place_contrast(0.0, 0.4, 0.4) == pytest.approx(1.0)  # the world is the model
+    assert place_contrast(1.0, 1.2, 0.4) == pytest.approx(1.0)  # α = 0.5: half the contrast, as predicted
+    assert place_contrast(1.5, 1.5, 0.4) == pytest.approx(0.0)  # both alike: a false minimum
+    assert place_contrast(2.0, 2.0, 0.4) == 0.0  # no correlation left at all
+
+
+def test_correct_chain_in_a_changed_world_is_not_lost(scene, camera):
+    """Model = synthetic survey; world = a heavily changed newer survey with strong noise. The
+    robot follows the 8 mm chain correctly, at costs whose neighbour ratio (0.81-0.88) the fixed
+    0.8 calls lost; the calibrated check sees the contrast the model predicts and lets it go on."""
+    wt = aerial_texture(640, 480, seed=3, newer=True, change_amount=2.0).astype(np.float32)
+    wt += np.random.default_rng(0).normal(0, 180, wt.shape).astype(np.float32)
+    world = PlanarScene(wt, (0.8, 0.6))
+    mem, poses = _chain(scene, camera)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    robot = KinematicRobot(lambda M: render(world, camera, M), poses[0])
+    res = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+    assert res.completed, res.reason
+    assert res.final_position_error < 5e-3
+    assert max(r for r in res.neighbour_ratios if r is not None) > 0.8  # the fixed ratio would stop
+    assert min(c for c in res.place_contrasts if c is not None) > 0.8
+
+
+@pytest.mark.parametrize("start", [(0.2, 0.15), (-0.25, 0.15)])
+def test_false_minimum_still_lost_with_calibration(scene, camera, start):
+    mem, poses = _chain(scene, camera, step=0.01, n=6)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    mem.lost_calibration = neighbour_costs(mem, memory_targets(mem, camera, st))
+    robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(*start, 0.25))
+    res = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+    assert not res.completed and "lost" in res.reason
+    assert min(c for c in res.place_contrasts if c is not None) < 0.5
+
+
+def test_calibration_in_the_manifest_and_old_memories_load(scene, camera, tmp_path):
+    mem, _ = _chain(scene, camera, n=4)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    mem.lost_calibration = neighbour_costs(mem, memory_targets(mem, camera, st))
+    assert all(c is not None and c > 0 for c in mem.lost_calibration)
+    path = mem.save(tmp_path / "memory")
+    back = SensoryMemory.load(path)
+    assert back.lost_calibration == pytest.approx(mem.lost_calibration)
+    man = json.loads((path / "manifest.json").read_text())
+    assert man["version"] == 2
+    man["version"] = 1
+    del man["lost_calibration"]
+    (path / "manifest.json").write_text(json.dumps(man))
+    assert SensoryMemory.load(path).lost_calibration is None  # a version 1 memory still loads
+    man["version"], man["lost_calibration"] = 2, [0.1, -1.0, 0.2, 0.3]
+    (path / "manifest.json").write_text(json.dumps(man))
+    with pytest.raises(MissionError, match="lost_calibration"):
+        SensoryMemory.load(path)
