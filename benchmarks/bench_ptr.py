@@ -150,7 +150,7 @@ def run_round_trips(path: Path, trips: int = 2) -> dict:
     the first ended)."""
     m = load_mission(path)
     p = m.raw.ptr
-    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), p.step, p.eps_d, m.digest())
+    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), p.step, p.eps_slope, m.digest())
     world = make_world(m)
     robot = make_robot(m, world, m.goals[0])
     st = ptr_settings(m)
@@ -172,7 +172,7 @@ def round_trips(out: Path) -> dict:
     tex = aerial_texture(1024, 1024, seed=7).astype(np.float32)
     indoor = write_mission(
         out / "indoor", tex, (4.0, 4.0), cam, [(-0.275, 0.0, 0.9), (0.275, 0.0, 0.9)],
-        ptr={"step": 0.01, "eps_d": 6.0, "eps_e": 0.05},  # settle: the thesis' 20 (default)
+        ptr={"step": 0.01, "eps_slope": 6.0, "eps_e": 0.05},  # settle: the thesis' 20 (default)
         servo={"feature": "gzn", "sigma": 3.0, "dof": 4, "gain": 1.0, "dt": 1 / 30, "eps_t": 600},
         world={"robot": "quadrotor", "gain": 1.2, "offset": -15.0, "noise_std": 2.0, "wind_std": 0.01,
                "seed": 1},
@@ -189,7 +189,7 @@ def round_trips(out: Path) -> dict:
     ocam = Camera(160, 120, 125.0, 125.0)
     outdoor = write_mission(
         out / "outdoor", snap, snap_size, ocam, [(-4.0, 0.0, 13.0), (4.0, 0.0, 13.0)],
-        ptr={"step": 0.1, "eps_d": 0.5, "eps_e": 0.05},
+        ptr={"step": 0.1, "eps_slope": 0.5, "eps_e": 0.05},
         servo={"feature": "gzn", "sigma": 2.0, "dof": 4, "gain": 1.0, "dt": 1 / 30, "eps_t": 900},
         world={"robot": "quadrotor", "gain": 0.9, "offset": 10.0, "noise_std": 2.0, "wind_std": 0.1,
                "seed": 2},
@@ -234,14 +234,14 @@ def ptr_vs_pns(out: Path) -> dict | None:
     zone = (-0.08, -0.22, 0.08, -0.02)  # across the line y = -0.1, larger than the 0.2 x 0.15 m view
     path = write_mission(
         out / "textureless", tex, (0.8, 0.6), cam, [(-0.15, -0.1, 0.25), (0.15, -0.1, 0.25)],
-        ptr={"step": 0.005, "eps_d": 40.0, "eps_e": 0.01},
+        ptr={"step": 0.005, "eps_slope": 40.0, "eps_e": 0.01},
         servo={"feature": "gzn", "sigma": 2.0, "dof": 2, "eps_t": 300, "eps_v": 1e-5},
         world={"robot": "kinematic"}, textureless=[zone],
     )
     m = load_mission(path)
     res = {}
     t0 = time.perf_counter()
-    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), m.raw.ptr.step, m.raw.ptr.eps_d, m.digest())
+    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), m.raw.ptr.step, m.raw.ptr.eps_slope, m.digest())
     robot = make_robot(m, make_world(m), m.goals[0])
     r = repeat(robot, t.memory, m.camera, ptr_settings(m), m.raw.ptr.eps_e, truth=robot.true_pose)
     leg = r.legs[0]

@@ -71,6 +71,10 @@ CASES = [
      "not both"),
     ("unknown robot", ("[servo]", '[world]\nrobot = "tank"\n\n[servo]'), "world.robot", "unknown robot"),
     ("not TOML", ("[scene]", "[scene"), "", "not valid TOML"),
+    ("bad lighting", ("[servo]", "[world]\nlighting = { ambient = 3.0 }\n\n[servo]"),
+     "world.lighting.ambient", "less than or equal to 2"),
+    ("PT&R threshold twice", ("[servo]", "[ptr]\neps_d = 2.0\neps_slope = 2.0\n\n[servo]"), "ptr",
+     "not both"),
 ]
 
 
@@ -103,6 +107,33 @@ def test_bad_input_is_one_clear_error(tmp_path, what, change, key, words):
     assert err.key == key, str(err)
     assert words.lower() in err.reason.lower(), str(err)
     assert "\n" not in str(err)
+
+
+def test_tables_build_the_settings_with_their_own_defaults(tmp_path):
+    """One source of truth: [servo] and [planning] build ServoSettings and PlanParams, whose defaults
+    they share; the DoF are always stored as twist indices."""
+    import dataclasses
+
+    from servonav.mission import PlanningTable, ServoTable
+    from servonav.planning import PlanParams
+    from servonav.servo import ServoSettings
+
+    assert ServoTable().to_settings() == ServoSettings()
+    assert PlanningTable().to_params() == PlanParams()
+    m = load_mission(_write(tmp_path, GOOD.replace("dof = 2", 'dof = ["vx", "wz"]\neps_v = 0.002')))
+    assert m.settings.dof == (0, 5) and m.settings.eps_v == 0.002
+    assert ServoSettings(dof=4).dof == ServoSettings.make(4).dof == (0, 1, 2, 5)
+    assert dataclasses.replace(m.settings, dof=(1, 0)).dof == (0, 1)
+    with pytest.raises(ValueError, match="0..5"):
+        ServoSettings(dof=(0, 7))
+
+
+def test_ptr_threshold_old_name_still_parses(tmp_path):
+    """[ptr] eps_slope was eps_d (the metre ε_d's name): the old key parses to the same mission."""
+    new = load_mission(_write(tmp_path, GOOD + "[ptr]\neps_slope = 2.5\n"))
+    old = load_mission(_write(tmp_path, GOOD + "[ptr]\neps_d = 2.5\n"))
+    assert new.raw.ptr.eps_slope == old.raw.ptr.eps_slope == 2.5
+    assert new.digest() == old.digest()  # memories taught before the rename still load
 
 
 def test_missing_mission_file(tmp_path):

@@ -337,9 +337,8 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     assert not robot.gimbal and robot.derotate and robot.image()[1].all()  # level in hover
     bad = tmp_path / "bad.toml"
     bad.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {shine = 1.0}\n')
-    m = load_mission(bad)
-    with pytest.raises(MissionError, match="world.lighting.shine"):
-        make_robot(m, make_world(m), m.goals[0])
+    with pytest.raises(MissionError, match="world.lighting.shine"):  # refused before any work
+        load_mission(bad)
     ma = _arm_or_skip()
     arm_file = tmp_path / "arm.toml"
     arm_file.write_text(base + '[world]\nrobot = "mujoco-arm"\n')

@@ -166,7 +166,7 @@ sigma = 2.0
 eps_t = 300
 [ptr]
 step = 0.005
-eps_d = 40.0
+eps_slope = 40.0
 eps_e = 0.01
 [[goals]]
 pose = [-0.15, -0.1, 0.25, 3.141592653589793, 0.0, 0.0]
@@ -202,7 +202,7 @@ def test_teach_and_repeat_commands(mission, tmp_path, capsys):
 def test_repeat_refuses_a_memory_taught_for_another_mission(mission, tmp_path, capsys):
     assert main(["teach", str(mission), "--out", str(tmp_path / "t")]) == 0
     other = tmp_path / "other.toml"
-    other.write_text(MISSION.replace("eps_d = 40.0", "eps_d = 30.0"))
+    other.write_text(MISSION.replace("eps_slope = 40.0", "eps_slope = 30.0"))
     memory = str(tmp_path / "t" / "memory")
     rc = main(["repeat", str(other), "--memory", memory, "--out", str(tmp_path / "r")])
     assert rc == 2 and "mission_digest" in capsys.readouterr().err

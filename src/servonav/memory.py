@@ -23,8 +23,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import MissionError
 from .io import atomic_directory, write_bytes_atomic
-from .mission import MissionError
 
 FORMAT = "servonav-sensory-memory"
 VERSION = 2  # 2: lost_calibration (per-element neighbour costs); version 1 memories still load

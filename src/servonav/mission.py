@@ -6,6 +6,7 @@ starts (the command line turns it into exit code 2). The schema is the one of ``
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -19,22 +20,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
+from .errors import InputError, MissionError
 from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import pose_to_matrix
+from .planning.stage import PlanParams
 from .scene import PlanarScene, SceneError
-
-
-class MissionError(ValueError):
-    """Bad input: names the file, the key and the reason."""
-
-    def __init__(self, path: str | Path, key: str, reason: str) -> None:
-        self.path, self.key, self.reason = str(path), key, reason
-        super().__init__(f"{path}: {key}: {reason}" if key else f"{path}: {reason}")
-
-    def __reduce__(self):  # picklable: raised in the planner's worker processes too
-        return (type(self), (self.path, self.key, self.reason))
-
+from .servo import ServoSettings
 
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
@@ -78,6 +70,28 @@ class OccluderTable(_Strict):
     value: Annotated[float, Field(ge=0, le=255)] = 0.0
 
 
+Intensity = Annotated[float, Field(ge=0, le=2, allow_inf_nan=False)]
+
+
+class LightingTable(_Strict):
+    """``[world] lighting`` of the MuJoCo worlds (meanings in
+    :class:`servonav.worlds.mujoco_common.Lighting`; intensities are fractions of full white)."""
+
+    ambient: Intensity = 0.3
+    diffuse: Intensity = 0.7
+    specular: Intensity = 0.0
+    direction: tuple[Finite, Finite, Finite] = (0.0, 0.0, -1.0)  # world frame, towards the ground
+    headlight: Intensity = 0.0
+    shadows: bool = False
+
+    @field_validator("direction")
+    @classmethod
+    def _down(cls, d):
+        if not d[2] < 0:
+            raise ValueError(f"expected [x, y, z] with z < 0 (light towards the ground), got {list(d)}")
+        return d
+
+
 class WorldTable(_Strict):
     texture: str | None = None
     size_m: tuple[Positive, Positive] | None = None
@@ -98,7 +112,7 @@ class WorldTable(_Strict):
     latency_s: NonNegative | None = None
     latency_std_s: NonNegative | None = None
     wind_std: NonNegative | None = None
-    lighting: dict[str, Any] = {}
+    lighting: LightingTable = LightingTable()
     joint_limits: dict[str, tuple[Finite, Finite]] = {}  # mujoco-arm: tightened joint ranges (rad)
     gimbal: bool = True  # mujoco-drone: roll/pitch-stabilized camera
     derotate: bool = False  # mujoco-drone, gimbal = false: warp frames to the level attitude (IMU)
@@ -133,28 +147,35 @@ class CameraTable(_Strict):
         return self
 
 
+_SERVO = ServoSettings()  # the defaults of [servo] are the settings' own
+_PLAN = PlanParams()  # and those of [planning]
+
+
 class ServoTable(_Strict):
-    feature: Literal["luminance", "zn", "gzn"] = "zn"
-    sigma: Positive = 1.0
-    law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = "gauss-newton"
-    gain: Positive = 1.0
-    mu: NonNegative = 0.01
-    mu_switch: Annotated[int, Field(ge=0)] | None = None  # LM: iterations before mu becomes mu_final
-    mu_final: NonNegative = 1e-4
-    dof: int | list[str] = 2
-    eps_d: Positive = 5e-4
-    eps_o: Positive = 1.74e-6
-    eps_t: Annotated[int, Field(gt=0)] = 500
-    eps_v: Positive = 1e-4
-    dt: Positive = 1.0
-    depth: Literal["plane", "constant"] = "plane"
-    constant_z: Positive | None = None
-    switching: Literal["velocity", "error", "cost", "blend"] = "velocity"
-    robust: Literal["none", "huber", "tukey"] = "none"  # M-estimator in the control law (IRLS)
-    robust_c: Positive | None = None  # its tuning constant in MAD units (None: 1.345 / 4.685)
-    levels: Annotated[int, Field(ge=1, le=8)] = 1  # coarse to fine: Gaussian-pyramid levels (servo.py)
-    bootstrap: bool = False  # one gated global registration when a task starts (registration.py)
-    bootstrap_psr: Positive = 8.0  # its least peak-to-sidelobe ratio
+    """The ``[servo]`` table; :meth:`to_settings` builds the :class:`~servonav.servo.ServoSettings`
+    (units and meanings there; its defaults are these)."""
+
+    feature: Literal["luminance", "zn", "gzn"] = _SERVO.feature.kind
+    sigma: Positive = _SERVO.feature.sigma  # GZN Gaussian σ [px]
+    law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = _SERVO.law
+    gain: Positive = _SERVO.gain  # λ [1/s]
+    mu: NonNegative = _SERVO.mu  # LM damping [dimensionless]
+    mu_switch: Annotated[int, Field(ge=0)] | None = _SERVO.mu_switch  # LM: iterations before mu_final
+    mu_final: NonNegative = _SERVO.mu_final
+    dof: int | list[str] = len(_SERVO.dof)  # a count or DoF names
+    eps_d: Positive = _SERVO.eps_d  # final position error [m]
+    eps_o: Positive = _SERVO.eps_o  # each final rotation error [rad]
+    eps_t: Annotated[int, Field(gt=0)] = _SERVO.eps_t  # iterations per task
+    eps_v: Positive = _SERVO.eps_v  # ‖u‖ threshold [m/s and rad/s mixed, Eq. 4.5]
+    dt: Positive = _SERVO.dt  # [s] per iteration
+    depth: Literal["plane", "constant"] = _SERVO.depth
+    constant_z: Positive | None = _SERVO.constant_z  # [m]
+    switching: Literal["velocity", "error", "cost", "blend"] = "velocity"  # memory access (navigation)
+    robust: Literal["none", "huber", "tukey"] = _SERVO.robust  # M-estimator in the control law (IRLS)
+    robust_c: Positive | None = _SERVO.robust_c  # its tuning constant [MAD units]
+    levels: Annotated[int, Field(ge=1, le=8)] = _SERVO.levels  # coarse to fine: pyramid levels
+    bootstrap: bool = _SERVO.bootstrap  # one gated global registration when a task starts
+    bootstrap_psr: Positive = _SERVO.bootstrap_psr  # its least peak-to-sidelobe ratio [dimensionless]
 
     @field_validator("dof")
     @classmethod
@@ -166,17 +187,30 @@ class ServoTable(_Strict):
             raise ValueError(msg if "vx" in msg else f"{msg} (names: {', '.join(DOF_NAMES)})") from None
         return v
 
+    def to_settings(self) -> ServoSettings:
+        """The servo settings of this table (``switching`` belongs to navigation, not to a task)."""
+        fields = {f.name for f in dataclasses.fields(ServoSettings)}
+        kw = {k: v for k, v in self.model_dump().items() if k in fields and k not in ("feature", "dof")}
+        return ServoSettings(feature=FeatureSpec(self.feature, self.sigma), dof=self.dof, **kw)
+
 
 class PlanningTable(_Strict):
-    graph_dim: Literal[1, 2, 3] = 2
-    domain: Literal["virtual", "hybrid", "estimated"] | Positive = "virtual"
-    delta: Positive = 0.002
-    margin: NonNegative = 0.5  # lattice half-width across the segment, as a fraction of its length
-    workers: Annotated[int, Field(ge=0)] = 0  # 0 = all cores
-    max_reinit: Annotated[int, Field(ge=0)] = 20
-    max_extent_steps: Annotated[int, Field(gt=0)] = 200
-    cost: Literal["distance", "memory", "energy"] = "distance"  # path cost (planning/kinggraph.py)
-    false_convergence: bool = True  # beyond the thesis: tasks also fail on a false convergence
+    """The ``[planning]`` table; :meth:`to_params` builds the :class:`~servonav.planning.PlanParams`
+    (meanings there; its defaults are these)."""
+
+    graph_dim: Literal[1, 2, 3] = _PLAN.graph_dim
+    domain: Literal["virtual", "hybrid", "estimated"] | Positive = _PLAN.domain  # or d_min [m]
+    delta: Positive = _PLAN.delta  # domain probe step δ [m]
+    margin: NonNegative = _PLAN.margin  # lattice half-width across the segment [fraction of its length]
+    workers: Annotated[int, Field(ge=0)] = _PLAN.workers  # worker processes; 0 = all cores
+    max_reinit: Annotated[int, Field(ge=0)] = _PLAN.max_reinit
+    max_extent_steps: Annotated[int, Field(gt=0)] = _PLAN.max_extent_steps  # [steps of δ]
+    cost: Literal["distance", "memory", "energy"] = _PLAN.cost  # path cost (planning/kinggraph.py)
+    false_convergence: bool = _PLAN.false_convergence  # beyond the thesis: tasks also fail on it
+
+    def to_params(self) -> PlanParams:
+        """The planner's parameters of this table."""
+        return PlanParams(**self.model_dump())
 
 
 class PoseTable(_Strict):
@@ -222,14 +256,28 @@ class GoalTable(_Strict):
 class PTRTable(_Strict):
     """Photometric Teach & Repeat parameters (thesis ch. 3)."""
 
-    step: Positive = 0.01  # Δ, metres between candidate images on the line
-    eps_d: Positive = 1.0  # selection: threshold on dC/ds, C = RMS GZN difference, per metre
-    eps_e: Positive = 0.1  # update: GZN error threshold (per-pixel cost)
+    step: Positive = 0.01  # Δ between candidate images on the line [m]
+    # selection criterion (the thesis' ε_d of 3.4.2, renamed: not the metre ε_d of [servo]): keep a
+    # candidate when dC/ds < eps_slope, C = RMS GZN difference [GZN units per metre of line]
+    eps_slope: Positive = 1.0
+    eps_e: Positive = 0.1  # update: per-pixel GZN cost threshold [GZN units², e·e / n]
     # positioning (3.6.1): hover while the per-pixel cost C <= eps_min (default: the thesis' ratio,
-    # ptr.HOVER_RATIO x eps_max), servo while eps_min < C < eps_max; C >= eps_max: failed
+    # ptr.HOVER_RATIO x eps_max), servo while eps_min < C < eps_max; C >= eps_max: failed [GZN²]
     eps_min: Positive | None = None
     eps_max: Positive = 1.5
-    settle: Annotated[int, Field(ge=0)] = 20  # null twists after each memory update (ptr.SETTLE_ITERATIONS)
+    settle: Annotated[int, Field(ge=0)] = 20  # null twists after each memory update [iterations]
+
+    @model_validator(mode="before")
+    @classmethod
+    def _old_name(cls, data):
+        """``eps_d``, the old name of ``eps_slope``, still parses (deprecated: it read as the metre
+        ε_d of ``[servo]``)."""
+        if isinstance(data, dict) and "eps_d" in data:
+            data = dict(data)
+            if "eps_slope" in data:
+                raise ValueError("give eps_slope (eps_d is its deprecated old name), not both")
+            data["eps_slope"] = data.pop("eps_d")
+        return data
 
 
 class MissionFile(_Strict):
@@ -277,6 +325,7 @@ class Mission:
         h = hashlib.sha256()
         h.update(np.ascontiguousarray(self.scene.texture).tobytes())
         d = self.raw.model_dump(exclude={"world", "start", "initial", "desired"})
+        d["ptr"]["eps_d"] = d["ptr"].pop("eps_slope")  # the key's old name: digests stay as they were
         h.update(json.dumps(d, sort_keys=True, default=str).encode())
         return h.hexdigest()
 
@@ -295,9 +344,13 @@ def _format_loc(loc: tuple) -> str:
     return out or "(top level)"
 
 
-def _first_error(path: Path, exc: ValidationError) -> MissionError:
+def validation_error(exc: ValidationError, prefix: str = "") -> InputError:
+    """The first error of a pydantic validation as an :class:`InputError` naming the dotted key
+    (under ``prefix``, e.g. ``"world.lighting"``) and the reason."""
     err = exc.errors()[0]
     key = _format_loc(err["loc"])
+    if prefix:
+        key = prefix if key == "(top level)" else f"{prefix}.{key}"
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
@@ -308,7 +361,7 @@ def _first_error(path: Path, exc: ValidationError) -> MissionError:
         msg = "missing required key"
     elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
         msg = f"{msg} (got {err['input']!r})"
-    return MissionError(path, key, msg)
+    return InputError(key, msg)
 
 
 def read_toml(path: str | Path) -> dict:
@@ -356,14 +409,12 @@ def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None)
 
 def load_mission(path: str | Path, need: str = "mission") -> Mission:
     """Read and validate a mission (``need="mission"``: goals required) or a task (``need="task"``)."""
-    from .servo import ServoSettings
-
     path = Path(path)
     data = read_toml(path)
     try:
         raw = MissionFile.model_validate(data)
     except ValidationError as exc:
-        raise _first_error(path, exc) from None
+        raise validation_error(exc).in_file(path) from None
     sc = raw.scene
     placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, "scene", sc.texture, sc.textureless,
                                                                   None)
@@ -378,15 +429,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         camera = Camera.from_focal_mm(c.focal_mm, c.pixel_um, c.width, c.height)
         if c.cx is not None or c.cy is not None:
             camera = Camera(c.width, c.height, camera.fx, camera.fy, c.cx, c.cy)
-    s = raw.servo
-    settings = ServoSettings.make(
-        dof=s.dof, feature=FeatureSpec(s.feature, s.sigma), law=s.law, gain=s.gain, mu=s.mu,
-        mu_switch=s.mu_switch, mu_final=s.mu_final,
-        eps_d=s.eps_d, eps_o=s.eps_o, eps_t=s.eps_t, eps_v=s.eps_v, dt=s.dt, depth=s.depth,
-        constant_z=s.constant_z, robust=s.robust, robust_c=s.robust_c, levels=s.levels,
-        bootstrap=s.bootstrap, bootstrap_psr=s.bootstrap_psr,
-    )
-    m = Mission(path, raw, scene, camera, settings, frame=frame)
+    m = Mission(path, raw, scene, camera, raw.servo.to_settings(), frame=frame)
     w = raw.world
     if w is not None and w.texture and not (w.size_m or w.gsd_m) and frame.mapped:
         placed = _georeferenced(path, "world", w.texture, w.textureless, frame)

@@ -66,7 +66,44 @@ class Robot(Protocol):
 
 @dataclass(frozen=True)
 class ServoSettings:
-    """Parameters of a positioning task (the ``[servo]`` table of a mission file)."""
+    """Parameters of a positioning task; the ``[servo]`` table of a mission file builds it
+    (:meth:`servonav.mission.ServoTable.to_settings`; these defaults are the table's too).
+
+    Attributes (units in brackets):
+        feature: the photometric feature (luminance, ZN, GZN and its σ in pixels).
+        law: "gauss-newton" | "levenberg-marquardt" | "gradient".
+        gain: λ of ``u = -λ (L⁺ e)`` [1/s].
+        mu: Levenberg–Marquardt damping [dimensionless, relative to diag(LᵀL)].
+        dof: controlled DoF as sorted twist indices ``0..5`` = vx vy vz wx wy wz (camera frame).
+            Given as a count (2, 4, 6, ...: :func:`~servonav.control.dof_indices` presets), a list of
+            names (``["vx", "wz"]``) or indices, it is stored as the index tuple.
+        eps_d: evaluation criterion ε_d: final position error [m].
+        eps_o: evaluation criterion ε_o: each final rotation error |θu_i| [rad].
+        eps_t: ε_t, iteration bound of one task [iterations].
+        eps_v: navigability criterion ε_v on ‖u‖, the 6-vector norm of the twist that mixes
+            [m/s] and [rad/s] (Eq. 4.5; with dt = 1 s, metres and radians per iteration).
+        dt: time the robot integrates each command for [s].
+        depth: "plane" (exact per-pixel Z at the desired pose) | "constant" (``constant_z``).
+        constant_z: the constant depth [m] (None: the camera height of the desired pose, or 1 m).
+        patience: consecutive iterations of rising cost that count as divergence [iterations].
+        min_overlap: fraction of the desired support that must stay visible [0..1].
+        mu_switch: LM: after this many iterations use ``mu_final`` (ViSP's schedule) [iterations].
+        mu_final: the damping after ``mu_switch`` [dimensionless].
+        stall: evaluation mode: ‖u‖ dt < stall · ε_d for 5 iterations counts as stuck [fraction of
+            ε_d].
+        false_convergence: evaluation mode, on for planning (planning.navigability): fail on a
+            *false convergence*. Online the navigation stage switches on ‖u‖ < ε_v (Eq. 4.5), so an
+            edge that passes the evaluation criteria only by crawling across a plateau would be left
+            early: not navigable. Failure when ‖u‖ < margin · ε_v (headroom for the world's noise and
+            illumination) while the step is under a fifth of the distance still to go.
+        false_convergence_margin: that margin [multiple of ε_v].
+        robust: M-estimator in the control law (IRLS, control.ControlLaw): "none" | "huber" | "tukey".
+        robust_c: its tuning constant [MAD scale units] (None: 1.345 Huber, 4.685 Tukey).
+        levels, level_tol, level_patience: coarse to fine (module doc): pyramid levels [count],
+            the level-switch rule's relative cost change [fraction] and patience [iterations].
+        bootstrap, bootstrap_psr, bootstrap_max: the start-of-task registration (module doc), its
+            least peak-to-sidelobe ratio [dimensionless] and largest displacement [m] (None: any).
+    """
 
     feature: FeatureSpec = FeatureSpec("zn")
     law: str = "gauss-newton"
@@ -78,22 +115,15 @@ class ServoSettings:
     eps_t: int = 500
     eps_v: float = 1e-4
     dt: float = 1.0
-    depth: str = "plane"  # "plane": exact per-pixel Z at the desired pose; "constant": constant_z
+    depth: str = "plane"
     constant_z: float | None = None
-    patience: int = 100  # consecutive iterations of rising cost that count as divergence
-    min_overlap: float = 0.5  # fraction of the desired support that must stay visible
-    mu_switch: int | None = None  # LM: after this many iterations use mu_final (ViSP's schedule)
+    patience: int = 100
+    min_overlap: float = 0.5
+    mu_switch: int | None = None
     mu_final: float = 1e-4
-    stall: float = 0.01  # evaluation mode: ‖u dt‖ < stall * eps_d for 5 iterations = stuck
-    # Evaluation mode, on for planning (planning.navigability): fail on a *false convergence*.
-    # Online, the navigation stage switches on
-    # ‖u‖ < ε_v (Eq. 4.5), so an edge that passes the evaluation criteria only by crawling across a
-    # plateau would be left early: not navigable. Failure when ‖u‖ < margin·ε_v (headroom for the
-    # world's noise and illumination) while the step is under a fifth of the distance still to go.
+    stall: float = 0.01
     false_convergence: bool = False
     false_convergence_margin: float = 3.0
-    # Robust M-estimator in the control law (IRLS, control.ControlLaw): "none" | "huber" | "tukey";
-    # robust_c: its tuning constant in units of the MAD scale (None: 1.345 Huber, 4.685 Tukey).
     robust: str = "none"
     robust_c: float | None = None
     # Coarse to fine (module doc): pyramid levels (1 = the plain feature) and the level-switch rule.
@@ -107,9 +137,24 @@ class ServoSettings:
     bootstrap_psr: float = 8.0
     bootstrap_max: float | None = None
 
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "dof", _dof_tuple(self.dof))
+
     @classmethod
-    def make(cls, dof: int | str | Sequence[str] = 2, **kw) -> ServoSettings:
-        return cls(dof=dof_indices(dof), **kw)
+    def make(cls, dof: int | str | Sequence[str] | Sequence[int] = 2, **kw) -> ServoSettings:
+        """The settings with ``dof`` as a count, names or indices (see the class doc)."""
+        return cls(dof=dof, **kw)
+
+
+def _dof_tuple(dof) -> tuple[int, ...]:
+    """Sorted twist indices from a DoF count, names or indices; ValueError when none of those."""
+    if isinstance(dof, (tuple, list, np.ndarray)) and len(dof) and all(
+            isinstance(i, (int, np.integer)) and not isinstance(i, bool) for i in dof):
+        idx = tuple(sorted(int(i) for i in dof))
+        if len(set(idx)) != len(idx) or not all(0 <= i < 6 for i in idx):
+            raise ValueError(f"DoF indices must be distinct, in 0..5, got {list(dof)}")
+        return idx
+    return dof_indices(dof)
 
 
 @dataclass

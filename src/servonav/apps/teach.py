@@ -2,7 +2,7 @@
 
 Samples the straight lines between the goals every ``[ptr] step`` from the last goal backwards,
 renders the model, applies the GZN transform (``[servo] sigma``) and keeps the images of the selection
-criteria (a goal, or ``dC/ds < [ptr] eps_d``). Writes ``DIR/memory/`` and ``DIR/teach.json``.
+criteria (a goal, or ``dC/ds < [ptr] eps_slope``). Writes ``DIR/memory/`` and ``DIR/teach.json``.
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ def run(args) -> int:
     try:
         total = sum(len(line_candidates(a, b, p.step)) for a, b in zip(m.goals, m.goals[1:], strict=False))
         with progress("teaching", total=total) as update:
-            res = teach(m.scene, m.camera, m.goals, spec, p.step, p.eps_d, m.digest(),
+            res = teach(m.scene, m.camera, m.goals, spec, p.step, p.eps_slope, m.digest(),
                         on_candidate=lambda k, c: update(1, info=f"C = {c:.3f}"))
     except TeachError as exc:
         raise m.error(f"goals[{exc.index}].pose", exc.reason) from None
@@ -32,7 +32,8 @@ def run(args) -> int:
     data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
                             "mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
                             "step_m": p.step,
-                            "eps_d": p.eps_d, "feature": {"kind": spec.kind, "sigma": spec.sigma}}
+                            "eps_slope": p.eps_slope, "eps_d": p.eps_slope,  # (old name of the key)
+                            "feature": {"kind": spec.kind, "sigma": spec.sigma}}
     write_json(out / "teach.json", data)
     print(f"visual memory of {len(res.memory)} GZN images from {len(res.candidates)} candidates "
           f"(goals at elements {res.memory.goal_indices}) in {res.seconds:.2f} s")

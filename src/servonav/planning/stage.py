@@ -49,10 +49,25 @@ class PlanningError(RuntimeError):
 
 @dataclass
 class PlanParams:
-    """Planning settings (the ``[planning]`` table). ``domain`` = "virtual" | "hybrid" | "estimated"
-    | d_min (m); "estimated" is Eq. 6.2 / 7.1: r × the virtual d_min of the mission's DoF, with
-    r = hybrid / virtual d_min at 2 DoF. ``false_convergence``: the planner's tasks also fail on a
-    false convergence (beyond the thesis; False = the thesis' evaluation criteria alone)."""
+    """Planning settings; the ``[planning]`` table builds them
+    (:meth:`servonav.mission.PlanningTable.to_params`; these defaults are the table's too).
+
+    Attributes (units in brackets):
+        graph_dim: lattice dimension: 1 (the segment), 2 (kinggraph in the plane), 3 (and altitude).
+        domain: how d_min is found: "virtual" | "hybrid" convergence domain, "estimated" (Eq. 6.2 /
+            7.1: r × the virtual d_min of the mission's DoF, r = hybrid / virtual d_min at 2 DoF), or
+            d_min itself [m].
+        delta: δ, the step of the convergence-domain probes [m].
+        margin: lattice half-width across the start→goal segment [fraction of its length].
+        workers: processes that judge edges in parallel [count; 0 = all cores].
+        max_reinit: re-initializations (one more node per side) before giving up [count].
+        max_extent_steps: bound on one domain probe [steps of δ].
+        cost: path cost: "distance" (Eq. 4.4) | "memory" (fewest images) | "energy" (kinggraph.py).
+        climb_weight: "energy": level flight per climb [m per m].
+        z_band: kinggraph-3 altitude band [m, m] (None: tessellate.py's default).
+        false_convergence: the planner's tasks also fail on a false convergence (beyond the thesis;
+            False = the thesis' evaluation criteria alone).
+    """
 
     graph_dim: int = 2
     domain: str | float = "virtual"
@@ -65,12 +80,6 @@ class PlanParams:
     climb_weight: float = CLIMB_WEIGHT  # "energy": metres of level flight per metre of climb
     z_band: tuple[float, float] | None = None  # kinggraph-3 altitude band (default: tessellate.py)
     false_convergence: bool = True
-
-    @classmethod
-    def from_table(cls, t) -> PlanParams:
-        return cls(t.graph_dim, t.domain, t.delta, t.margin, t.workers, t.max_reinit, t.max_extent_steps,
-                   getattr(t, "cost", "distance"),
-                   false_convergence=getattr(t, "false_convergence", True))
 
 
 @dataclass
@@ -405,7 +414,7 @@ def estimate_plugins(mission):
 def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
     """Convergence domain around the centre of the mission's first two goals (``servonav domain``);
     ``config`` = "virtual" | "hybrid" | "real"."""
-    p = PlanParams.from_table(mission.planning)
+    p = mission.planning.to_params()
     settings = settings or mission.settings
     _, checker = pns_plugins(mission, settings, config)
     return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
@@ -416,7 +425,7 @@ def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | No
 
     Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
     """
-    p = PlanParams.from_table(mission.planning)
+    p = mission.planning.to_params()
     sensor, checker = pns_plugins(mission)
     domain_checker = pns_plugins(mission, config="hybrid")[1] if p.domain == "hybrid" else None
     estimate = estimate_plugins(mission) if p.domain == "estimated" else None

@@ -48,11 +48,7 @@ def _mujoco_robot(mission, world: World, wMc: np.ndarray):
     if world.scene.center_m != (0.0, 0.0):
         raise mission.error("world.texture", "the MuJoCo worlds need the world texture centred on the "
                             "scene's: give the world's size_m or gsd_m")
-    try:
-        lighting = Lighting.from_table(w.lighting)
-    except ValueError as exc:
-        key, _, why = str(exc).partition(": ")
-        raise mission.error(f"world.{key}", why) from None
+    lighting = Lighting.from_table(w.lighting)
 
     def effects(img: np.ndarray) -> np.ndarray:
         img = world.photometric(img)

@@ -21,6 +21,7 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
+from pydantic import ValidationError
 
 from ..camera import Camera
 from ..geometry import homogeneous
@@ -90,29 +91,23 @@ class Lighting:
     shadows: bool = False
 
     @classmethod
-    def from_table(cls, table: dict[str, Any] | None) -> Lighting:
-        """From the ``lighting`` dict; raises ``ValueError('lighting.<key>: reason')`` on bad input."""
-        table = dict(table or {})
-        known = {f for f in cls.__dataclass_fields__}
-        for key in table:
-            if key not in known:
-                raise ValueError(f"lighting.{key}: unknown key (known: {', '.join(sorted(known))})")
-        kw: dict[str, Any] = {}
-        for key in ("ambient", "diffuse", "specular", "headlight"):
-            if key in table:
-                v = table[key]
-                if not isinstance(v, int | float) or not (0.0 <= float(v) <= 2.0):
-                    raise ValueError(f"lighting.{key}: expected a number in [0, 2] (got {v!r})")
-                kw[key] = float(v)
-        if "direction" in table:
-            d = np.asarray(table["direction"], dtype=float)
-            if d.shape != (3,) or not np.all(np.isfinite(d)) or d[2] >= 0:
-                got = table["direction"]
-                raise ValueError(f"lighting.direction: expected [x, y, z] with z < 0 (got {got!r})")
-            kw["direction"] = tuple(float(x) for x in d / np.linalg.norm(d))
-        if "shadows" in table:
-            kw["shadows"] = bool(table["shadows"])
-        return cls(**kw)
+    def from_table(cls, table: Any = None) -> Lighting:
+        """From the validated ``[world] lighting`` table (:class:`servonav.mission.LightingTable`) or
+        a plain dict of its keys (validated here the same way); the direction is normalised.
+
+        Raises:
+            InputError: ``world.lighting.<key>`` and the reason, for a dict that does not validate.
+        """
+        from ..mission import LightingTable, validation_error
+
+        if not isinstance(table, LightingTable):
+            try:
+                table = LightingTable.model_validate(dict(table or {}))
+            except ValidationError as exc:
+                raise validation_error(exc, "world.lighting") from None
+        d = np.asarray(table.direction, dtype=float)
+        return cls(table.ambient, table.diffuse, table.specular,
+                   tuple(float(x) for x in d / np.linalg.norm(d)), table.headlight, table.shadows)
 
 
 def fovy_deg(camera: Camera) -> float:

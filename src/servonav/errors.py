@@ -1,0 +1,38 @@
+"""The errors of bad input.
+
+* :class:`InputError` ``(key, reason)``: raised by stages, worlds and sensors, which know the setting
+  (a dotted mission key such as ``world.lighting.ambient``) but not the file it came from.
+* :class:`MissionError` ``(path, key, reason)``: what the command line reports, one line
+  ``FILE: KEY: REASON`` and exit code 2; the composition root turns an :class:`InputError` into it
+  (:meth:`InputError.in_file`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class MissionError(ValueError):
+    """Bad input: names the file, the key and the reason."""
+
+    def __init__(self, path: str | Path, key: str, reason: str) -> None:
+        self.path, self.key, self.reason = str(path), key, reason
+        super().__init__(f"{path}: {key}: {reason}" if key else f"{path}: {reason}")
+
+    def __reduce__(self):  # picklable: raised in the planner's worker processes too
+        return (type(self), (self.path, self.key, self.reason))
+
+
+class InputError(ValueError):
+    """A setting that cannot be used: ``key`` is its dotted mission key, ``reason`` says why."""
+
+    def __init__(self, key: str, reason: str) -> None:
+        self.key, self.reason = key, reason
+        super().__init__(f"{key}: {reason}" if key else reason)
+
+    def __reduce__(self):
+        return (type(self), (self.key, self.reason))
+
+    def in_file(self, path: str | Path) -> MissionError:
+        """The command line's error for this setting of the mission file ``path``."""
+        return MissionError(path, self.key, self.reason)
