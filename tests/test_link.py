@@ -84,3 +84,53 @@ def test_dropped_link_ends_the_mission_with_a_reason(setup, drop, words):
     assert not res.completed and res.outcome is Outcome.FAULT
     assert "link lost" in res.reason and words in res.reason, res.reason
     assert link.frames <= 25 and wall < 10.0
+
+
+def _free_port(kind: int) -> int:
+    import socket
+
+    with socket.socket(socket.AF_INET, kind) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
+    """``servonav vehicle`` (kinematic [world] robot) and ``servonav fly`` on one planned memory."""
+    import json
+    import socket
+    import threading
+
+    from test_geo import MISSION, MODEL_BOX, place, write_geotiff
+
+    from servonav.cli import main
+
+    tex = place(aerial_texture(800, 640, seed=11), MODEL_BOX, 0.25)
+    write_geotiff(tmp_path / "model.tif", tex, MODEL_BOX)
+    goals = ("[[goals]]\neasting = 620090.0\nnorthing = 3350080.0\naltitude_m = 50.0\n"
+             "[[goals]]\neasting = 620102.0\nnorthing = 3350080.0\naltitude_m = 50.0\n"
+             "[start]\neasting = 620091.0\nnorthing = 3350079.0\naltitude_m = 50.0\n")
+    (tmp_path / "m.toml").write_text(MISSION.format(world="", goals=goals))
+    assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "plan")]) == 0
+    mav, img = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
+    codes = {}
+    vehicle = threading.Thread(target=lambda: codes.update(v=main([
+        "vehicle", str(tmp_path / "m.toml"), "--mavlink-port", str(mav), "--image-port", str(img),
+        "--rate", "100", "--wait", "10", "--seconds", "30", "--out", str(tmp_path / "veh")])))
+    vehicle.start()
+    time.sleep(0.3)
+    codes["f"] = main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
+                       "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", f"127.0.0.1:{img}",
+                       "--timeout", "1", "--out", str(tmp_path / "fly")])
+    vehicle.join(40)
+    assert codes == {"f": 0, "v": 0}
+    fly = json.loads((tmp_path / "fly" / "navigation.json").read_text())
+    veh = json.loads((tmp_path / "veh" / "vehicle.json").read_text())
+    assert fly["completed"], fly["reason"]
+    assert fly["ground_truth"] is False and fly["link"]["fault"] is None
+    goal = np.array(fly["memory_poses"][-1][:3])
+    assert np.linalg.norm(np.array(veh["final_pose"][:3]) - goal) < 0.5  # metres at 50 m
+    assert veh["setpoints"] >= 0.9 * fly["link"]["commands"]
+    assert main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
+                 "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", "127.0.0.1:x",
+                 "--out", str(tmp_path / "f2")]) == 2
+    assert "--images" in capsys.readouterr().err

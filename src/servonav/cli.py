@@ -24,6 +24,8 @@ COMMANDS: dict[str, str] = {
     "teach": "PT&R teach: straight-line visual memory with the GZN selection criterion.",
     "repeat": "PT&R repeat: hybrid GZN navigation with the update criterion (round trips).",
     "replay": "Replay recorded frames through the navigation stage (open loop): commands, cost, element.",
+    "fly": "Navigate a vehicle over the robot link: frames in over TCP, MAVLink velocity setpoints out.",
+    "vehicle": "Simulated vehicle behind the robot link (the [world] robot), for dry runs of fly.",
     "report": "Gather the figures and JSON of an output folder into one report.html.",
 }
 
@@ -90,6 +92,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True, help="output folder; replay.json is written there")
     p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None,
                    help="memory access criterion (default: [servo] switching)")
+
+    p = add("fly")
+    _mission_arg(p)
+    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    p.add_argument("--mavlink", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:14540")
+    p.add_argument("--images", required=True, help="HOST:PORT of the vehicle's framed image stream (TCP)")
+    p.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame = link lost")
+    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
+    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None)
+    _mcap_arg(p)
+
+    p = add("vehicle")
+    _mission_arg(p)
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on")
+    p.add_argument("--mavlink-port", type=int, default=14540, help="UDP port for MAVLink setpoints")
+    p.add_argument("--image-port", type=int, default=5600, help="TCP port of the image stream")
+    p.add_argument("--rate", type=float, default=30.0, help="camera frames per second (wall clock)")
+    p.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the ground station")
+    p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: when "
+                   "the ground station disconnects)")
+    p.add_argument("--out", required=True, help="output folder; vehicle.json is written there")
 
     p = add("teach")
     _mission_arg(p)

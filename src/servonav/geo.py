@@ -96,7 +96,7 @@ def read_raster(path: str | Path) -> Raster:
             warnings.simplefilter("ignore", NotGeoreferencedWarning)
             with rasterio.open(path) as ds:
                 data = ds.read()
-                valid = ds.dataset_mask() > 0 if ds.nodata is not None else np.ones(ds.shape, bool)
+                valid = _valid(ds, data)
                 t = ds.transform
                 georef = not t.is_identity
                 transform = (t.a, t.b, t.c, t.d, t.e, t.f) if georef else None
@@ -107,6 +107,16 @@ def read_raster(path: str | Path) -> Raster:
     if np.issubdtype(data.dtype, np.floating):
         valid = valid & np.all(np.isfinite(data.reshape(*data.shape[:2], -1)), axis=-1)
     return Raster(data, valid, transform, crs)
+
+
+def _valid(ds, data: np.ndarray) -> np.ndarray:
+    """Valid pixels ``(rows, cols)``: with a no-data value, those where some band differs from it (a
+    black pixel in one band is not missing); else the dataset's own mask (internal mask, alpha)."""
+    nd = ds.nodata
+    if nd is not None:
+        missing = np.isnan(data) if np.isnan(nd) else data == np.asarray(nd).astype(data.dtype)
+        return ~np.all(missing, axis=0)
+    return ds.dataset_mask() > 0
 
 
 # -- CRS helpers ------------------------------------------------------------------------------------

@@ -27,6 +27,8 @@ from .io import write_json
 
 def _xy(frame: dict | None, pts) -> list[list[float]]:
     """Local ``(N, >=2)`` points -> ``[[E, N(, Z)], ...]`` map coordinates (Z kept when given)."""
+    if len(pts) == 0:
+        return []
     p = np.asarray(pts, dtype=float).reshape(len(pts), -1)
     origin = np.asarray((frame or {}).get("origin") or (0.0, 0.0), dtype=float)
     out = p[:, :3].copy() if p.shape[1] >= 3 else p[:, :2].copy()

@@ -86,14 +86,30 @@ def read_frame(sock: socket.socket, timeout_s: float) -> tuple[int, float, np.nd
     return seq, t, img
 
 
+def _connect(address: tuple[str, int], timeout_s: float, within_s: float) -> socket.socket:
+    """A TCP connection to ``address``, retrying refused attempts for ``within_s`` seconds."""
+    deadline = time.monotonic() + within_s
+    while True:
+        try:
+            sock = socket.create_connection(address, timeout=timeout_s)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            return sock
+        except ConnectionRefusedError:
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.1)
+
+
 class LinkRobot:
     """The navigation's robot over a MAVLink + image-stream link (module doc).
 
     ``mavlink`` is a pymavlink connection string (``udpout:127.0.0.1:14540``), ``images`` the
-    ``(host, port)`` of the vehicle's image stream; ``timeout_s`` bounds every wait."""
+    ``(host, port)`` of the vehicle's image stream; ``timeout_s`` bounds every wait for a frame and
+    ``connect_timeout_s`` the attempts to reach the image stream (refused connections are retried)."""
 
     def __init__(self, mavlink: str, images: tuple[str, int], shape: tuple[int, int],
-                 timeout_s: float = 2.0, target_system: int = 1, target_component: int = 1) -> None:
+                 timeout_s: float = 2.0, target_system: int = 1, target_component: int = 1,
+                 connect_timeout_s: float = 10.0) -> None:
         from pymavlink import mavutil
 
         self.mavutil, self.shape, self.timeout = mavutil, shape, float(timeout_s)
@@ -103,7 +119,7 @@ class LinkRobot:
         self.t0 = time.monotonic()
         self._beat = -1.0
         self.mav = mavutil.mavlink_connection(mavlink, source_system=255, source_component=190)
-        self.sock = socket.create_connection(images, timeout=self.timeout)
+        self.sock = _connect(images, self.timeout, connect_timeout_s)
         self.heartbeat()
 
     def heartbeat(self) -> None:

@@ -1,0 +1,66 @@
+"""``servonav fly MISSION.toml --memory DIR/memory --mavlink URL --images HOST:PORT --out DIR2``: the
+navigation stage driving a vehicle over the robot link (:mod:`servonav.link`): frames in over TCP,
+MAVLink body-frame velocity setpoints out. No ground truth: ``navigation.json`` says whether memory
+access completed the memory (``reached_goal`` = ``completed``, ``ground_truth`` false) and why it
+ended (a lost link is a stated reason after ``--timeout`` seconds, never a hang)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..geometry import matrix_to_pose
+from ..gis import write_geojson
+from ..io import write_json
+from ..mcaplog import open_recorder
+from ..memory import SensoryMemory, camera_sensor, feature_info
+from ..mission import MissionError, load_mission
+from ..navigation import hybrid_servo_navigation
+
+
+def parse_address(text: str, key: str) -> tuple[str, int]:
+    """``HOST:PORT`` -> ``(host, port)``; bad input names ``key``."""
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise MissionError(key, "", f"expected HOST:PORT, got {text!r}")
+    return host, int(port)
+
+
+def run(args) -> int:
+    from ..link import LinkRobot
+
+    m = load_mission(args.mission, need="mission")
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+                                feature=feature_info(m.settings.feature))
+    images = parse_address(args.images, "--images")
+    rec = open_recorder(args.mcap)
+    try:
+        link = LinkRobot(args.mavlink, images, m.camera.shape, timeout_s=args.timeout)
+    except (OSError, ValueError) as exc:
+        raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
+    robot = link if rec is None else rec.wrap(link)
+    switching = args.switching or m.raw.servo.switching
+    try:
+        res = hybrid_servo_navigation(robot, memory, m.camera, m.settings, switching=switching,
+                                      eps_e=m.raw.ptr.eps_e if switching == "error" else None,
+                                      max_iterations=m.settings.eps_t * len(memory))
+    finally:
+        link.close()
+    rate = link.frames / res.seconds if res.seconds > 0 else None
+    data = res.to_json() | {
+        "mission": str(m.path.resolve()), "frame": m.frame.to_json(), "ground_truth": False,
+        "goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
+        "memory_size": len(memory),
+        "link": {"mavlink": args.mavlink, "images": args.images, "frames": link.frames,
+                 "frames_skipped": link.skipped, "commands": link.commands, "frames_per_s": rate,
+                 "fault": link.fault},
+    }
+    out = Path(args.out)
+    write_json(out / "navigation.json", data)
+    write_geojson(out / "navigation.geojson", data)
+    if rec is not None:
+        rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+    print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "
+          f"{link.frames} frames, {link.commands} setpoints"
+          + (f", {rate:.1f} frames/s" if rate else ""))
+    print(f"wrote {out / 'navigation.json'}")
+    return 0
