@@ -221,3 +221,22 @@ def test_servo_records_mcap(tmp_path):
         counts = {c.topic: c.msgcount for c in reader.connections}
     assert counts["/camera/desired"] == 1 and counts["/cost"] == counts["/camera/image"] > 3
     assert counts["/true_pose"] == counts["/cmd_vel"] + 1
+
+
+def test_repeat_records_mcap(tmp_path, aerial_tex):
+    from rosbags.highlevel import AnyReader
+    from test_ptr import MISSION as PTR_MISSION
+
+    cv2.imwrite(str(tmp_path / "tex.png"), aerial_tex)
+    (tmp_path / "m.toml").write_text(PTR_MISSION)
+    assert main(["teach", str(tmp_path / "m.toml"), "--out", str(tmp_path / "t")]) == 0
+    assert main(["repeat", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "t" / "memory"),
+                 "--out", str(tmp_path / "r"), "--mcap", str(tmp_path / "r" / "repeat.mcap")]) == 0
+    nav = json.loads((tmp_path / "r" / "navigation.json").read_text())
+    teach = json.loads((tmp_path / "t" / "teach.json").read_text())
+    assert nav["frame"] == teach["frame"] == {"crs": None, "origin": [0.0, 0.0]}
+    with AnyReader([tmp_path / "r" / "repeat.mcap"]) as reader:
+        counts = {c.topic: c.msgcount for c in reader.connections}
+    assert counts["/cost"] == counts["/memory_index"] == len(nav["costs"]) > 0
+    assert counts["/camera/desired"] == len(set(nav["memory_index"]))
+    assert counts["/true_pose"] == counts["/cmd_vel"] + 1
