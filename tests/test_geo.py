@@ -221,3 +221,15 @@ def test_plain_picture_frame_is_null(tmp_path):
     (tmp_path / "m.toml").write_text(text)
     m = load_mission(tmp_path / "m.toml")
     assert m.frame.to_json() == {"crs": None, "origin": [0.0, 0.0]} and m.scene.center_m == (0.0, 0.0)
+
+
+def test_projected_north_up_rasters_are_not_resampled(tmp_path, truth):
+    """A UTM raster is used as it is (no reprojection): the scene texture is the file's pixels."""
+    img = place(truth, MODEL_BOX, 0.25)
+    write_geotiff(tmp_path / "model.tif", img, MODEL_BOX)
+    goals = ("[[goals]]\neasting = 620090.0\nnorthing = 3350081.0\naltitude_m = 50.0\n"
+             "[[goals]]\neasting = 620110.0\nnorthing = 3350081.0\naltitude_m = 50.0\n")
+    (tmp_path / "m.toml").write_text(MISSION.format(world="", goals=goals))
+    m = load_mission(tmp_path / "m.toml")
+    np.testing.assert_array_equal(m.scene.texture, img.astype(np.float32))
+    assert m.scene.size_m == (160.0, 120.0)

@@ -132,12 +132,13 @@ def crs_name(crs: str | None) -> str | None:
 
 
 def metric_crs_for(crs: str, lon: float, lat: float) -> str:
-    """``crs`` itself when projected in metres, else the WGS84 UTM zone containing ``(lon, lat)``."""
+    """``crs`` itself (unchanged) when projected in metres, else the WGS84 UTM zone containing
+    ``(lon, lat)``."""
     from pyproj import CRS
 
     c = CRS.from_user_input(crs)
     if c.is_projected and c.axis_info and all(a.unit_name in ("metre", "meter") for a in c.axis_info[:2]):
-        return c.to_wkt()
+        return crs
     zone = int((lon + 180.0) // 6.0) % 60 + 1
     return CRS.from_epsg((32600 if lat >= 0 else 32700) + zone).to_wkt()
 
