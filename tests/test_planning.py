@@ -17,6 +17,7 @@ from servonav.planning import (
     nodes_per_side,
     tessellate,
 )
+from servonav.planning.convergence_domain import domain_min
 from servonav.planning.sensory_memory import concatenate
 
 
@@ -115,7 +116,7 @@ def test_convergence_domain_finds_the_extent_per_direction():
 def test_reinitialization_adds_nodes_and_edges_are_simulated_once():
     # spacing 1.0 > reach 0.95: every edge fails; one more node per side gives spacing 10/11 < 0.95
     chk = ReachChecker(reach=0.95)
-    pl = Planner(PositionSensor(), chk, PlanParams(domain=1.0, workers=1))
+    pl = Planner(PositionSensor(), chk, PlanParams(domain=1.0, workers=1, refine="reinit"))
     res = pl.plan([nadir(0, 0, 1), nadir(10, 0, 1)])
     pair = res.pairs[0]
     assert res.success
@@ -126,9 +127,43 @@ def test_reinitialization_adds_nodes_and_edges_are_simulated_once():
     assert pair.edges_rejected > 0 and len(res.to_json()["rejected_edges"]) == pair.edges_rejected
 
 
+def test_local_refinement_splits_rejected_edges_instead_of_reinitializing():
+    # spacing 1.0 > reach 0.95: each straight edge fails once and is split into two of 0.5 m
+    chk = ReachChecker(reach=0.95)
+    res = Planner(PositionSensor(), chk, PlanParams(domain=1.0, workers=1)).plan(
+        [nadir(0, 0, 1), nadir(10, 0, 1)])
+    pair = res.pairs[0]
+    assert res.success and pair.reinitializations == 0 and pair.searches == 2
+    assert pair.edges_split == pair.edges_rejected == 10 and pair.edges_evaluated == 30
+    assert pair.nodes_final == 11 * 11 + 10
+    assert len(res.path_poses) == 21
+    steps = np.diff([M[0, 3] for M in res.path_poses])
+    np.testing.assert_allclose(steps, 0.5)
+    assert len(chk.calls) == len(set(chk.calls)) == pair.edges_evaluated
+    # a reach below the deepest split (1/2^3 of the spacing) leaves nothing to split: disconnected
+    res = Planner(PositionSensor(), ReachChecker(reach=0.1), PlanParams(domain=1.0, workers=1,
+                                                                        max_reinit=0)).plan(
+        [nadir(0, 0, 1), nadir(3, 0, 1)])
+    assert not res.success and res.pairs[0].edges_split > 0
+
+
+def test_domain_min_stops_at_the_first_failure_with_the_same_d_min():
+    radii = np.array([0.05, 0.03, 0.02, 0.07, 0.05, 0.03, 0.02, 0.07])
+    dirs = lattice_directions(2)
+
+    def radius_of(d):
+        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
+
+    full = convergence_domain(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
+    fast = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
+    assert fast.d_min == full.d_min == pytest.approx(0.02)
+    assert fast.tasks == 8 * 6 < full.tasks and fast.lower_bound
+    assert all(f <= e + 1e-12 for f, e in zip(fast.extents, full.extents, strict=True))
+
+
 def test_gives_up_after_max_reinit():
     pl = Planner(PositionSensor(), ReachChecker(reach=0.1), PlanParams(domain=1.0, max_reinit=2,
-                                                                       workers=1))
+                                                                       workers=1, refine="reinit"))
     res = pl.plan([nadir(0, 0, 1), nadir(3, 0, 1)])
     assert not res.success and "re-initializations" in res.reason
     assert res.pairs[0].reinitializations == 2

@@ -207,10 +207,31 @@ class PlanningTable(_Strict):
     max_extent_steps: Annotated[int, Field(gt=0)] = _PLAN.max_extent_steps  # [steps of δ]
     cost: Literal["distance", "memory", "energy"] = _PLAN.cost  # path cost (planning/kinggraph.py)
     false_convergence: bool = _PLAN.false_convergence  # beyond the thesis: tasks also fail on it
+    refine: Literal["local", "reinit"] = _PLAN.refine  # graph update: split rejected edges, or thesis
+    refine_depth: Annotated[int, Field(ge=0, le=12)] = _PLAN.refine_depth  # splits of one lattice edge
+    edge_cache: bool = _PLAN.edge_cache  # keep judged edges in OUT/edge_cache/ (resume, extend)
+    engine: Literal["local", "ray"] = _PLAN.engine  # where evaluations run (planning/engine.py)
+    ray_address: str | None = _PLAN.ray_address  # engine "ray": cluster to join (None: a local one)
+    early_exit: bool = _PLAN.early_exit  # beyond the thesis: a planning task fails once it moved away
+    domain_reuse_m: NonNegative = _PLAN.domain_reuse_m  # > 0: pairs re-use a domain this close [m]
 
     def to_params(self) -> PlanParams:
         """The planner's parameters of this table."""
         return PlanParams(**self.model_dump())
+
+
+class RouteTable(_Strict):
+    """One route of a route network: indices of ``[[goals]]`` (planning/routes.py)."""
+
+    goals: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2)]
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")] | None = None
+
+
+class DepotTable(_Strict):
+    """A depot: one route from ``goal`` to every other goal (and back with ``round_trip``)."""
+
+    goal: Annotated[int, Field(ge=0)] = 0
+    round_trip: bool = False
 
 
 class PoseTable(_Strict):
@@ -288,6 +309,8 @@ class MissionFile(_Strict):
     planning: PlanningTable = PlanningTable()
     ptr: PTRTable = PTRTable()
     goals: list[GoalTable] = []
+    routes: list[RouteTable] = []
+    depot: DepotTable | None = None
     start: GoalTable | None = None
     initial: PoseTable | None = None
     desired: PoseTable | None = None
@@ -454,6 +477,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         m.desired = _pose(path, "desired.pose", raw.desired.pose, scene, camera)
     if need == "mission" and len(m.goals) < 2:
         raise MissionError(path, "goals", f"a mission needs at least two [[goals]], got {len(m.goals)}")
+    _check_routes(path, raw, len(m.goals))
     if need == "task" and (m.initial is None or m.desired is None):
         key = "initial" if m.initial is None else "desired"
         raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
@@ -468,6 +492,24 @@ def _goal(path: Path, table: str, goal: GoalTable, m: Mission, strict: bool = Tr
         form = "easting" if goal.easting is not None else "lat"
         raise MissionError(path, f"{table}.{form}", str(exc)) from None
     return _pose(path, f"{table}.{key}", pose, m.scene, m.camera, strict, m.frame)
+
+
+def _check_routes(path: Path, raw: MissionFile, n_goals: int) -> None:
+    """Route indices inside ``[[goals]]``, no goal twice in a row, unique names."""
+    names = set()
+    for i, r in enumerate(raw.routes):
+        for j, g in enumerate(r.goals):
+            if g >= n_goals:
+                raise MissionError(path, f"routes[{i}].goals[{j}]", f"goal {g} does not exist "
+                                   f"({n_goals} [[goals]], numbered from 0)")
+            if j and g == r.goals[j - 1]:
+                raise MissionError(path, f"routes[{i}].goals[{j}]", "same goal twice in a row")
+        name = r.name or f"route{i:03d}"
+        if name in names:
+            raise MissionError(path, f"routes[{i}].name", f"route {name!r} is listed twice")
+        names.add(name)
+    if raw.depot is not None and raw.depot.goal >= n_goals:
+        raise MissionError(path, "depot.goal", f"goal {raw.depot.goal} does not exist ({n_goals} [[goals]])")
 
 
 def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = True,

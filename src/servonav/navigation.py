@@ -508,12 +508,14 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
 
     switching = switching or mission.raw.servo.switching
     world = make_world(mission)
-    start = mission.start if mission.start is not None else mission.goals[0]
+    route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
+    start = mission.start if mission.start is not None and not route else mission.goals[
+        route[0] if route else 0]
     robot = make_robot(mission, world, start)
     if wrap_robot is not None:
         robot = wrap_robot(robot)
     st = mission.settings
-    goal = mission.goals[-1]
+    goal = mission.goals[route[-1] if route else -1]
     budget = max_iterations or st.eps_t * len(memory)
     eps_e = mission.raw.ptr.eps_e if switching == "error" else None
     res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=switching, eps_e=eps_e,

@@ -136,6 +136,9 @@ class ServoSettings:
     bootstrap: bool = False
     bootstrap_psr: float = 8.0
     bootstrap_max: float | None = None
+    # Evaluation mode, planning's early exit ([planning] early_exit, beyond the thesis): fail as soon
+    # as the position error exceeds give_up_ratio times the starting error (0: off, the thesis' ε_t).
+    give_up_ratio: float = 0.0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dof", _dof_tuple(self.dof))
@@ -404,6 +407,12 @@ def positioning_task(
             dpos, drot = pose_error(wMc, goal_wMc)
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
                 res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
+                break
+            if k == 0:
+                d_start = dpos
+            if settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d:
+                res.end(Outcome.DIVERGED, f"moved away: {dpos / max(d_start, 1e-12):.1f} times the "
+                        "starting error (planning.early_exit)")
                 break
             un = float(np.linalg.norm(u))
             if (settings.false_convergence and fine and frame is not None

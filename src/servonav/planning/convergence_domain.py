@@ -73,6 +73,7 @@ class DomainResult:
     note: str = ""  # how the centre was chosen, when not the midpoint of the goals
     others: list[dict] = field(default_factory=list)  # other centres evaluated (d_min = minimum)
     estimate: dict | None = None  # domain = "estimated": r and the domains it came from (Eq. 7.1)
+    lower_bound: bool = False  # domain_min: extents of directions still converging are lower bounds
 
     def to_json(self) -> dict:
         return {
@@ -95,7 +96,21 @@ class DomainResult:
             "center_note": self.note,
             "other_centers": self.others,
             "estimate": self.estimate,
+            "extents_lower_bound": self.lower_bound,
         }
+
+    @classmethod
+    def from_json(cls, d: dict) -> DomainResult:
+        """The inverse of :meth:`to_json` (a domain read back from an edge store)."""
+        from ..geometry import pose_to_matrix
+
+        return cls(list(d["extents_m"]), float(d["d_min_m"]), float(d["seconds"]),
+                   np.asarray(d["directions"], float), pose_to_matrix(np.asarray(d["center_pose"], float)),
+                   float(d["delta_m"]), d["config"], tuple(d["dof"]), int(d["tasks"]), int(d["iterations"]),
+                   list(d["capped"]), list(d["failure_reasons"]),
+                   false_convergence=d.get("false_convergence"), note=d.get("center_note", ""),
+                   others=list(d.get("other_centers") or []), estimate=d.get("estimate"),
+                   lower_bound=bool(d.get("extents_lower_bound", False)))
 
 
 def informative(checker: NavigabilityChecker, wMc: np.ndarray) -> bool:
@@ -173,3 +188,64 @@ def convergence_domain(
         np.asarray(center_wMc, float), float(delta), config, tuple(dof),
         sum(o[1] for o in out), sum(o[2] for o in out), [o[3] for o in out], [o[4] for o in out],
     )
+
+
+def _step(checker: NavigabilityChecker, item) -> tuple[bool, int, str]:
+    """One task of :func:`domain_min`: ``item = (centre, target, start)``."""
+    center, target, start = item
+    v = checker.judge(start, target, center)
+    return v.navigable, v.iterations, v.reason
+
+
+def domain_min(
+    checker: NavigabilityChecker,
+    center_wMc: np.ndarray,
+    directions: np.ndarray,
+    delta: float,
+    max_steps: int = 200,
+    workers: Workers | int = 1,
+    config: str = "virtual",
+    dof: tuple[int, ...] = (),
+) -> DomainResult:
+    """d_min only, directions in lock-step: step k (the tasks from k·δ, all directions in parallel)
+    runs only when every direction converged at k − 1, so the evaluation stops at the first failure
+    of any direction. The same d_min as :func:`convergence_domain` (the smallest extent is the first
+    failure, minus δ) for 3^m − 1 tasks per step up to d_min instead of every direction's whole
+    extent; the extents of the directions that did not fail are lower bounds (``lower_bound``)."""
+    if delta <= 0:
+        raise ValueError(f"delta must be positive, got {delta}")
+    t0 = time.perf_counter()
+    own = isinstance(workers, int)  # else a pool (parallel.Workers, engine.RayWorkers) of ``checker``
+    pool = Workers(checker, workers) if own else workers
+    center = np.asarray(center_wMc, float)
+    dirs = np.asarray(directions, float)
+    target = checker.target(center)
+    ext = [0.0] * len(dirs)
+    capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
+    tasks = iters = 0
+    try:
+        for k in range(1, max_steps + 1):
+            items = []
+            for d in dirs:
+                start = center.copy()
+                start[:3, 3] += k * delta * d
+                items.append((center, target, start))
+            out = pool.map(_step, items)
+            tasks += len(out)
+            iters += sum(o[1] for o in out)
+            failed = [j for j, o in enumerate(out) if not o[0]]
+            for j, o in enumerate(out):
+                if o[0]:
+                    ext[j] = k * delta
+                else:
+                    capped[j], reasons[j] = False, o[2]
+            if failed:
+                for j in range(len(dirs)):
+                    if j not in failed:
+                        capped[j], reasons[j] = False, "converging (stopped at d_min)"
+                break
+    finally:
+        if own:
+            pool.close()
+    return DomainResult(ext, float(min(ext)), time.perf_counter() - t0, dirs, center, float(delta),
+                        config, tuple(dof), tasks, iters, capped, reasons, lower_bound=True)

@@ -19,11 +19,21 @@ consistent A* heuristic, so A* returns a path of the same cost as Dijkstra's alg
   :data:`CLIMB_WEIGHT`); heuristic = horizontal distance to the goal + ``k · max(0, z_goal − z)``
   (by the triangle inequality no path is shorter horizontally, and any path climbs at least the
   net height difference).
+
+Local refinement (``[planning] refine = "local"``, beyond the thesis): an edge judged non-navigable
+may be *split* at its midpoint (:meth:`KingGraph.split_edge`): the edge u -> v is replaced by
+u -> m -> v, m a new node off the lattice (shared by every edge split at the same point, e.g. v -> u).
+Split edges cost what their length costs ("distance" and "energy": half of the edge each, so the
+path keeps its cost; "memory": one image each). The heuristics above stay admissible and consistent
+with split nodes: they are computed from positions (fractional lattice indices for "memory":
+``⌈Chebyshev⌉ + TIE · Chebyshev``, since every edge moves at most one lattice step and costs at least
+one image).
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 from collections.abc import Callable, Iterator
 
 import numpy as np
@@ -57,11 +67,26 @@ class KingGraph:
         self.blocked: set[int] = set()  # nodes no edge may enter
         self._node_ok = node_ok
         self._ok: dict[int, bool] = {}
+        self.extra: list[np.ndarray] = []  # positions of split nodes (ids n_nodes, n_nodes + 1, ...)
+        self._extra_ids: dict[tuple[float, ...], int] = {}
+        self.added: dict[int, list[tuple[int, float]]] = {}  # out-edges created by splits
 
     # -- nodes -------------------------------------------------------------------------------------
     @property
     def n_nodes(self) -> int:
+        """Number of lattice nodes (split nodes are numbered from here on)."""
         return self.lattice.n_nodes
+
+    @property
+    def n_total(self) -> int:
+        """Lattice nodes plus split nodes."""
+        return self.lattice.n_nodes + len(self.extra)
+
+    def position(self, node: int) -> np.ndarray:
+        """World position (3,) of any node."""
+        if node >= self.n_nodes:
+            return self.extra[node - self.n_nodes]
+        return self.lattice.position(self.index(node))
 
     def index(self, node: int) -> tuple[int, ...]:
         out = []
@@ -82,13 +107,18 @@ class KingGraph:
         return self.node(self.lattice.goal)
 
     def pose(self, node: int) -> np.ndarray:
+        """``wMc`` of a node (a split node keeps the start's orientation, as the lattice nodes)."""
+        if node >= self.n_nodes:
+            M = self.lattice.start_wMc.copy()
+            M[:3, 3] = self.extra[node - self.n_nodes]
+            return M
         return self.lattice.pose(self.index(node))
 
     def usable(self, node: int) -> bool:
         """Whether a node may be on a path (its pose sees the model, and it was not blocked)."""
         if node in self.blocked:
             return False
-        if not self.lattice.in_band(self.index(node)):
+        if node < self.n_nodes and not self.lattice.in_band(self.index(node)):
             return False
         if self._node_ok is None:
             return True
@@ -100,6 +130,13 @@ class KingGraph:
     # -- edges -------------------------------------------------------------------------------------
     def neighbours(self, node: int) -> Iterator[tuple[int, float]]:
         """``(neighbour, weight)`` of every edge leaving ``node`` that is still in the graph."""
+        if node < self.n_nodes:
+            yield from self._lattice_neighbours(node)
+        for v, w in self.added.get(node, ()):
+            if (node, v) not in self.removed and self.usable(v):
+                yield v, w
+
+    def _lattice_neighbours(self, node: int) -> Iterator[tuple[int, float]]:
         idx = self.index(node)
         for off, foff, w in zip(self.offsets, self.flat_offsets, self.weights, strict=False):
             ok = True
@@ -118,6 +155,34 @@ class KingGraph:
     def remove_edge(self, u: int, v: int) -> None:
         self.removed.add((u, v))
 
+    def split_edge(self, u: int, v: int) -> int:
+        """Replace the edge ``u -> v`` by ``u -> m -> v`` (module doc); returns the midpoint node m."""
+        pm = 0.5 * (self.position(u) + self.position(v))
+        key = tuple(np.round(pm, 9).tolist())
+        m = self._extra_ids.get(key)
+        if m is None:
+            m = self._extra_ids[key] = self.n_total
+            self.extra.append(pm)
+        self.removed.add((u, v))
+        for a, b in ((u, m), (m, v)):
+            out = self.added.setdefault(a, [])
+            if all(x != b for x, _ in out):
+                out.append((b, self._cost_between(self.position(a), self.position(b))))
+        return m
+
+    def edge_length(self, u: int, v: int) -> float:
+        """Euclidean length (m) of the edge ``u -> v``."""
+        return float(np.linalg.norm(self.position(v) - self.position(u)))
+
+    def _cost_between(self, pa: np.ndarray, pb: np.ndarray) -> float:
+        """Weight of a straight move between two positions (split edges)."""
+        d = np.asarray(pb, float) - np.asarray(pa, float)
+        if self.cost == "distance":
+            return float(np.linalg.norm(d))
+        if self.cost == "memory":
+            return 1.0 + TIE * float(np.linalg.norm(d)) / self.lattice.spacing
+        return float(np.hypot(d[0], d[1])) + self.climb_weight * max(0.0, float(d[2]))
+
     def block_node(self, v: int) -> None:
         """Remove every edge entering ``v`` (its measurement cannot be servoed to)."""
         self.blocked.add(v)
@@ -133,6 +198,8 @@ class KingGraph:
 
     def heuristic(self, u: int, v: int) -> float:
         """Lower bound of the cost ``u -> v`` for the graph's cost (module doc; admissible, consistent)."""
+        if u >= self.n_nodes or v >= self.n_nodes:
+            return self._position_heuristic(self.position(u), self.position(v))
         a, b = self.index(u), self.index(v)
         if self.cost == "distance":
             return self.lattice.spacing * float(np.sqrt(sum((x - y) ** 2 for x, y in zip(a, b, strict=True))))
@@ -141,16 +208,26 @@ class KingGraph:
         d = self.lattice.spacing * (np.asarray(b, float) - np.asarray(a, float)) @ self.lattice.axes
         return float(np.hypot(d[0], d[1])) + self.climb_weight * max(0.0, float(d[2]))
 
+    def _position_heuristic(self, pa: np.ndarray, pb: np.ndarray) -> float:
+        d = np.asarray(pb, float) - np.asarray(pa, float)
+        if self.cost == "distance":
+            return float(np.linalg.norm(d))
+        if self.cost == "memory":
+            cheb = float(np.max(np.abs(self.lattice.axes @ d))) / self.lattice.spacing
+            return math.ceil(cheb - 1e-9) + TIE * cheb
+        return float(np.hypot(d[0], d[1])) + self.climb_weight * max(0.0, float(d[2]))
+
     def to_csgraph(self):
         """The explicit graph as a SciPy CSR matrix (for tests and oracles; O(3^m N) memory)."""
         from scipy.sparse import csr_matrix
 
         rows, cols, data = [], [], []
-        for u in range(self.n_nodes):
+        n = self.n_total
+        for u in range(n):
             if not self.usable(u) and u != self.start:
                 continue
             for v, w in self.neighbours(u):
                 rows.append(u)
                 cols.append(v)
                 data.append(w)
-        return csr_matrix((data, (rows, cols)), shape=(self.n_nodes, self.n_nodes))
+        return csr_matrix((data, (rows, cols)), shape=(n, n))

@@ -33,7 +33,8 @@ class ServoNavigability:
     ``false_convergence`` (beyond the thesis, ``[planning] false_convergence``): an edge is navigable
     only if the online switch (‖u‖ < ε_v) cannot fire before it converges
     (:class:`~servonav.servo.ServoSettings`). False: the thesis' evaluation criteria alone
-    (ε_d, ε_o, ε_t).
+    (ε_d, ε_o, ε_t). ``give_up_ratio`` (``[planning] early_exit``): a task fails as soon as its
+    position error exceeds that multiple of its starting error (0: off).
     """
 
     def __init__(
@@ -42,8 +43,10 @@ class ServoNavigability:
         settings: ServoSettings,
         robot_factory: Callable[[np.ndarray], Any] | None = None,
         false_convergence: bool = True,
+        give_up_ratio: float = 0.0,
     ) -> None:
-        settings = dataclasses.replace(settings, false_convergence=bool(false_convergence))
+        settings = dataclasses.replace(settings, false_convergence=bool(false_convergence),
+                                       give_up_ratio=float(give_up_ratio))
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     def target(self, wMc_b: np.ndarray):

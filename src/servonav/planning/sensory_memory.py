@@ -10,6 +10,7 @@
 
 from __future__ import annotations
 
+from collections import OrderedDict
 from typing import Any
 
 import numpy as np
@@ -25,17 +26,29 @@ def pose_key(wMc: np.ndarray) -> tuple[float, ...]:
 
 
 class MeasurementCache:
-    """``get(wMc) -> (measurement, mask)`` from the sensor model, each pose measured once."""
+    """``get(wMc) -> (measurement, mask)`` from the sensor model, each pose measured once.
 
-    def __init__(self, sensor: SensorModel) -> None:
-        self.sensor = sensor
-        self._cache: dict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = {}
+    ``max_bytes`` bounds the memory it holds (least recently used out first; an evicted pose is
+    measured again if asked for: the sensor model is deterministic). None: unbounded.
+    """
+
+    def __init__(self, sensor: SensorModel, max_bytes: int | None = None) -> None:
+        self.sensor, self.max_bytes = sensor, max_bytes
+        self._cache: OrderedDict[tuple[float, ...], tuple[np.ndarray, np.ndarray]] = OrderedDict()
+        self._bytes = 0
 
     def get(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         k = pose_key(wMc)
-        if k not in self._cache:
-            self._cache[k] = self.sensor.measure(wMc)
-        return self._cache[k]
+        hit = self._cache.get(k)
+        if hit is not None:
+            self._cache.move_to_end(k)
+            return hit
+        meas = self._cache[k] = self.sensor.measure(wMc)
+        self._bytes += sum(np.asarray(a).nbytes for a in meas)
+        while self.max_bytes is not None and self._bytes > self.max_bytes and len(self._cache) > 1:
+            _, old = self._cache.popitem(last=False)
+            self._bytes -= sum(np.asarray(a).nbytes for a in old)
+        return meas
 
     def path(self, poses: list[np.ndarray]) -> list[np.ndarray]:
         """The virtual sensory path: the measurement at every pose of a proposed path."""

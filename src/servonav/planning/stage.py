@@ -6,11 +6,21 @@ each edge simulated at most once) -> graph update (remove rejected edges; re-ini
 node per side when start and goal disconnect) -> ... until a proposed path is navigable end to end.
 The paths of all pairs are concatenated into the sensory memory.
 
+Beyond the thesis (``[planning] refine``): with ``"local"`` (default) a rejected edge is split at its
+midpoint (:meth:`KingGraph.split_edge`, at most ``refine_depth`` times) instead of only removed, so
+the lattice densifies where the texture needs it rather than being re-tessellated one node more at a
+time; ``"reinit"`` is the thesis' graph update alone. The convergence domain stops at the first
+failing step of any direction (:func:`~.convergence_domain.domain_min`: the same d_min as the full
+sweep). Targets are reused by every edge ending at the same node (:mod:`.edges`), and judged edges
+may be kept on disk (``store``, :class:`~.edges.EdgeStore`) so a killed or extended plan resumes.
+
 :class:`Planner` is sensor-agnostic; :func:`plan_mission` instantiates it for PNS from a mission file.
 """
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import os
 import time
 from collections.abc import Callable
@@ -25,10 +35,13 @@ from .astar import astar
 from .convergence_domain import (
     DomainResult,
     convergence_domain,
+    domain_min,
     informative,
     lattice_directions,
     segment_candidates,
 )
+from .edges import EdgeJudge, EdgeStore, judge_item
+from .engine import EngineError, make_workers
 from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
 from .kinggraph import CLIMB_WEIGHT, KingGraph
@@ -36,6 +49,7 @@ from .parallel import Workers
 from .sensory_memory import MeasurementCache, build_memory, concatenate, pose_key
 from .tessellate import tessellate
 
+EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails once its error doubled (servo.py)
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
 
 
@@ -67,6 +81,12 @@ class PlanParams:
         z_band: kinggraph-3 altitude band [m, m] (None: tessellate.py's default).
         false_convergence: the planner's tasks also fail on a false convergence (beyond the thesis;
             False = the thesis' evaluation criteria alone).
+        refine: graph update: "local" splits a rejected edge at its midpoint (module doc), "reinit"
+            the thesis' re-initialization alone; refine_depth: splits of one lattice edge [count].
+        engine, ray_address: where evaluations run ("local" pool | "ray", engine.py).
+        domain_reuse_m: a pair re-uses a domain evaluated within this distance [m] (0: never).
+        early_exit: planning tasks fail once their error exceeds EARLY_EXIT_RATIO × the start's.
+        edge_cache: ``servonav plan`` keeps judged edges beside the memory (edges.EdgeStore).
     """
 
     graph_dim: int = 2
@@ -80,6 +100,13 @@ class PlanParams:
     climb_weight: float = CLIMB_WEIGHT  # "energy": metres of level flight per metre of climb
     z_band: tuple[float, float] | None = None  # kinggraph-3 altitude band (default: tessellate.py)
     false_convergence: bool = True
+    refine: str = "local"  # graph update: "local" (split rejected edges) | "reinit" (thesis only)
+    refine_depth: int = 3  # "local": splits of one lattice edge at most (down to 1/2^depth of it)
+    engine: str = "local"  # where evaluations run: "local" (process pool) | "ray" (engine.py)
+    ray_address: str | None = None  # engine "ray": the cluster to join (None: start a local one)
+    domain_reuse_m: float = 0.0  # > 0: a pair re-uses a domain evaluated within this distance (m)
+    early_exit: bool = True  # planning tasks fail once they moved away (pns_plugins, servo.py)
+    edge_cache: bool = True  # servonav plan keeps judged edges in OUT/edge_cache/ (edges.py)
 
 
 @dataclass
@@ -99,6 +126,8 @@ class PairPlan:
     domain: DomainResult | None = None
     success: bool = True
     reason: str = "navigable path found"
+    edges_split: int = 0
+    edges_cached: int = 0  # verdicts taken from the on-disk store instead of simulated
 
 
 @dataclass
@@ -139,6 +168,8 @@ class PlanResult:
             "searches": sum(p.searches for p in self.pairs),
             "edges_evaluated": sum(p.edges_evaluated for p in self.pairs),
             "edges_rejected": sum(p.edges_rejected for p in self.pairs),
+            "edges_split": sum(p.edges_split for p in self.pairs),
+            "edges_cached": sum(p.edges_cached for p in self.pairs),
             "memory_size": len(self.path_poses),
             "path_poses": [matrix_to_pose(M).tolist() for M in self.path_poses],
             "goal_indices": self.goal_indices,
@@ -152,15 +183,11 @@ class PlanResult:
                 "d_min_m": p.d_min, "nodes_initial": p.nodes_initial, "nodes_final": p.nodes_final,
                 "reinitializations": p.reinitializations, "searches": p.searches,
                 "edges_evaluated": p.edges_evaluated, "edges_rejected": p.edges_rejected,
+                "edges_split": p.edges_split, "edges_cached": p.edges_cached,
                 "path_length": len(p.path), "success": p.success, "reason": p.reason,
                 "domain": None if p.domain is None else p.domain.to_json(),
             } for p in self.pairs],
         } | self.extra
-
-
-def _judge_edge(checker: NavigabilityChecker, item) -> Verdict:
-    wMa, wMb = item
-    return checker.judge(wMa, checker.target(wMb), wMb)
 
 
 class Planner:
@@ -169,7 +196,7 @@ class Planner:
     ``domain_checker`` runs the convergence-domain tasks (default ``checker``: virtual; give a hybrid
     checker for the in-situ evaluation). ``domain = "estimated"`` needs ``estimate_checkers``, the
     hybrid and virtual checkers at 2 DoF (r of Eq. 7.1). ``progress(advance, info=...)`` receives
-    status lines.
+    status lines. ``store``: judged edges (and convergence domains) read from and appended to disk.
     """
 
     def __init__(
@@ -180,30 +207,52 @@ class Planner:
         domain_checker: NavigabilityChecker | None = None,
         progress: Callable[..., Any] | None = None,
         estimate_checkers: tuple[NavigabilityChecker, NavigabilityChecker] | None = None,
+        store: EdgeStore | None = None,
     ) -> None:
+        if params.refine not in ("local", "reinit"):
+            raise ValueError(f"unknown refine {params.refine!r}; expected local or reinit")
         self.sensor, self.checker, self.params = sensor, checker, params
         self.domain_checker = domain_checker or checker
         self.estimate_checkers = estimate_checkers  # domain = "estimated": (hybrid, virtual) at 2 DoF
         self.progress = progress or (lambda *a, **k: None)
-        self.cache: dict[tuple, Verdict] = {}  # edge cache: (pose_key(a), pose_key(b)) -> verdict
+        self.store = store
+        # edge cache: (pose_key(a), pose_key(b)) -> verdict
+        self.cache: dict[tuple, Verdict] = store.load() if store is not None else {}
+        self.stored = set(self.cache)  # keys whose verdict came from the store
         self.unusable: set[tuple] = set()  # pose keys whose measurement cannot be servoed to
-        self.measurements = MeasurementCache(sensor)
+        self.measurements = MeasurementCache(sensor, max_bytes=256 * 2**20)
         self.times = dict.fromkeys(BLOCKS, 0.0)
-        self._pool: Workers | None = None
+        self._pool: Any = None  # edge evaluations (parallel.Workers or engine.RayWorkers)
+        self._dpools: dict[int, Any] = {}  # domain evaluations per checker, engine "ray" (local: per domain)
+        self.domains: dict[str, DomainResult] = {}  # convergence domains by goal pair and settings
+        self._centres: list[tuple[np.ndarray, str, str]] = []  # evaluated: (centre, key, settings)
         self._t0 = time.perf_counter()
-        self.judged = self.rejected = 0
+        self.judged = self.rejected = self.from_store = 0
 
     # -- helpers ------------------------------------------------------------------------------------
     @property
     def workers(self) -> Workers:
         if self._pool is None:
-            self._pool = Workers(self.checker, self.params.workers)
+            self._pool = make_workers(EdgeJudge(self.checker), self.params.workers, self.params.engine,
+                                      self.params.ray_address)
         return self._pool
 
+    def _domain_pool(self, checker: NavigabilityChecker):
+        if self.params.engine == "local":
+            return Workers(checker, self.params.workers)
+        pool = self._dpools.get(id(checker))
+        if pool is None:
+            pool = self._dpools[id(checker)] = make_workers(checker, self.params.workers, "ray",
+                                                            self.params.ray_address)
+        return pool
+
     def close(self) -> None:
-        if self._pool is not None:
-            self._pool.close()
-            self._pool = None
+        for pool in (self._pool, *self._dpools.values()):
+            if pool is not None:
+                pool.close()
+        self._pool, self._dpools = None, {}
+        if self.store is not None:
+            self.store.close()
 
     def _status(self, pair: int, nodes: int) -> None:
         self.progress(0, info=f"pair {pair}: {nodes} nodes, {self.judged} edges judged, "
@@ -211,10 +260,15 @@ class Planner:
 
     def evaluate_edges(self, edges: list[tuple[np.ndarray, np.ndarray]]) -> tuple[list[Verdict], int]:
         """Verdicts of edges ``(wMa, wMb)``: from the cache, or simulated in parallel. Returns the
-        verdicts and the number of tasks simulated."""
+        verdicts and the number of tasks simulated (verdicts found in the store count in
+        ``self.from_store``). With a store, verdicts are written as they arrive, in batches of twice
+        the number of workers (a kill loses at most one batch)."""
         keys = [(pose_key(a), pose_key(b)) for a, b in edges]
         todo, seen = [], set()
         for k, e in zip(keys, edges, strict=False):
+            if k in self.stored:
+                self.stored.discard(k)
+                self.from_store += 1
             if k in self.cache or k in seen:
                 continue
             if k[1] in self.unusable:
@@ -223,11 +277,17 @@ class Planner:
                 continue
             seen.add(k)
             todo.append((k, e))
-        verdicts = self.workers.map(_judge_edge, [e for _, e in todo])
-        for (k, _), v in zip(todo, verdicts, strict=False):
-            self.cache[k] = v
-            if v.target_unusable:
-                self.unusable.add(k[1])
+        pool = self.workers
+        batch = max(1, len(todo) if self.store is None else 2 * pool.n)
+        for i in range(0, len(todo), batch):
+            part = todo[i:i + batch]
+            verdicts = pool.map(judge_item, [e for _, e in part])
+            for (k, _), v in zip(part, verdicts, strict=True):
+                self.cache[k] = v
+                if v.target_unusable:
+                    self.unusable.add(k[1])
+                if self.store is not None:
+                    self.store.add(k, v)
         return [self.cache[k] for k in keys], len(todo)
 
     def d_min(self, wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, DomainResult | None]:
@@ -235,14 +295,14 @@ class Planner:
         if not isinstance(p.domain, str):
             return float(p.domain), None
         if p.domain != "estimated":
-            dom = pair_domain(self.domain_checker, wMa, wMb, p, p.domain)
+            dom = self._pair_domain(self.domain_checker, wMa, wMb, p.domain)
             return dom.d_min, dom
         if self.estimate_checkers is None:
             raise PlanningError("planning.domain", '"estimated" needs the hybrid and virtual 2-DoF '
                                 "checkers (a [world] to evaluate the hybrid domain in)")
-        hybrid2, virtual2 = (pair_domain(c, wMa, wMb, p, cfg)
+        hybrid2, virtual2 = (self._pair_domain(c, wMa, wMb, cfg)
                              for c, cfg in zip(self.estimate_checkers, ("hybrid", "virtual"), strict=True))
-        dom = pair_domain(self.checker, wMa, wMb, p, "virtual")
+        dom = copy.copy(self._pair_domain(self.checker, wMa, wMb, "virtual"))
         r = hybrid2.d_min / virtual2.d_min if virtual2.d_min > 0 else 0.0
         dom.estimate = {"r": r, "hybrid_2dof_d_min_m": hybrid2.d_min,
                         "virtual_2dof_d_min_m": virtual2.d_min, "virtual_d_min_m": dom.d_min,
@@ -250,6 +310,50 @@ class Planner:
                                     "(thesis Eq. 6.2, 7.1)"}
         dom.d_min, dom.config = r * dom.d_min, "estimated"
         return dom.d_min, dom
+
+    def _pair_domain(self, checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray,
+                     config: str) -> DomainResult:
+        """:func:`pair_domain` up to d_min (:func:`~.convergence_domain.domain_min`), evaluated once
+        per pair (either way round, the same centre) and settings, kept in ``self.domains`` and the
+        store."""
+        p = self.params
+        ka, kb = pose_key(wMa), pose_key(wMb)
+        ends = (ka, kb) if p.graph_dim == 1 else tuple(sorted((ka, kb)))
+        dof = getattr(getattr(checker, "settings", None), "dof", ())
+        setting = repr((config, tuple(dof), p.delta, p.max_extent_steps, p.graph_dim))
+        key = repr((ends, setting))
+        if key in self.domains:
+            return self.domains[key]
+        centre = 0.5 * (wMa[:3, 3] + wMb[:3, 3])
+        if self.store is not None and (alias := self.store.get("domain-alias", key)) is not None:
+            hit = self.store.get("domain", alias)
+            if alias not in self.domains and hit is not None:
+                self.domains[alias] = DomainResult.from_json(hit)
+            if alias in self.domains:
+                self.domains[key] = self.domains[alias]
+                return self.domains[key]
+        if self.store is not None and (hit := self.store.get("domain", key)) is not None:
+            self.domains[key] = DomainResult.from_json(hit)
+            self._centres.append((centre, key, setting))
+            return self.domains[key]
+        if p.domain_reuse_m > 0:  # the first domain evaluated within the radius, in planning order
+            for c, k, s in self._centres:
+                if s == setting and np.linalg.norm(c - centre) <= p.domain_reuse_m:
+                    self.domains[key] = self.domains[k]
+                    if self.store is not None:
+                        self.store.put("domain-alias", key, k)
+                    return self.domains[k]
+        pool = self._domain_pool(checker)
+        try:
+            dom = pair_domain(checker, wMa, wMb, p, config, pool=pool, until_min=True)
+        finally:
+            if p.engine == "local":
+                pool.close()
+        self.domains[key] = dom
+        self._centres.append((centre, key, setting))
+        if self.store is not None:
+            self.store.put("domain", key, dom.to_json())
+        return dom
 
     # -- the stage ------------------------------------------------------------------------------------
     def plan_pair(self, i: int, wMa: np.ndarray, wMb: np.ndarray) -> PairPlan:
@@ -271,6 +375,8 @@ class Planner:
         graph = KingGraph(lattice, self.sensor.valid, p.cost, p.climb_weight)
         T["graph"] += time.perf_counter() - t
         nodes_initial, extra, searches, evaluated, rejected = lattice.n_nodes, 0, 0, 0, []
+        split, cached0 = 0, self.from_store
+        depth: dict[tuple[int, int], int] = {}  # split edges -> their depth (0 = a lattice edge)
         self._status(i, lattice.n_nodes)
         while True:
             t = time.perf_counter()
@@ -279,16 +385,17 @@ class Planner:
             searches += 1
             if path is None:
                 if extra >= p.max_reinit:
-                    return PairPlan([], d_min, nodes_initial, lattice.n_nodes, extra, searches,
+                    return PairPlan([], d_min, nodes_initial, graph.n_total, extra, searches,
                                     evaluated, len(rejected), rejected, lattice.positions(), dom, False,
                                     f"start and goal disconnected after {extra} re-initializations "
-                                    "(planning.max_reinit)")
+                                    "(planning.max_reinit)", split, self.from_store - cached0)
                 extra += 1
                 t = time.perf_counter()
                 lattice = reinitialize(lattice, d_min, p.margin, extra)
                 T["tessellation"] += time.perf_counter() - t
                 t = time.perf_counter()
                 graph = KingGraph(lattice, self.sensor.valid, p.cost, p.climb_weight)
+                depth = {}
                 T["graph"] += time.perf_counter() - t
                 self._status(i, lattice.n_nodes)
                 continue
@@ -302,20 +409,41 @@ class Planner:
             evaluated += n_sim
             self.judged += n_sim
             t = time.perf_counter()
-            bad = remove_rejected(graph, list(zip(path[:-1], path[1:], strict=False)), verdicts)
+            edges = list(zip(path[:-1], path[1:], strict=False))
+            if p.refine == "local":
+                split += self._split(graph, edges, verdicts, depth)
+            bad = remove_rejected(graph, edges, verdicts)
             rejected.extend(edge_positions(graph, bad))
             T["graph"] += time.perf_counter() - t
             self.rejected += len(bad)
-            self._status(i, lattice.n_nodes)
+            self._status(i, graph.n_total)
             if not bad:
-                return PairPlan(poses, d_min, nodes_initial, lattice.n_nodes, extra, searches,
-                                evaluated, len(rejected), rejected, lattice.positions(), dom)
+                return PairPlan(poses, d_min, nodes_initial, graph.n_total, extra, searches,
+                                evaluated, len(rejected), rejected, lattice.positions(), dom,
+                                edges_split=split, edges_cached=self.from_store - cached0)
 
-    def plan(self, goals: list[np.ndarray]) -> PlanResult:
-        """Plan through the goal poses (4x4 each); the memory poses are ``result.path_poses``."""
+    def _split(self, graph: KingGraph, edges: list[tuple[int, int]], verdicts: list[Verdict],
+               depth: dict[tuple[int, int], int]) -> int:
+        """Local refinement: split every rejected edge of ``edges`` whose target is usable and that
+        was split fewer than ``refine_depth`` times; returns the number split."""
+        n = 0
+        for (u, v), ver in zip(edges, verdicts, strict=True):
+            d = depth.get((u, v), 0)
+            if ver.navigable or ver.target_unusable or d >= self.params.refine_depth:
+                continue
+            m = graph.split_edge(u, v)
+            depth[(u, m)] = depth[(m, v)] = d + 1
+            n += 1
+        return n
+
+    def plan(self, goals: list[np.ndarray], close: bool = True) -> PlanResult:
+        """Plan through the goal poses (4x4 each); the memory poses are ``result.path_poses``.
+        ``close=False`` keeps the workers (and the store) for another plan of this planner."""
         if len(goals) < 2:
             raise ValueError("a mission needs at least two goals")
         self._t0 = time.perf_counter()
+        self.times = dict.fromkeys(BLOCKS, 0.0)
+        self.judged = self.rejected = 0
         pairs = []
         try:
             for i in range(len(goals) - 1):
@@ -323,7 +451,10 @@ class Planner:
                 pairs.append(pair)
                 if not pair.success:
                     break
-        finally:
+        except BaseException:
+            self.close()
+            raise
+        if close:
             self.close()
         ok = all(pp.success for pp in pairs) and len(pairs) == len(goals) - 1
         poses, gidx = concatenate([pp.path for pp in pairs]) if ok else ([], [])
@@ -339,20 +470,26 @@ class Planner:
 # -- PNS: the planner instantiated from a mission file ----------------------------------------------
 def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
                 config: str, dof: tuple[int, ...] | None = None,
-                done: Callable[[int], None] | None = None) -> DomainResult:
+                done: Callable[[int], None] | None = None, pool: Any = None,
+                until_min: bool = False) -> DomainResult:
     """Convergence domain of the goal pair a -> b (4x4) around its midpoint ξ_C (thesis fig. 4.2).
 
     Where the model says nothing at ξ_C (its measurement is uninformative: a singular interaction
     matrix, e.g. a textureless zone over the midpoint), the domain is evaluated instead at the nearest
     poses along the segment, on either side of ξ_C, whose domain is not empty, and d_min is the
     minimum of the two; ``note`` and ``others`` of the result say so.
+
+    ``pool``: the workers to use (default: a local pool of ``p.workers``, closed after); ``until_min``:
+    stop at d_min (:func:`~.convergence_domain.domain_min`, the planner) instead of every extent.
     """
     settings = getattr(checker, "settings", None)
     dof = getattr(settings, "dof", ()) if dof is None else dof
     dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
     mid = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
-    with Workers(checker, p.workers) as pool:
+    with contextlib.nullcontext(pool) if pool is not None else Workers(checker, p.workers) as pool:
         def domain(wMc: np.ndarray) -> DomainResult:
+            if until_min:
+                return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof)
             return convergence_domain(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config,
                                       dof, done)
 
@@ -378,12 +515,13 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     return best
 
 
-def pns_plugins(mission, settings=None, config: str = "virtual"):
+def pns_plugins(mission, settings=None, config: str = "virtual", planning: bool = False):
     """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
 
     ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``);
     ``"real"`` also takes the desired measurements in the world (thesis Eq. 6.1: the world's view at
-    the pose). ``[planning] false_convergence`` sets the checker's rule.
+    the pose). ``[planning] false_convergence`` sets the checker's rule; ``planning=True`` (the
+    planner's checkers, not ``servonav domain``'s) also applies ``[planning] early_exit``.
     """
     from ..sensors.camera import CameraSensor
     from ..worlds.factory import make_robot, make_world
@@ -391,14 +529,15 @@ def pns_plugins(mission, settings=None, config: str = "virtual"):
 
     settings = settings or mission.settings
     fc = getattr(mission.planning, "false_convergence", True)
+    give_up = EARLY_EXIT_RATIO if planning and getattr(mission.planning, "early_exit", True) else 0.0
     sensor = CameraSensor(mission.scene, mission.camera)
     if config in ("hybrid", "real"):
         world = make_world(mission)
         desired = sensor if config == "hybrid" else CameraSensor(mission.scene, mission.camera,
                                                                  view=world.view)
         return sensor, ServoNavigability(desired, settings, lambda wMc: make_robot(mission, world, wMc),
-                                         false_convergence=fc)
-    return sensor, ServoNavigability(sensor, settings, false_convergence=fc)
+                                         false_convergence=fc, give_up_ratio=give_up)
+    return sensor, ServoNavigability(sensor, settings, false_convergence=fc, give_up_ratio=give_up)
 
 
 def estimate_plugins(mission):
@@ -408,7 +547,8 @@ def estimate_plugins(mission):
     from ..control import dof_indices
 
     st2 = dataclasses.replace(mission.settings, dof=dof_indices(2))
-    return pns_plugins(mission, st2, "hybrid")[1], pns_plugins(mission, st2, "virtual")[1]
+    return (pns_plugins(mission, st2, "hybrid", planning=True)[1],
+            pns_plugins(mission, st2, "virtual", planning=True)[1])
 
 
 def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
@@ -420,28 +560,45 @@ def mission_domain(mission, config: str = "virtual", settings=None, done=None) -
     return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
 
 
-def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | None]:
+def verdict_digest(mission) -> str:
+    """SHA-256 of what shapes an edge verdict or a convergence domain: the scene model (texture,
+    size, textureless zones), the camera, the servo settings, the domain step and bounds, and the
+    world for a hybrid domain. Goals, path cost, lattice and workers do not: a plan with other goals
+    or another cost re-uses the verdicts."""
+    import hashlib
+    import json
+
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mission.scene.texture).tobytes())
+    raw = mission.raw
+    d = raw.model_dump(include={"scene", "camera", "servo"})
+    d["planning"] = raw.planning.model_dump(include={"delta", "max_extent_steps", "domain", "graph_dim",
+                                                     "false_convergence", "early_exit"})
+    if raw.planning.domain in ("hybrid", "estimated"):
+        d["world"] = None if raw.world is None else raw.world.model_dump()
+    h.update(json.dumps(d, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, SensoryMemory | None]:
     """Plan a PNS mission: ``(PlanResult, SensoryMemory)`` (memory None when planning failed).
 
+    ``cache_dir``: folder of the persistent edge cache (:class:`~.edges.EdgeStore`; None: none).
     Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
     """
-    p = mission.planning.to_params()
-    sensor, checker = pns_plugins(mission)
-    domain_checker = pns_plugins(mission, config="hybrid")[1] if p.domain == "hybrid" else None
-    estimate = estimate_plugins(mission) if p.domain == "estimated" else None
-    planner = Planner(sensor, checker, p, domain_checker, progress, estimate)
+    planner, store = _mission_planner(mission, progress, cache_dir)
     for i in range(len(mission.goals) - 1):
         if np.linalg.norm(mission.goals[i][:3, 3] - mission.goals[i + 1][:3, 3]) == 0:
             raise mission.error(f"goals[{i + 1}].pose", "same position as the previous goal")
     try:
         res = planner.plan(mission.goals)
-    except PlanningError as exc:
+    except (PlanningError, EngineError) as exc:
         raise mission.error(exc.key, exc.reason) from None
     res.mission = str(mission.path.resolve())
-    res.extra["false_convergence"] = p.false_convergence
+    res.extra["false_convergence"] = planner.params.false_convergence
     if not res.success:
         return res, None
-    memory = build_memory(sensor, mission.settings, res.path_poses, res.goal_indices,
+    memory = build_memory(planner.sensor, mission.settings, res.path_poses, res.goal_indices,
                           planner.measurements, mission.digest(),
                           {"planner": "sna-kinggraph-astar", "d_min_m": res.d_min})
     from ..navigation import lost_targets, neighbour_costs
@@ -450,3 +607,28 @@ def plan_mission(mission, progress=None) -> tuple[PlanResult, SensoryMemory | No
     if lost_target is not None and mission.settings.feature.normalized:
         memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
     return res, memory
+
+
+def _mission_planner(mission, progress=None, cache_dir=None) -> tuple[Planner, EdgeStore | None]:
+    p = mission.planning.to_params()
+    sensor, checker = pns_plugins(mission, planning=True)
+    domain_checker = pns_plugins(mission, config="hybrid", planning=True)[1] if p.domain == "hybrid" else None
+    estimate = estimate_plugins(mission) if p.domain == "estimated" else None
+    store = None if cache_dir is None else EdgeStore(cache_dir, verdict_digest(mission))
+    return Planner(sensor, checker, p, domain_checker, progress, estimate, store), store
+
+
+def plan_mission_routes(mission, progress=None, cache_dir=None):
+    """Plan a route network (``[[routes]]`` or ``[depot]``, :mod:`.routes`): ``(plans, seconds)``."""
+    from .routes import mission_routes, plan_routes
+
+    routes = mission_routes(mission)
+    for r in routes:
+        for a, b in zip(r.goals[:-1], r.goals[1:], strict=False):
+            if np.linalg.norm(mission.goals[a][:3, 3] - mission.goals[b][:3, 3]) == 0:
+                raise mission.error(f"goals[{b}].pose", f"same position as goal {a} (route {r.name})")
+    planner, store = _mission_planner(mission, progress, cache_dir)
+    try:
+        return plan_routes(planner, mission, routes, planner.sensor, store)
+    except (PlanningError, EngineError) as exc:
+        raise mission.error(exc.key, exc.reason) from None
