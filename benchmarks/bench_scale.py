@@ -88,6 +88,7 @@ workers = {workers}
 refine = "{refine}"
 max_reinit = {max_reinit}
 early_exit = {early}
+domain_search = "{search}"
 [[goals]]
 pose = [-0.2475, 0.0, 0.25, {pi}, 0.0, 0.0]
 [[goals]]
@@ -128,18 +129,20 @@ def part_a(tmp: Path, kinds: list[str], quick: bool) -> list[dict]:
     for kind in kinds:
         tex = tmp / f"thesis_{kind}.png"
         cv2.imwrite(str(tex), thesis_texture(kind))
-        runs = [(1, "local", 20, True)]
-        if not quick:  # all workers; without the early exit; the thesis' graph update alone
-            runs += [(cpus, "local", 20, True), (1, "local", 20, False), (1, "reinit", 4, False)]
-        for workers, refine, max_reinit, early in runs:
-            name = f"{kind}_{workers}_{refine}_{early}"
+        runs = [(1, "local", 20, True, "bisect")]
+        if not quick:  # all workers; without the early exit; sweep; the thesis' planner alone
+            runs += [(cpus, "local", 20, True, "bisect"), (1, "local", 20, False, "bisect"),
+                     (1, "local", 20, True, "sweep"), (1, "reinit", 4, False, "sweep")]
+        for workers, refine, max_reinit, early, search in runs:
+            name = f"{kind}_{workers}_{refine}_{early}_{search}"
             mission = tmp / f"{name}.toml"
             mission.write_text(THESIS_MISSION.format(tex=tex, w=640, h=512, f=600.0, workers=workers,
                                                      refine=refine, max_reinit=max_reinit, pi=PI,
-                                                     early=str(early).lower()))
+                                                     early=str(early).lower(), search=search))
             pj, rss, cpu = plan_process(mission, tmp / name)
             row = {"part": "a", "scene": kind, "image": "640x512", "dof": 2, "workers": workers,
-                   "refine": refine, "early_exit": early, "success": pj["success"],
+                   "refine": refine, "early_exit": early, "domain_search": search,
+                   "success": pj["success"],
                    "seconds": pj["seconds"], "cpu_s": cpu,
                    "d_min_mm": 1e3 * pj["d_min_m"], "nodes": pj["nodes_initial"],
                    "edges_judged": pj["edges_evaluated"], "edges_rejected": pj["edges_rejected"],
@@ -147,7 +150,8 @@ def part_a(tmp: Path, kinds: list[str], quick: bool) -> list[dict]:
                    "searches": pj["searches"], "memory_images": pj["memory_size"],
                    "domain_s": pj["time_split_s"]["domain"], "rss_mb": rss,
                    "replay_error_mm": None, "reached": None}
-            if pj["success"] and workers == 1 and refine == "local" and early and not quick:
+            if pj["success"] and workers == 1 and refine == "local" and early and search == "bisect" \
+                    and not quick:
                 err, reached, _ = replay(mission, tmp / name / "memory")
                 row["replay_error_mm"], row["reached"] = 1e3 * err, reached
             rows.append(row)
@@ -158,7 +162,7 @@ def part_a(tmp: Path, kinds: list[str], quick: bool) -> list[dict]:
 def print_row_a(r: dict) -> None:
     rep = "—" if r["replay_error_mm"] is None else f"{r['replay_error_mm']:.3f} mm"
     print(f"| {r['scene']} | {r['image']} | {r['dof']} | {r['workers']} | {r['refine']}"
-          f"{'' if r['early_exit'] else ', no early exit'} | "
+          f"{'' if r['early_exit'] else ', no early exit'}, {r['domain_search']} | "
           f"{'yes' if r['success'] else 'no'} | {r['seconds']:.1f} (domain {r['domain_s']:.1f}) | "
           f"{r['cpu_s']:.1f} | "
           f"{r['d_min_mm']:.0f} | {r['nodes']} | {r['edges_judged']} / {r['edges_rejected']} / "
@@ -389,8 +393,8 @@ def main() -> None:
     t0 = time.perf_counter()
     print("\n(a) thesis nominal mission (640 x 512, f = 600 px, 2 DoF ZN, virtual domain, δ = 2 mm); thesis: "
           f"{THESIS_S} s, 1369 nodes, 37 images (C++, one task at a time, 640 x 512, 2 DoF)")
-    print("| scene | image | DoF | workers | refine | navigable | wall s | CPU s | d_min mm | nodes | "
-          "edges judged / rejected / split | re-inits | images | RSS MB | replay error |")
+    print("| scene | image | DoF | workers | refine, domain search | navigable | wall s | CPU s | d_min mm "
+          "| nodes | edges judged / rejected / split | re-inits | images | RSS MB | replay error |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = part_a(tmp, kinds, args.quick)
     lengths = [250.0, 500.0, 1000.0] if args.quick else [250.0, 500.0, 1000.0, 2000.0, 4000.0]
@@ -423,7 +427,8 @@ def main() -> None:
         print("|---|---|---|---|---|---|")
         rows += part_c(tmp, 3 if args.quick else 10, ray_ok)
     plot(rows, Path(args.out) / "bench_scale.png")
-    a = [r for r in rows if r["part"] == "a" and r["refine"] == "local" and r["early_exit"]]
+    a = [r for r in rows if r["part"] == "a" and r["refine"] == "local" and r["early_exit"]
+         and r["domain_search"] == "bisect"]
     a1 = [r for r in a if r["workers"] == 1]
     routes = [r for r in rows if r["part"] == "b-routes"]
     parts = [", ".join(f"thesis nominal 640×512 2 DoF 1 worker {r['scene']}: {r['cpu_s']:.1f} CPU s, "
