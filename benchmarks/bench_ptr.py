@@ -28,7 +28,15 @@ from servonav.features import FeatureSpec
 from servonav.geometry import nadir
 from servonav.io import write_json
 from servonav.mission import load_mission
-from servonav.ptr import HOVER_RATIO, hover_servo, ptr_feature, ptr_settings, repeat, teach
+from servonav.ptr import (
+    HOVER_RATIO,
+    hover_servo,
+    mission_teach_parameters,
+    ptr_feature,
+    ptr_settings,
+    repeat,
+    teach,
+)
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, make_target
@@ -150,7 +158,7 @@ def run_round_trips(path: Path, trips: int = 2) -> dict:
     the first ended)."""
     m = load_mission(path)
     p = m.raw.ptr
-    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), p.step, p.eps_slope, m.digest())
+    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), *mission_teach_parameters(m), m.digest())
     world = make_world(m)
     robot = make_robot(m, world, m.goals[0])
     st = ptr_settings(m)
@@ -241,7 +249,7 @@ def ptr_vs_pns(out: Path) -> dict | None:
     m = load_mission(path)
     res = {}
     t0 = time.perf_counter()
-    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), m.raw.ptr.step, m.raw.ptr.eps_slope, m.digest())
+    t = teach(m.scene, m.camera, m.goals, ptr_feature(m), *mission_teach_parameters(m), m.digest())
     robot = make_robot(m, make_world(m), m.goals[0])
     r = repeat(robot, t.memory, m.camera, ptr_settings(m), m.raw.ptr.eps_e, truth=robot.true_pose)
     leg = r.legs[0]

@@ -277,11 +277,14 @@ class GoalTable(_Strict):
 class PTRTable(_Strict):
     """Photometric Teach & Repeat parameters (thesis ch. 3)."""
 
-    step: Positive = 0.01  # Δ between candidate images on the line [m]
+    step: Positive | None = None  # Δ between candidates [m] (None: one ground pixel, ptr.py)
     # selection criterion (the thesis' ε_d of 3.4.2, renamed: not the metre ε_d of [servo]): keep a
-    # candidate when dC/ds < eps_slope, C = RMS GZN difference [GZN units per metre of line]
-    eps_slope: Positive = 1.0
+    # candidate when dC/ds < eps_slope, C = RMS GZN difference [GZN units per metre of line];
+    # None: eps_slope_px [GZN units per ground pixel, dimensionless] over the ground pixel (ptr.py)
+    eps_slope: Positive | None = None
+    eps_slope_px: Positive = 0.02
     eps_e: Positive = 0.1  # update: per-pixel GZN cost threshold [GZN units², e·e / n]
+    floor_patience: Annotated[int, Field(ge=0)] = 10  # update also on the element's cost floor
     # positioning (3.6.1): hover while the per-pixel cost C <= eps_min (default: the thesis' ratio,
     # ptr.HOVER_RATIO x eps_max), servo while eps_min < C < eps_max; C >= eps_max: failed [GZN²]
     eps_min: Positive | None = None

@@ -224,6 +224,7 @@ def hybrid_servo_navigation(
     target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
     lost_ratio: float | None = LOST_RATIO,
     lost_contrast: float = LOST_CONTRAST,
+    floor_patience: int | None = None,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -234,6 +235,12 @@ def hybrid_servo_navigation(
         settings: servo settings; ``eps_t`` bounds each element's task, ``eps_v`` is ε_v of Eq. 4.5.
         switching: memory-access criterion, one of :data:`SWITCHING` (see the module doc).
         eps_e: per-pixel cost threshold of the ``"error"`` criterion (needed there).
+        floor_patience: ``"error"`` criterion, beyond the thesis: also move on once the element's
+            cost has not fallen by 2 % below its best for this many images (the element's own floor:
+            a world that is not the model never gets under an absolute ``eps_e``), provided that floor
+            is at most ``FLOOR_RISE`` (3) times the lowest floor met so far (a plateau far above it is
+            the robot stuck outside the element's basin, not at the element), and the lost check then
+            applies as with the ``velocity`` switching; None: off.
         truth: ``() -> wMc`` ground truth, for the log only (trajectory, distance, final error).
         goal_wMc: the last goal, to report the final error (with ``truth``).
         max_iterations: bound on the iterations of the whole mission (default ``eps_t`` per element).
@@ -286,6 +293,7 @@ def hybrid_servo_navigation(
         res.trajectory.append(matrix_to_pose(truth()))
 
     cam = _Camera(robot)
+    floors: list[float] = []  # "error" switching: the cost floors of the elements passed
     budget = max_iterations
     index = start_index
     while True:
@@ -313,8 +321,7 @@ def hybrid_servo_navigation(
                 def stop(k, c, u, look=look, ratio=ratio):
                     return "look-ahead switch" if look.ratio < ratio else None
         elif switching == "error":
-            def stop(k, c, u):
-                return "update criterion (cost < eps_e)" if c < eps_e else None
+            stop = _update_criterion(eps_e, floor_patience, floors)
 
         def log(k, c, u, index=index):
             if truth is not None:
@@ -335,7 +342,8 @@ def hybrid_servo_navigation(
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
         why = _lost(cam.frame, target, lost_target, index, res, positions, spacing, calibration,
-                    lost_ratio if switching == "velocity" else None, lost_contrast)
+                    lost_ratio if switching == "velocity" or (switching == "error" and floor_patience)
+                    else None, lost_contrast)
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break
@@ -357,6 +365,31 @@ def hybrid_servo_navigation(
             res.final_rotation_error = float(np.max(drot))
         res.distance_travelled = path_length(res.trajectory)
     return res
+
+
+FLOOR_RISE = 3.0  # "error" switching: a floor may be at most this many times the lowest one met
+
+
+def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[float]):
+    """The ``"error"`` switching's stop for one element: cost < ``eps_e``, or the element's floor
+    reached (see :func:`hybrid_servo_navigation`); ``floors`` holds the floors met so far."""
+    state = {"best": np.inf, "waited": 0}
+
+    def stop(k, c, u):
+        if c < eps_e:
+            return "update criterion (cost < eps_e)"
+        if floor_patience:
+            if c < 0.98 * state["best"]:
+                state["best"], state["waited"] = c, 0
+            else:
+                state["waited"] += 1
+            best = state["best"]
+            if state["waited"] >= floor_patience and (not floors or best <= FLOOR_RISE * min(floors)):
+                floors.append(best)
+                return f"update criterion (cost floor {best:.3g} for {floor_patience} images)"
+        return None
+
+    return stop
 
 
 def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,

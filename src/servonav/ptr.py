@@ -206,6 +206,32 @@ def teach(
     return res
 
 
+def ground_pixel(camera: Camera, goals: Sequence[np.ndarray]) -> float:
+    """Ground size (m) of one image pixel at the lowest goal (nadir view): ``z / sqrt(fx fy)``."""
+    z = min(float(g[2, 3]) for g in goals)
+    return z / float(np.sqrt(camera.fx * camera.fy))
+
+
+def teach_parameters(camera: Camera, goals: Sequence[np.ndarray], step: float | None = None,
+                     eps_slope: float | None = None, eps_slope_px: float = 0.02) -> tuple[float, float]:
+    """The teach step Δ (m) and selection threshold ε_d (per metre) for a view, defaults scaled to it.
+
+    ``step`` defaults to one ground pixel at the lowest goal, ``eps_slope`` to ``eps_slope_px`` (dC/ds per
+    ground pixel of displacement, dimensionless) divided by that pixel, so that the memory has as
+    many images whatever the altitude and camera: the thesis' per-metre values (Δ = 1 cm, ε_d of a
+    few per metre) hold only at its bench scale, a 100 m line at 60 m would keep every candidate.
+    """
+    px = ground_pixel(camera, goals)
+    return (float(step) if step is not None else px,
+            float(eps_slope) if eps_slope is not None else float(eps_slope_px) / px)
+
+
+def mission_teach_parameters(mission) -> tuple[float, float]:
+    """:func:`teach_parameters` from the mission's ``[ptr]`` keys."""
+    p = mission.raw.ptr
+    return teach_parameters(mission.camera, mission.goals, p.step, p.eps_slope, p.eps_slope_px)
+
+
 def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
     """The same visual path travelled backwards (the return leg of a round trip)."""
     n = len(memory)
@@ -344,6 +370,7 @@ def repeat(
     tolerance: float | None = None,
     max_iterations: int | None = None,
     on_element: Callable[[int, int], None] | None = None,
+    floor_patience: int | None = None,
 ) -> RepeatResult:
     """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion: the
     robot servos to element ``l`` until its per-pixel GZN cost falls below ``eps_e``, then to ``l + 1``;
@@ -354,6 +381,9 @@ def repeat(
     last element; the first one on the way back) and ``reached_goal`` = memory completed and final
     error below ``tolerance`` (default :func:`arrival_tolerance`). The legs run only on images.
     ``on_element(leg, index)`` is called on every iteration with the current memory element (progress).
+    ``floor_patience`` (``[ptr] floor_patience``): also update once the element's cost has stopped
+    falling for that many images, so that a world that is not the model (the cost never gets under
+    ``eps_e``) still moves on (see :func:`~servonav.navigation.hybrid_servo_navigation`).
     """
     from .navigation import evaluate_arrival, hybrid_servo_navigation
 
@@ -375,6 +405,8 @@ def repeat(
         leg = hybrid_servo_navigation(
             bot, mem, camera, settings, switching="error", eps_e=eps_e, truth=truth, goal_wMc=goal,
             max_iterations=max_iterations, on_iteration=tick,
+            # the settle null commands hold the robot still: they do not count towards the floor
+            floor_patience=floor_patience and floor_patience + settle_iterations,
         )
         if truth is not None:
             evaluate_arrival(leg, tol)

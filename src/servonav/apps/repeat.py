@@ -43,6 +43,7 @@ def run(args) -> int:
 
         res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
                      truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
+                     floor_patience=m.raw.ptr.floor_patience or None,
                      max_iterations=st.eps_t * len(memory), on_element=tick)
     data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
                             "robot": m.world.robot,

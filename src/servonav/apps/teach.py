@@ -13,17 +13,17 @@ from ..geometry import matrix_to_pose
 from ..io import write_json
 from ..mission import load_mission
 from ..progress import progress
-from ..ptr import TeachError, line_candidates, ptr_feature, teach
+from ..ptr import TeachError, line_candidates, mission_teach_parameters, ptr_feature, teach
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    p = m.raw.ptr
     spec = ptr_feature(m)
+    step, eps_slope = mission_teach_parameters(m)
     try:
-        total = sum(len(line_candidates(a, b, p.step)) for a, b in zip(m.goals, m.goals[1:], strict=False))
+        total = sum(len(line_candidates(a, b, step)) for a, b in zip(m.goals, m.goals[1:], strict=False))
         with progress("teaching", total=total) as update:
-            res = teach(m.scene, m.camera, m.goals, spec, p.step, p.eps_slope, m.digest(),
+            res = teach(m.scene, m.camera, m.goals, spec, step, eps_slope, m.digest(),
                         on_candidate=lambda k, c: update(1, info=f"C = {c:.3f}"))
     except TeachError as exc:
         raise m.error(f"goals[{exc.index}].pose", exc.reason) from None
@@ -31,8 +31,8 @@ def run(args) -> int:
     res.memory.save(out / "memory")
     data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
                             "mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
-                            "step_m": p.step,
-                            "eps_slope": p.eps_slope, "eps_d": p.eps_slope,  # (old name of the key)
+                            "step_m": step,
+                            "eps_slope": eps_slope, "eps_d": eps_slope,  # (old name of the key)
                             "feature": {"kind": spec.kind, "sigma": spec.sigma}}
     write_json(out / "teach.json", data)
     print(f"visual memory of {len(res.memory)} GZN images from {len(res.candidates)} candidates "
