@@ -115,3 +115,14 @@ def test_refused_bootstrap_leaves_the_robot_to_the_servo(shipped_scene):
     assert res.converged  # the servo alone, from where the robot was
     first = res.poses[0][:3]
     assert np.linalg.norm(first - start[:3, 3]) < 0.005  # no 2 cm jump on the first iteration
+
+
+def test_bootstrap_in_an_evaluation_task_with_early_exit(shipped_scene):
+    """Planning's evaluation tasks (early exit on moving away) with the bootstrap's first move."""
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), eps_o=1e-3, bootstrap=True, levels=4,
+                            give_up_ratio=3.0)
+    view = lambda M: render(shipped_scene, CAM, M)  # noqa: E731
+    target = make_target(st, CAM, *view(GOAL), GOAL)
+    robot = KinematicRobot(view, GOAL @ pose_to_matrix([0.047, 0.047, 0, 0, 0, 0]))
+    res = positioning_task(robot, target, st, "evaluation", GOAL, robot.true_pose)
+    assert res.bootstrap["applied"] and res.converged

@@ -359,6 +359,7 @@ def positioning_task(
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
+    d_start: float | None = None
     rising, stalled, prev_cost = 0, 0, np.inf
     u = np.zeros(6)
     for k in range(settings.eps_t):
@@ -408,7 +409,7 @@ def positioning_task(
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
                 res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
                 break
-            if k == 0:
+            if d_start is None:  # the first position the servo starts from (after a bootstrap)
                 d_start = dpos
             if settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d:
                 res.end(Outcome.DIVERGED, f"moved away: {dpos / max(d_start, 1e-12):.1f} times the "
