@@ -201,3 +201,19 @@ def test_concatenate():
     q = [p[-1], np.eye(4) * 7]
     poses, goals = concatenate([p, q])
     assert len(poses) == 4 and goals == [0, 2, 3]
+    assert len(poses) == 4 and goals == [0, 2, 3]
+
+
+def test_domain_min_bisection_finds_the_same_d_min_with_fewer_steps():
+    radii = np.array([0.25, 0.13, 0.09, 0.3, 0.2, 0.11, 0.094, 0.27])
+    dirs = lattice_directions(2)
+
+    def radius_of(d):
+        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
+
+    sweep = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
+    fast = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100, search="bisect")
+    assert fast.d_min == sweep.d_min == pytest.approx(0.088)
+    assert fast.tasks < sweep.tasks / 2
+    capped = domain_min(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5, search="bisect")
+    assert capped.d_min == pytest.approx(0.05) and all(capped.capped)

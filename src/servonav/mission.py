@@ -214,6 +214,7 @@ class PlanningTable(_Strict):
     ray_address: str | None = _PLAN.ray_address  # engine "ray": cluster to join (None: a local one)
     early_exit: bool = _PLAN.early_exit  # beyond the thesis: a planning task fails once it moved away
     domain_reuse_m: NonNegative = _PLAN.domain_reuse_m  # > 0: pairs re-use a domain this close [m]
+    domain_search: Literal["sweep", "bisect"] = _PLAN.domain_search  # the planner's d_min search
 
     def to_params(self) -> PlanParams:
         """The planner's parameters of this table."""

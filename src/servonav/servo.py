@@ -193,6 +193,19 @@ class Target:
         return w
 
     def law(self, settings: ServoSettings) -> ControlLaw:
+        """The control law of this target; a stateless one (Gauss-Newton, no M-estimator) is built
+        once per setting and shared by every task to this target (planning: edges, domain probes)."""
+        key = (tuple(settings.dof), settings.law, settings.gain, settings.mu, settings.robust)
+        shared = settings.law == "gauss-newton" and settings.robust == "none"
+        laws = self.__dict__.setdefault("_laws", {})
+        if shared and key in laws:
+            return laws[key]
+        law = self._make_law(settings)
+        if shared:
+            laws[key] = law
+        return law
+
+    def _make_law(self, settings: ServoSettings) -> ControlLaw:
         return ControlLaw(self.L, self.support, settings.dof, settings.law, settings.gain, settings.mu,
                           robust=settings.robust, robust_c=settings.robust_c)
 

@@ -206,12 +206,19 @@ def domain_min(
     workers: Workers | int = 1,
     config: str = "virtual",
     dof: tuple[int, ...] = (),
+    search: str = "sweep",
 ) -> DomainResult:
     """d_min only, directions in lock-step: step k (the tasks from k·δ, all directions in parallel)
     runs only when every direction converged at k − 1, so the evaluation stops at the first failure
     of any direction. The same d_min as :func:`convergence_domain` (the smallest extent is the first
     failure, minus δ) for 3^m − 1 tasks per step up to d_min instead of every direction's whole
-    extent; the extents of the directions that did not fail are lower bounds (``lower_bound``)."""
+    extent; the extents of the directions that did not fail are lower bounds (``lower_bound``).
+
+    ``search = "bisect"`` (beyond the thesis, ``[planning] domain_search``): steps 1, 2, 4, 8, … until
+    one direction fails, then bisection between the last step where all converged and that one. Where
+    every direction converges from each step up to its extent and from none beyond (the assumption
+    under which the sweep stops at the first failure), it finds the same d_min with about
+    2 log2(d_min / δ) steps instead of d_min / δ."""
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
     t0 = time.perf_counter()
@@ -223,27 +230,49 @@ def domain_min(
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
     tasks = iters = 0
+    if search not in ("sweep", "bisect"):
+        raise ValueError(f"unknown domain search {search!r}; expected sweep or bisect")
+
+    def probe(k: int) -> list[tuple[bool, int, str]]:
+        nonlocal tasks, iters
+        items = []
+        for d in dirs:
+            start = center.copy()
+            start[:3, 3] += k * delta * d
+            items.append((center, target, start))
+        out = pool.map(_step, items)
+        tasks += len(out)
+        iters += sum(o[1] for o in out)
+        return out
+
     try:
-        for k in range(1, max_steps + 1):
-            items = []
-            for d in dirs:
-                start = center.copy()
-                start[:3, 3] += k * delta * d
-                items.append((center, target, start))
-            out = pool.map(_step, items)
-            tasks += len(out)
-            iters += sum(o[1] for o in out)
-            failed = [j for j, o in enumerate(out) if not o[0]]
-            for j, o in enumerate(out):
-                if o[0]:
-                    ext[j] = k * delta
-                else:
-                    capped[j], reasons[j] = False, o[2]
-            if failed:
-                for j in range(len(dirs)):
-                    if j not in failed:
-                        capped[j], reasons[j] = False, "converging (stopped at d_min)"
-                break
+        if search == "sweep":
+            steps = iter(range(1, max_steps + 1))
+        else:
+            doubling = [2 ** i for i in range(max_steps.bit_length()) if 2 ** i <= max_steps]
+            steps = iter(doubling + ([max_steps] if doubling[-1] != max_steps else []))
+        lo, hi, fail = 0, None, None  # all converged at lo; some direction failed at hi
+        for k in steps:
+            out = probe(k)
+            if all(o[0] for o in out):
+                lo = k
+                continue
+            hi, fail = k, out
+            break
+        while hi is not None and hi - lo > 1:  # bisect only: the sweep has hi = lo + 1
+            mid = (lo + hi) // 2
+            out = probe(mid)
+            if all(o[0] for o in out):
+                lo = mid
+            else:
+                hi, fail = mid, out
+        for j in range(len(dirs)):
+            ext[j] = lo * delta
+            if fail is not None:
+                capped[j] = False
+                reasons[j] = fail[j][2] if not fail[j][0] else "converging (stopped at d_min)"
+                if fail[j][0]:
+                    ext[j] = hi * delta
     finally:
         if own:
             pool.close()

@@ -87,6 +87,8 @@ class PlanParams:
         domain_reuse_m: a pair re-uses a domain evaluated within this distance [m] (0: never).
         early_exit: planning tasks fail once their error exceeds EARLY_EXIT_RATIO × the start's.
         edge_cache: ``servonav plan`` keeps judged edges beside the memory (edges.EdgeStore).
+        domain_search: the planner's d_min: "bisect" (steps 1, 2, 4, … then bisection) or "sweep"
+            (δ, 2δ, … as the thesis), directions in lock-step (convergence_domain.domain_min).
     """
 
     graph_dim: int = 2
@@ -105,6 +107,7 @@ class PlanParams:
     engine: str = "local"  # where evaluations run: "local" (process pool) | "ray" (engine.py)
     ray_address: str | None = None  # engine "ray": the cluster to join (None: start a local one)
     domain_reuse_m: float = 0.0  # > 0: a pair re-uses a domain evaluated within this distance (m)
+    domain_search: str = "bisect"  # the planner's d_min search: "bisect" | "sweep" (thesis)
     early_exit: bool = True  # planning tasks fail once they moved away (pns_plugins, servo.py)
     edge_cache: bool = True  # servonav plan keeps judged edges in OUT/edge_cache/ (edges.py)
 
@@ -320,7 +323,7 @@ class Planner:
         ka, kb = pose_key(wMa), pose_key(wMb)
         ends = (ka, kb) if p.graph_dim == 1 else tuple(sorted((ka, kb)))
         dof = getattr(getattr(checker, "settings", None), "dof", ())
-        setting = repr((config, tuple(dof), p.delta, p.max_extent_steps, p.graph_dim))
+        setting = repr((config, tuple(dof), p.delta, p.max_extent_steps, p.graph_dim, p.domain_search))
         key = repr((ends, setting))
         if key in self.domains:
             return self.domains[key]
@@ -489,7 +492,8 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     with contextlib.nullcontext(pool) if pool is not None else Workers(checker, p.workers) as pool:
         def domain(wMc: np.ndarray) -> DomainResult:
             if until_min:
-                return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof)
+                return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof,
+                                  p.domain_search)
             return convergence_domain(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config,
                                       dof, done)
 
