@@ -122,7 +122,9 @@ def summary(rows: list[dict], wind: float) -> str:
     def done(sw, eps_v):
         rs = [r for r in quad if r["switching"] == sw and abs(r["eps_v"] - eps_v) < 1e-9]
         ok = [r["time_to_goal_s"] for r in rs if r["completed"]]
-        return f"{len(ok)}/{len(rs)}" + (f" in {min(ok):.0f}–{max(ok):.0f} s" if ok else "")
+        span = "" if not ok else (f" in {ok[0]:.0f} s" if len(ok) == 1 else
+                                  f" in {min(ok):.0f}–{max(ok):.0f} s")
+        return f"{len(ok)}/{len(rs)}{span}"
 
     ratios = [r["vs_velocity"] for r in arm]
     return (f"time to goal {min(ratios):.2f}–{max(ratios):.2f}x of ε_v switching on the arm; quadrotor "

@@ -119,7 +119,8 @@ def main() -> None:
     summary = (f"d_min real / hybrid 2 DoF, virtual 2 / 4 / 6 DoF: thesis criteria {mins(False)} mm, with "
                f"the false-convergence rule {mins(True)} mm; thesis "
                + " / ".join(str(min(e)) for e in THESIS.values())
-               + f" mm (ours {image}, {workers} workers, {seconds:.0f} s for all ten; thesis 640×512, "
+               + f" mm (ours {image.replace('x', '×')}, {workers} workers, {seconds:.0f} s for all ten; "
+               "thesis 640×512, "
                "one task at a time)")
     save("bench_table61", rows, summary=summary,
          what="Table 6.1: convergence-domain extents, real / hybrid (2 DoF) and virtual 2 / 4 / 6 DoF, "
