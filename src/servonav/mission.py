@@ -286,9 +286,10 @@ class PTRTable(_Strict):
     eps_slope_px: Positive = 0.02
     eps_e: Positive = 0.1  # update: per-pixel GZN cost threshold [GZN units², e·e / n]
     floor_patience: Annotated[int, Field(ge=0)] = 10  # update also on the element's cost floor
-    # positioning (3.6.1): hover while the per-pixel cost C <= eps_min (default: the thesis' ratio,
-    # ptr.HOVER_RATIO x eps_max), servo while eps_min < C < eps_max; C >= eps_max: failed [GZN²]
-    eps_min: Positive | None = None
+    # positioning (3.6.1): hover while the per-pixel cost C <= eps_min, servo while eps_min < C < eps_max;
+    # C >= eps_max: failed [GZN²]. Not the thesis' ratio (ptr.HOVER_RATIO x eps_max): with it the
+    # simulated quadrotor drifts out of the view (benchmarks/bench_ptr.py shows both).
+    eps_min: Positive = 0.01
     eps_max: Positive = 1.5
     settle: Annotated[int, Field(ge=0)] = 20  # null twists after each memory update [iterations]
 

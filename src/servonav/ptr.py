@@ -260,7 +260,8 @@ def ptr_settings(mission) -> ServoSettings:
 # Thesis defaults. 3.5: "a null control input is sent to the robot each visual memory update during 20
 # iterations" (against the 184 ms image latency). 3.6.1: the servo/hover thresholds were set to
 # ε_min = 1.4e5 and ε_max = 2e5 in the thesis' cost units; only their ratio carries over to our
-# per-pixel cost.
+# per-pixel cost (``hover_servo(eps_min=None)``). The ``[ptr] eps_min`` default is lower: with the ratio
+# the simulated quadrotor hovers until it has drifted most of a view (benchmarks/bench_ptr.py).
 SETTLE_ITERATIONS = 20
 HOVER_RATIO = 1.4e5 / 2e5  # ε_min / ε_max
 
