@@ -20,7 +20,7 @@ the same horizontal field of view) with one worker and the same d_min, and navig
 thesis: 640 x 512, tasks one at a time). Each row: ours beside the thesis' (|N|, graph time, memory
 size, planning time, reached, distance travelled).
 
-    python benchmarks/bench_missions.py [--quick] [--no-hires] [--hires-plan-only]
+    python benchmarks/bench_missions.py [--quick] [--no-hires] [--hires-plan-only] [--hires-skip ...]
 """
 
 from __future__ import annotations
@@ -175,6 +175,9 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="goals 165 mm apart, coarser δ")
     ap.add_argument("--no-hires", action="store_true", help="skip the 640x512, one-worker column")
     ap.add_argument("--hires-plan-only", action="store_true", help="640x512: plan, do not navigate")
+    ap.add_argument("--hires-skip", default="6 DoF,NAIP",
+                    help="missions whose name contains one of these (comma-separated) skip the 640x512 "
+                         "column (on 2 busy cores each takes minutes there); '' = none")
     args = ap.parse_args()
     half, delta = (0.0825, 0.004) if args.quick else (HALF, 0.002)
     tmp = Path(tempfile.mkdtemp(prefix="servonav-missions-"))
@@ -200,7 +203,8 @@ def main() -> None:
         scale = kw.get("scale", 1.0)
         k = 1e3 / scale  # lengths in thesis-bench millimetres
         source = kw.pop("memory_of", None)
-        for size, workers in sizes:
+        skip = [w for w in args.hires_skip.split(",") if w and w in name]
+        for size, workers in (sizes[:1] if skip else sizes):
             navigate = size == "160x120" or not (args.hires_plan_only or kw.get("robot") == "mujoco-arm")
             path = write(tmp, name, half, delta, size=size, workers=workers, **kw)
             r, plans[(name, size)] = run(path, scale, navigate, plans.get((source, size)))
@@ -211,13 +215,21 @@ def main() -> None:
                   "thesis_image": "640x512", "thesis_workers": 1}
             rows.append(r)
             print(row_line(r, th, k), flush=True)
+            save_rows(rows, args, dom, time.perf_counter() - t0, partial=True)
     total = time.perf_counter() - t0
     print(f"\ntotal {total:.1f} s (missions in {tmp})")
-    save("bench_missions", rows, summary=summary(rows),
+    save_rows(rows, args, dom, total, partial=False)
+
+
+def save_rows(rows: list[dict], args, dom: dict, seconds: float, partial: bool) -> None:
+    """Save the rows so far (after every row: a run cut short keeps what it measured)."""
+    text = summary(rows) + ("; run cut short: later rows missing" if partial else "")
+    save("bench_missions", rows, summary=text,
          what="the ch. 7 missions at the thesis scale, planned then navigated (kinematic 67 cm arm, MuJoCo "
               "UR5e for 6 DoF, NAIP 2009 → 2020 for the outdated mesh), at 160×120 and 640×512",
          meta={"quick": args.quick, "domains_m": {f"{c} {d} DoF": v for (c, d), v in dom.items()},
-               "naip_scale": NAIP_SCALE, "seconds": total})
+               "naip_scale": NAIP_SCALE, "seconds": seconds, "hires_skip": args.hires_skip,
+               "hires_plan_only": args.hires_plan_only, "complete": not partial})
 
 
 def row_line(r: dict, th: tuple, k: float) -> str:
