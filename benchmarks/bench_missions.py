@@ -177,7 +177,8 @@ def main() -> None:
     ap.add_argument("--hires-plan-only", action="store_true", help="640x512: plan, do not navigate")
     ap.add_argument("--hires-skip", default="6 DoF,NAIP",
                     help="missions whose name contains one of these (comma-separated) skip the 640x512 "
-                         "column (on 2 busy cores each takes minutes there); '' = none")
+                         "column ('' = none): 6 DoF plans for many minutes there on 2 cores; NAIP's 5 m "
+                         "texels would be magnified 4x")
     args = ap.parse_args()
     half, delta = (0.0825, 0.004) if args.quick else (HALF, 0.002)
     tmp = Path(tempfile.mkdtemp(prefix="servonav-missions-"))
@@ -256,8 +257,8 @@ def summary(rows: list[dict]) -> str:
     for name in dict.fromkeys(r["mission"] for r in rows):
         rs = [r for r in rows if r["mission"] == name]
         parts.append(f"{name}: " + " / ".join(cell(r) for r in rs))
-    lo = [r for r in rows if r["image"] == "160x120"]
-    hi = [r for r in rows if r["image"] == "640x512"]
+    lo = [r for r in rows if r["image"] == "160x120" and r["planning_s"] > 0]  # > 0: planned here
+    hi = [r for r in rows if r["image"] == "640x512" and r["planning_s"] > 0]
     out = "; ".join(parts) + f" (160×120, {lo[0]['workers']} workers"
     if hi:
         out += " / 640×512, 1 worker"
