@@ -6,6 +6,8 @@ the key and the reason (exit code 2, no traceback); GeoTIFF textures carry their
 
 from __future__ import annotations
 
+import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -75,6 +77,98 @@ CASES = [
      "world.lighting.ambient", "less than or equal to 2"),
     ("PT&R threshold twice", ("[servo]", "[ptr]\neps_d = 2.0\neps_slope = 2.0\n\n[servo]"), "ptr",
      "not both"),
+    ("float where an integer is expected", ("width = 160", "width = 160.0"), "camera.width", "valid integer"),
+    ("boolean where an integer is expected", ("[servo]", "[planning]\ngraph_dim = true\n\n[servo]"),
+     "planning.graph_dim", "valid integer"),
+    ("negative seed", ("[servo]", "[world]\nseed = -1\n\n[servo]"), "world.seed", "greater than or equal"),
+    ("huge GZN sigma", ("dof = 2", 'dof = 2\nfeature = "gzn"\nsigma = 1e9'), "servo.sigma", "less than"),
+    ("GZN sigma wider than the image", ("dof = 2", 'dof = 2\nfeature = "gzn"\nsigma = 500'), "servo.sigma",
+     "wider than"),
+    ("huge margin", ("[servo]", "[planning]\nmargin = 1e6\n\n[servo]"), "planning.margin", "less than"),
+    ("tiny given d_min", ("[servo]", "[planning]\ndomain = 1e-9\n\n[servo]"), "planning.domain",
+     "max_nodes"),
+    ("unbounded domain evaluation", ("[servo]", "[planning]\ndelta = 1e-9\nmax_extent_steps = 1000000000"
+                                                "\n\n[servo]"), "planning.max_extent_steps", "max_tasks"),
+    ("texture is a folder", ('texture = "tex.png"', 'texture = "."'), "scene.texture",
+     "not a regular file (a folder)"),
+]
+
+
+def _memory_for(folder: Path) -> Path:
+    """A valid memory of the GOOD mission in ``folder/memory`` (rendered, not planned)."""
+    from servonav.geometry import matrix_to_pose
+    from servonav.memory import SensoryMemory, camera_sensor, feature_info
+    from servonav.render import render
+
+    m = load_mission(_write(folder))
+    imgs = [render(m.scene, m.camera, g)[0] for g in m.goals]
+    SensoryMemory([matrix_to_pose(g) for g in m.goals], imgs, camera_sensor(m.camera),
+                  feature_info(m.settings.feature), m.digest(), [0, 1], {},
+                  mission_keys=m.digest_parts()
+                  ).save(folder / "memory")
+    return folder / "memory"
+
+
+def _manifest(change):
+    def apply(mem: Path) -> None:
+        man = json.loads((mem / "manifest.json").read_text())
+        change(man)
+        (mem / "manifest.json").write_text(json.dumps(man))
+    return apply
+
+
+def _element(data: bytes):
+    def apply(mem: Path) -> None:
+        import hashlib
+
+        man = json.loads((mem / "manifest.json").read_text())
+        (mem / "000001.npy").write_bytes(data)
+        man["elements"][1]["sha256"] = hashlib.sha256(data).hexdigest()
+        (mem / "manifest.json").write_text(json.dumps(man))
+    return apply
+
+
+def _npz() -> bytes:
+    import io
+    import zipfile
+
+    b = io.BytesIO()
+    with zipfile.ZipFile(b, "w") as z:
+        z.writestr("arr_0.npy", b"x" * 100)
+    return b.getvalue()
+
+
+def _npy(a: np.ndarray) -> bytes:
+    import io
+
+    b = io.BytesIO()
+    np.save(b, a, allow_pickle=False)
+    return b.getvalue()
+
+
+def _huge_header() -> bytes:
+    header = "{'descr': '<f4', 'fortran_order': False, 'shape': (100000, 100000), }"
+    header += " " * (63 - (10 + len(header)) % 64) + "\n"
+    return b"\x93NUMPY\x01\x00" + len(header).to_bytes(2, "little") + header.encode()
+
+
+# (what is wrong, how the memory is changed, expected key, expected words): `navigate --memory memory`
+MEMORY_CASES = [
+    ("element outside the folder", _manifest(lambda m: m["elements"][0].update(file="/etc/hostname")),
+     "elements[0].file", "pattern"),
+    ("element in a parent folder", _manifest(lambda m: m["elements"][0].update(file="../../x.npy")),
+     "elements[0].file", "pattern"),
+    (".npz renamed .npy, checksum fixed", _element(_npz()), "elements[1]", "not an .npy array"),
+    ("header declaring 100000 x 100000", _element(_huge_header()), "elements[1].shape", "header declares"),
+    ("int8 element", _element(_npy(np.zeros((120, 160), np.int8))), "elements[1]", "dtype int8"),
+    ("element of NaN only", _element(_npy(np.full((120, 160), np.nan, np.float32))), "elements[1]",
+     "no valid value"),
+    ('"elements": 5', _manifest(lambda m: m.update(elements=5)), "elements", "valid list"),
+    ('"elements": []', _manifest(lambda m: m.update(elements=[])), "elements", "at least 1"),
+    ("manifest version true", _manifest(lambda m: m.update(version=True)), "version", "unsupported"),
+    ("manifest version 1.0", _manifest(lambda m: m.update(version=1.0)), "version", "unsupported"),
+    ("memory of other settings", _manifest(lambda m: m["mission_keys"].update({"servo.gain": "0"})) ,
+     "mission_digest", "different servo.gain"),
 ]
 
 
@@ -155,6 +249,17 @@ def test_cli_exit_code_2_without_traceback(tmp_path, what, change, key, words):
     assert not (tmp_path / "out").exists()  # refused before any work
 
 
+@pytest.mark.parametrize("what,change,key,words", MEMORY_CASES, ids=[c[0] for c in MEMORY_CASES])
+def test_bad_memory_is_one_clear_error(tmp_path, capsys, what, change, key, words):
+    change(_memory_for(tmp_path))
+    if key == "mission_digest":  # the digest must differ too
+        _manifest(lambda m: m.update(mission_digest="0" * 64))(tmp_path / "memory")
+    assert main(["navigate", str(tmp_path / "mission.toml"), "--memory", str(tmp_path / "memory"), "--out",
+                 str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f": {key}: " in err and words.lower() in err.lower(), err
+
+
 def test_in_process_exit_code_2(tmp_path, capsys):
     path = _bad(tmp_path, CASES[5][1])
     assert main(["navigate", str(path), "--memory", str(tmp_path / "m"), "--out", str(tmp_path / "o")]) == 2
@@ -216,14 +321,31 @@ def readme_table() -> str:
     rows = ["| bad input | message (`servonav navigate mission.toml ...`, exit code 2) |", "|---|---|"]
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
+        nav = ["navigate", "mission.toml", "--memory", "memory", "--out"]
         for what, change, _, _ in CASES:
             _bad(folder, change)
-            r = subprocess.run([sys.executable, "-m", "servonav.cli", "navigate", "mission.toml", "--memory",
-                                "memory", "--out", "out"], capture_output=True, text=True, cwd=folder)
-            assert r.returncode == 2, r.stderr
-            msg = r.stderr.strip().replace("|", "\\|")
-            rows.append(f"| {what} | `{msg}` |")
+            rows.append(_row(folder, what, [*nav, "out"]))
+        _write(folder)
+        for what, change, key, _ in MEMORY_CASES:
+            shutil.rmtree(folder / "memory", ignore_errors=True)
+            change(_memory_for(folder))
+            if key == "mission_digest":
+                _manifest(lambda m: m.update(mission_digest="0" * 64))(folder / "memory")
+            rows.append(_row(folder, what, [*nav, "out"]))
+        (folder / "afile").write_text("x")
+        for what, out in (("`--out \"\"`", ""), ("`--out` an existing file", "afile")):
+            rows.append(_row(folder, what, [*nav, out]))
     return "\n".join(rows)
+
+
+def _row(folder: Path, what: str, args: list[str]) -> str:
+    r = subprocess.run([sys.executable, "-m", "servonav.cli", *args], capture_output=True, text=True,
+                       cwd=folder)
+    assert r.returncode == 2, r.stderr
+    msg = r.stderr.strip().replace("|", "\\|")
+    for where in {str(folder.resolve()), str(folder)}:
+        msg = msg.replace(where, "/path/to")
+    return f"| {what} | `{msg}` |"
 
 
 if __name__ == "__main__":

@@ -1,7 +1,10 @@
 """The ``servonav`` command line. Each subcommand lives in ``servonav.apps.<name>``.
 
 Exit codes: 0 success (a mission that ran but failed says so in its JSON), 2 bad input (one line on
-stderr naming file, key and reason), 1 internal error.
+stderr naming file, key and reason; also an output folder that cannot be written, checked before any
+work, and a run out of memory), 1 internal error (also worker processes stuck past their deadline),
+130 interrupted (SIGINT), 143 terminated (SIGTERM). An interrupted or terminated command stops its
+worker processes and leaves no half-written output.
 """
 
 from __future__ import annotations
@@ -9,8 +12,12 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 import traceback
+import warnings
+from contextlib import contextmanager
+from pathlib import Path
 
 from . import __version__
 from .mission import MissionError
@@ -130,26 +137,96 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like KeyboardInterrupt (cleanup runs, workers are stopped)."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated
+
+
+@contextmanager
+def _sigterm_unwinds():
+    """SIGTERM raises :class:`Terminated` in the main thread for the duration of the block."""
+    try:
+        old = signal.signal(signal.SIGTERM, _raise_terminated)
+    except ValueError:  # not the main thread: leave signals alone
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def check_out(value: str) -> Path:
+    """The ``--out`` folder, refused before any work when it cannot be a writable folder."""
+    if not value.strip():
+        raise MissionError("--out", "", "empty output folder name")
+    out = Path(value)
+    if out.exists() and not out.is_dir():
+        raise MissionError(out, "--out", "exists and is not a folder")
+    probe = out
+    while not probe.exists() and probe != probe.parent:
+        probe = probe.parent
+    probe = probe if probe.exists() else Path.cwd()
+    if not probe.is_dir():
+        raise MissionError(out, "--out", f"{probe} is not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise MissionError(out, "--out", f"folder {probe} is not writable")
+    return out
+
+
+def _one_line_warnings(command: str):
+    """``showwarning`` printing servonav's own warnings as one line; others go to the previous one."""
+    from .planning.parallel import WorkersCapped
+
+    previous = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, WorkersCapped):
+            print(f"servonav {command}: warning: {message}", file=sys.stderr)
+        else:
+            previous(message, category, filename, lineno, file, line)
+
+    return show
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    cmd = args.command
     try:
-        module = importlib.import_module(f"servonav.apps.{args.command}")
-        return int(module.run(args) or 0)
+        with _sigterm_unwinds(), warnings.catch_warnings():
+            warnings.showwarning = _one_line_warnings(cmd)
+            if getattr(args, "out", None) is not None:
+                check_out(args.out)
+            module = importlib.import_module(f"servonav.apps.{cmd}")
+            return int(module.run(args) or 0)
     except MissionError as exc:
-        print(f"servonav {args.command}: error: {exc}", file=sys.stderr)
+        print(f"servonav {cmd}: error: {exc}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"servonav {cmd}: error: out of memory (reduce camera width/height, planning.workers or "
+              "the scene size)", file=sys.stderr)
         return 2
     except OSError as exc:  # an output folder that cannot be created or written, a full disk, ...
         where = exc.filename or ""
-        print(f"servonav {args.command}: error: {where}{': ' if where else ''}{exc.strerror or exc}",
+        print(f"servonav {cmd}: error: {where}{': ' if where else ''}{exc.strerror or exc}",
               file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"servonav {args.command}: interrupted", file=sys.stderr)
+        print(f"servonav {cmd}: interrupted", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"servonav {cmd}: terminated", file=sys.stderr)
+        return 143
     except Exception as exc:  # an internal error: say so, keep the trace for developers
+        from .planning.parallel import WorkerError
+
         if os.environ.get("SERVONAV_DEBUG"):
             traceback.print_exc()
-        print(f"servonav {args.command}: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        kind = "error" if isinstance(exc, WorkerError) else "internal error"
+        print(f"servonav {cmd}: {kind}: {type(exc).__name__}: {exc}", file=sys.stderr)
         return 1
 
 

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+SUBKEY = "\x00"  # a pydantic validator's message "\x00key\x00 reason" is about that key of its table
+
 
 class MissionError(ValueError):
     """Bad input: names the file, the key and the reason."""

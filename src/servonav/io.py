@@ -6,7 +6,9 @@ import json
 import math
 import os
 import shutil
+import signal
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -33,16 +35,121 @@ def _clean(obj: Any) -> Any:
     return obj
 
 
+def current_umask() -> int:
+    """The process umask (read without changing it where /proc tells it)."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _as_umask_allows(path: Path, folder: bool) -> None:
+    """``mkstemp``/``mkdtemp`` create 0600/0700; give the mode a plain create would (umask applied)."""
+    os.chmod(path, (0o777 if folder else 0o666) & ~current_umask())
+
+
+def _tmp_prefix(name: str) -> str:
+    """Prefix of our temporaries of ``name``: hidden, carrying the writer's pid (stale when it is dead)."""
+    return f".{name}.{os.getpid()}."
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+STALE_UNOWNED_S = 3600.0  # a temporary without a writer pid (older servonav) is stale after this
+
+
+def clean_stale(path: str | Path) -> list[Path]:
+    """Remove the temporaries of ``path`` left by a killed writer (``.NAME.PID.*.tmp`` whose PID is
+    dead, ``.NAME.PID.old``; unowned ``.NAME.*.tmp`` older than :data:`STALE_UNOWNED_S`). Returns them."""
+    path = Path(path)
+    lead = f".{path.name}."
+    removed = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return removed
+    now = time.time()
+    for e in entries:
+        n = e.name
+        if not n.startswith(lead) or not (n.endswith(".tmp") or n.endswith(".old")):
+            continue
+        pid_text = n[len(lead):].split(".", 1)[0]
+        try:
+            if pid_text.isdigit():
+                pid = int(pid_text)
+                if _alive(pid) and (pid != os.getpid() or n.endswith(".tmp")):
+                    continue  # a live writer's (this process's own .tmp may be another thread's)
+            elif now - e.stat(follow_symlinks=False).st_mtime < STALE_UNOWNED_S:
+                continue
+            p = Path(e.path)
+            if e.is_dir(follow_symlinks=False):
+                shutil.rmtree(p, ignore_errors=True)
+            else:
+                p.unlink(missing_ok=True)
+            removed.append(p)
+        except OSError:
+            continue
+    return removed
+
+
+@contextmanager
+def _signals_held():
+    """SIGINT/SIGTERM held (delivered on exit) around a few syscalls that must not be split."""
+    sigs = {signal.SIGINT, signal.SIGTERM}
+    try:
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
+    except (AttributeError, ValueError, OSError):
+        yield
+        return
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+
+@contextmanager
+def _folder_lock(folder: Path):
+    """An exclusive advisory lock on ``folder`` itself (no lock file), where the OS has ``flock``."""
+    try:
+        import fcntl
+    except ImportError:
+        yield
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)
+
+
 def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename."""
+    """Write ``data`` to ``path`` through a temporary file in the same folder and a rename (mode as
+    the umask gives; a temporary a killed writer left is removed)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    clean_stale(path)
+    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
+        _as_umask_allows(Path(tmp), folder=False)
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -60,20 +167,27 @@ def write_json(path: str | Path, obj: Any) -> Path:
 def atomic_directory(path: str | Path):
     """Yield a temporary directory that replaces ``path`` only if the block completes.
 
-    A crash or kill inside the block leaves ``path`` untouched (old content, or absent).
+    A crash or kill inside the block leaves ``path`` untouched (old content, or absent), and the next
+    write of ``path`` removes what the killed writer left. Concurrent writers of one ``path`` swap
+    their folders under a lock on the parent folder, so the last complete one wins and none is half;
+    SIGINT/SIGTERM wait for the swap to finish.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    clean_stale(path)
+    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent))
     try:
+        _as_umask_allows(tmp, folder=True)
         yield tmp
-        old = None
-        if path.exists():
-            old = path.with_name(f".{path.name}.old-{os.getpid()}")
-            os.replace(path, old)
-        os.replace(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        old = path.with_name(f"{_tmp_prefix(path.name)}old")
+        with _signals_held(), _folder_lock(path.parent):
+            moved = False
+            if path.exists() or path.is_symlink():
+                os.replace(path, old)
+                moved = True
+            os.replace(tmp, path)
+        if moved:
+            shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -14,21 +14,32 @@ shapes and, when asked, the mission digest, sensor and feature, and refuses anyt
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import io
 import json
+import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import MissionError
+from .errors import SUBKEY, MissionError
 from .io import atomic_directory, write_bytes_atomic
+from .resources import available_bytes, human_bytes
 
 FORMAT = "servonav-sensory-memory"
 VERSION = 2  # 2: lost_calibration (per-element neighbour costs); version 1 memories still load
 READABLE = (1, 2)
+MAX_ELEMENTS = 100_000  # elements in one memory
+MAX_ELEMENT_VALUES = 8192 * 8192  # values in one element (the largest camera image)
+MAX_MANIFEST_BYTES = 256 << 20
+PLAIN_NAME = r"^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$"  # a file inside the folder: no separator, not hidden
+NPY_DTYPE = np.dtype("<f4")
 
 
 def _sha256(data: bytes) -> str:
@@ -41,12 +52,112 @@ def _npy_bytes(a: np.ndarray) -> bytes:
     return buf.getvalue()
 
 
+StrictCount = Annotated[int, Field(strict=True, ge=1, le=MAX_ELEMENT_VALUES)]
+FinitePose = tuple[Annotated[float, Field(allow_inf_nan=False)], ...]
+
+
+class _Element(BaseModel):
+    model_config = ConfigDict(extra="allow", strict=True)
+    file: Annotated[str, Field(pattern=PLAIN_NAME)]
+    sha256: Annotated[str, Field(pattern=r"^[0-9a-f]{64}$")]
+    shape: Annotated[list[StrictCount], Field(min_length=1, max_length=3)]
+
+    @model_validator(mode="after")
+    def _not_too_large(self):
+        if math.prod(self.shape) > MAX_ELEMENT_VALUES:
+            raise ValueError(f"{SUBKEY}shape{SUBKEY} {self.shape} is {math.prod(self.shape):.3g} values, "
+                             f"more than the {MAX_ELEMENT_VALUES} of the largest camera image")
+        return self
+
+
+class _Manifest(BaseModel):
+    """The manifest's schema (strict types: a version ``true`` or ``1.0`` is not ``1``)."""
+
+    model_config = ConfigDict(extra="allow", strict=True)
+    format: str
+    version: int
+    mission_digest: str = ""
+    mission_keys: dict[str, str] = {}
+    sensor: dict[str, Any]
+    feature: dict[str, Any]
+    goal_indices: list[Annotated[int, Field(ge=0)]] = []
+    poses: Annotated[list[Annotated[list[Annotated[float, Field(allow_inf_nan=False)]],
+                                    Field(min_length=6, max_length=6)]],
+                     Field(min_length=1, max_length=MAX_ELEMENTS)]
+    elements: Annotated[list[_Element], Field(min_length=1, max_length=MAX_ELEMENTS)]
+    info: dict[str, Any] = {}
+    lost_calibration: list[Annotated[float, Field(ge=0, allow_inf_nan=False)] | None] | None = None
+
+
+def _read_confined(folder: Path, name: str, key: str, limit: int) -> bytes:
+    """Bytes of the regular file ``folder/name`` (``name`` already checked plain): no symbolic link,
+    no FIFO or device, at most ``limit`` bytes; refused with the file, key and reason otherwise."""
+    f = folder / name
+    flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0)
+    try:
+        fd = os.open(f, flags)
+    except FileNotFoundError:
+        raise MissionError(f, key, "file missing") from None
+    except OSError as exc:
+        why = "a symbolic link (refused)" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
+        raise MissionError(f, key, why) from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise MissionError(f, key, "not a regular file")
+        if st.st_size > limit:
+            raise MissionError(f, key, f"{human_bytes(st.st_size)}, more than the "
+                               f"{human_bytes(limit)} an element can take")
+        with os.fdopen(fd, "rb", closefd=False) as fh:
+            return fh.read(limit + 1)
+    finally:
+        os.close(fd)
+
+
+def parse_npy(data: bytes, shape: list[int], where: Path, key: str) -> np.ndarray:
+    """A float32 C-order array of ``shape`` from ``.npy`` bytes, checking the header before reading the
+    data: magic, version, dtype, order, shape and size; no pickles (an ``.npz`` or other file renamed
+    ``.npy`` is refused). Infinite values are refused (NaN is the format's "no data")."""
+    bio = io.BytesIO(data)
+    try:
+        version = np.lib.format.read_magic(bio)
+        if version == (1, 0):
+            hshape, fortran, dtype = np.lib.format.read_array_header_1_0(bio, max_header_size=10000)
+        elif version in ((2, 0), (3, 0)):
+            hshape, fortran, dtype = np.lib.format.read_array_header_2_0(bio, max_header_size=10000)
+        else:
+            raise ValueError(f"unknown .npy version {version}")
+    except (ValueError, OSError, SyntaxError, TypeError) as exc:
+        raise MissionError(where, key, f"not an .npy array ({exc})") from None
+    if dtype != NPY_DTYPE:
+        raise MissionError(where, key, f"dtype {dtype} (a memory element is little-endian float32)")
+    if fortran:
+        raise MissionError(where, key, "Fortran-ordered array (expected C order)")
+    if list(hshape) != list(shape):
+        raise MissionError(where, f"{key}.shape", f"array header declares {tuple(hshape)}, manifest "
+                           f"says {tuple(shape)}")
+    n = math.prod(shape)
+    if len(data) - bio.tell() != n * NPY_DTYPE.itemsize:
+        raise MissionError(where, key, f"{len(data) - bio.tell()} data bytes for an array of "
+                           f"{n * NPY_DTYPE.itemsize} bytes (truncated or padded)")
+    arr = np.frombuffer(data, dtype=NPY_DTYPE, count=n, offset=bio.tell()).reshape(shape).copy()
+    if np.isinf(arr).any():
+        raise MissionError(where, key, "infinite values")
+    return arr
+
+
+def _differing(stored: dict[str, str], wanted: dict[str, str]) -> list[str]:
+    return sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
+
+
 @dataclass
 class SensoryMemory:
     """An ordered list of measurements (images) with the poses they were rendered from.
 
     ``sensor`` describes the sensor model (for a camera: its intrinsics); ``feature`` the feature
-    settings; ``goal_indices`` the element index of every mission goal; ``info`` free metadata.
+    settings; ``goal_indices`` the element index of every mission goal; ``info`` free metadata;
+    ``mission_keys`` a digest per mission key that shapes the memory (``Mission.digest_parts``), so a
+    refused memory can name the key that differs.
     """
 
     poses: list[np.ndarray]
@@ -59,6 +170,7 @@ class SensoryMemory:
     # The lost check's calibration (navigation.neighbour_costs): per element, the model's own cost
     # to the neighbouring element; None where not computed (version 1 memories, range sensors).
     lost_calibration: list[float | None] | None = None
+    mission_keys: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         if len(self.poses) != len(self.measurements):
@@ -81,6 +193,7 @@ class SensoryMemory:
                 "format": FORMAT,
                 "version": VERSION,
                 "mission_digest": self.mission_digest,
+                "mission_keys": dict(self.mission_keys),
                 "sensor": self.sensor,
                 "feature": self.feature,
                 "goal_indices": [int(i) for i in self.goal_indices],
@@ -99,62 +212,75 @@ class SensoryMemory:
         mission_digest: str | None = None,
         sensor: dict[str, Any] | None = None,
         feature: dict[str, Any] | None = None,
+        mission_keys: dict[str, str] | None = None,
     ) -> SensoryMemory:
         """Read and verify a memory folder. Given ``mission_digest``/``sensor``/``feature``, refuse a
-        memory made for something else."""
+        memory made for something else (``mission_keys``: name the keys that differ).
+
+        Element files must be plain names inside the folder (refused before the path is touched),
+        regular files, ``.npy`` float32 arrays of the manifest's shape and checksum; the memory must
+        fit in the memory available."""
         path = Path(path)
         mpath = path / "manifest.json"
         if not path.is_dir():
             raise MissionError(path, "", "memory folder not found")
-        if not mpath.is_file():
+        if not mpath.exists():
             raise MissionError(mpath, "", "not a sensory memory (manifest.json missing)")
+        text = _read_confined(path, "manifest.json", "", MAX_MANIFEST_BYTES)
         try:
-            man = json.loads(mpath.read_text())
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raw = json.loads(text)
+        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
             raise MissionError(mpath, "", f"corrupt manifest ({exc})") from None
-        if not isinstance(man, dict) or man.get("format") != FORMAT:
+        if not isinstance(raw, dict) or raw.get("format") != FORMAT:
             raise MissionError(mpath, "format", f"not a servonav memory (expected {FORMAT!r})")
-        if man.get("version") not in READABLE:
-            raise MissionError(mpath, "version", f"unsupported version {man.get('version')!r} "
+        v = raw.get("version")
+        if type(v) is not int or v not in READABLE:
+            raise MissionError(mpath, "version", f"unsupported version {json.dumps(v)} "
                                f"(this servonav reads versions {', '.join(map(str, READABLE))})")
-        for key in ("poses", "elements", "sensor", "feature"):
-            if key not in man:
-                raise MissionError(mpath, key, "missing")
-        if len(man["poses"]) != len(man["elements"]):
-            raise MissionError(mpath, "elements", f"{len(man['elements'])} elements for "
-                               f"{len(man['poses'])} poses")
-        if mission_digest is not None and man.get("mission_digest") != mission_digest:
-            raise MissionError(mpath, "mission_digest", "memory was planned for another mission or "
-                               "scene (digest mismatch); plan again")
-        for name, want in (("sensor", sensor), ("feature", feature)):
-            if want is not None and man[name] != want:
-                raise MissionError(mpath, name, f"memory has {man[name]}, mission expects {want}")
-        measurements = []
-        for i, el in enumerate(man["elements"]):
-            f = path / str(el.get("file", ""))
-            if not f.is_file():
-                raise MissionError(f, f"elements[{i}]", "file missing")
-            data = f.read_bytes()
-            if _sha256(data) != el.get("sha256"):
-                raise MissionError(f, f"elements[{i}].sha256", "checksum mismatch (corrupt file)")
-            try:
-                arr = np.load(io.BytesIO(data), allow_pickle=False)
-            except ValueError as exc:
-                raise MissionError(f, f"elements[{i}]", f"unreadable array ({exc})") from None
-            if list(arr.shape) != list(el.get("shape", [])):
-                raise MissionError(f, f"elements[{i}].shape", f"shape {arr.shape} != {el.get('shape')}")
-            measurements.append(arr)
-        poses = [np.asarray(p, dtype=float) for p in man["poses"]]
-        if any(p.shape != (6,) or not np.all(np.isfinite(p)) for p in poses):
-            raise MissionError(mpath, "poses", "every pose must be 6 finite numbers")
-        calib = man.get("lost_calibration")
-        if calib is not None and (not isinstance(calib, list) or len(calib) != len(poses) or any(
-                c is not None and not (isinstance(c, (int, float)) and np.isfinite(c) and c >= 0)
-                for c in calib)):
+        try:
+            man = _Manifest.model_validate(raw)
+        except ValidationError as exc:
+            from .mission import validation_error
+
+            raise validation_error(exc).in_file(mpath) from None
+        n = len(man.elements)
+        if len(man.poses) != n:
+            raise MissionError(mpath, "elements", f"{n} elements for {len(man.poses)} poses")
+        if any(g >= n for g in man.goal_indices):
+            raise MissionError(mpath, "goal_indices", f"an index beyond the {n} elements")
+        if man.lost_calibration is not None and len(man.lost_calibration) != n:
             raise MissionError(mpath, "lost_calibration", "must be one cost >= 0 (or null) per element")
-        return cls(poses, measurements, man["sensor"], man["feature"], man.get("mission_digest", ""),
-                   list(man.get("goal_indices", [])), man.get("info", {}),
-                   None if calib is None else [None if c is None else float(c) for c in calib])
+        if mission_digest is not None and man.mission_digest != mission_digest:
+            keys = _differing(man.mission_keys, mission_keys or {}) if man.mission_keys and mission_keys \
+                else []
+            which = f"with a different {', '.join(keys)}" if keys else "for another mission or scene"
+            raise MissionError(mpath, "mission_digest", f"memory was planned {which} (digest "
+                               "mismatch); plan again")
+        for name, want in (("sensor", sensor), ("feature", feature)):
+            if want is not None and getattr(man, name) != want:
+                raise MissionError(mpath, name, f"memory has {getattr(man, name)}, mission expects {want}")
+        need = sum(math.prod(el.shape) for el in man.elements) * NPY_DTYPE.itemsize
+        have = available_bytes()
+        if have is not None and 2 * need > have:
+            raise MissionError(mpath, "elements", f"the memory needs {human_bytes(need)} (twice that "
+                               f"while loading); {human_bytes(have)} available")
+        measurements = []
+        for i, el in enumerate(man.elements):
+            key = f"elements[{i}]"
+            limit = math.prod(el.shape) * NPY_DTYPE.itemsize + 4096
+            data = _read_confined(path, el.file, key, limit)
+            f = path / el.file
+            if _sha256(data) != el.sha256:
+                raise MissionError(f, f"{key}.sha256", "checksum mismatch (corrupt file)")
+            arr = parse_npy(data, el.shape, f, key)
+            if np.isnan(arr).all():
+                raise MissionError(f, key, "no valid value (every value NaN = no data)")
+            measurements.append(arr)
+        poses = [np.asarray(p, dtype=float) for p in man.poses]
+        calib = None if man.lost_calibration is None else [None if c is None else float(c)
+                                                            for c in man.lost_calibration]
+        return cls(poses, measurements, man.sensor, man.feature, man.mission_digest,
+                   list(man.goal_indices), man.info, calib, dict(man.mission_keys))
 
 
 def camera_sensor(camera) -> dict[str, Any]:

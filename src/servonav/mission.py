@@ -7,20 +7,31 @@ starts (the command line turns it into exit code 2). The schema is the one of ``
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
 import json
 import math
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
 import tomllib
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
-from .errors import InputError, MissionError
+from .errors import SUBKEY, InputError, MissionError
 from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import pose_to_matrix
@@ -28,9 +39,20 @@ from .planning.stage import PlanParams
 from .scene import PlanarScene, SceneError
 from .servo import ServoSettings
 
-Finite = Annotated[float, Field(allow_inf_nan=False)]
-Positive = Annotated[float, Field(gt=0, allow_inf_nan=False)]
-NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False)]
+
+def _no_bool(v: Any) -> Any:
+    if isinstance(v, bool):
+        raise ValueError(f"expected a number, got a boolean ({str(v).lower()})")
+    return v
+
+
+NotBool = BeforeValidator(_no_bool)
+Finite = Annotated[float, Field(allow_inf_nan=False), NotBool]
+Positive = Annotated[float, Field(gt=0, allow_inf_nan=False), NotBool]
+NonNegative = Annotated[float, Field(ge=0, allow_inf_nan=False), NotBool]
+Int = Annotated[int, Field(strict=True)]  # an integer: not a boolean, not a float
+Count = Annotated[int, Field(strict=True, ge=0)]
+SEED_MAX = 2**64 - 1
 Rect = tuple[Finite, Finite, Finite, Finite]
 Pose = tuple[Finite, Finite, Finite, Finite, Finite, Finite]
 
@@ -67,10 +89,10 @@ class OccluderTable(_Strict):
     size_m: tuple[Positive, Positive] = (0.5, 0.5)
     start: tuple[Finite, Finite] = (0.0, 0.0)
     velocity: tuple[Finite, Finite] = (0.0, 0.0)  # m/s on the ground
-    value: Annotated[float, Field(ge=0, le=255)] = 0.0
+    value: Annotated[float, Field(ge=0, le=255), NotBool] = 0.0
 
 
-Intensity = Annotated[float, Field(ge=0, le=2, allow_inf_nan=False)]
+Intensity = Annotated[float, Field(ge=0, le=2, allow_inf_nan=False), NotBool]
 
 
 class LightingTable(_Strict):
@@ -103,8 +125,8 @@ class WorldTable(_Strict):
     blur_sigma: NonNegative = 0.0
     textureless: list[Rect] = []
     robot: str = "kinematic"
-    seed: int = 0
-    drop_rate: Annotated[float, Field(ge=0, lt=1)] = 0.0
+    seed: Annotated[int, Field(strict=True, ge=0, le=SEED_MAX)] = 0
+    drop_rate: Annotated[float, Field(ge=0, lt=1), NotBool] = 0.0
     occluders: list[OccluderTable] = []
     reach_m: Positive | None = None  # kinematic arm workspace: radius around base
     base: tuple[Finite, Finite, Finite] | None = None
@@ -129,8 +151,8 @@ class WorldTable(_Strict):
 
 
 class CameraTable(_Strict):
-    width: Annotated[int, Field(gt=0, le=8192)]
-    height: Annotated[int, Field(gt=0, le=8192)]
+    width: Annotated[int, Field(strict=True, gt=0, le=8192)]
+    height: Annotated[int, Field(strict=True, gt=0, le=8192)]
     fx: Positive | None = None
     fy: Positive | None = None
     cx: Finite | None = None
@@ -156,16 +178,17 @@ class ServoTable(_Strict):
     (units and meanings there; its defaults are these)."""
 
     feature: Literal["luminance", "zn", "gzn"] = _SERVO.feature.kind
-    sigma: Positive = _SERVO.feature.sigma  # GZN Gaussian σ [px]
+    sigma: Annotated[float, Field(gt=0, le=8192, allow_inf_nan=False), NotBool] = \
+        _SERVO.feature.sigma  # GZN Gaussian σ [px]
     law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = _SERVO.law
     gain: Positive = _SERVO.gain  # λ [1/s]
     mu: NonNegative = _SERVO.mu  # LM damping [dimensionless]
-    mu_switch: Annotated[int, Field(ge=0)] | None = _SERVO.mu_switch  # LM: iterations before mu_final
+    mu_switch: Count | None = _SERVO.mu_switch  # LM: iterations before mu_final
     mu_final: NonNegative = _SERVO.mu_final
-    dof: int | list[str] = len(_SERVO.dof)  # a count or DoF names
+    dof: Int | list[str] = len(_SERVO.dof)  # a count or DoF names
     eps_d: Positive = _SERVO.eps_d  # final position error [m]
     eps_o: Positive = _SERVO.eps_o  # each final rotation error [rad]
-    eps_t: Annotated[int, Field(gt=0)] = _SERVO.eps_t  # iterations per task
+    eps_t: Annotated[int, Field(strict=True, gt=0)] = _SERVO.eps_t  # iterations per task
     eps_v: Positive = _SERVO.eps_v  # ‖u‖ threshold [m/s and rad/s mixed, Eq. 4.5]
     dt: Positive = _SERVO.dt  # [s] per iteration
     depth: Literal["plane", "constant"] = _SERVO.depth
@@ -173,7 +196,7 @@ class ServoTable(_Strict):
     switching: Literal["velocity", "error", "cost", "blend"] = "velocity"  # memory access (navigation)
     robust: Literal["none", "huber", "tukey"] = _SERVO.robust  # M-estimator in the control law (IRLS)
     robust_c: Positive | None = _SERVO.robust_c  # its tuning constant [MAD units]
-    levels: Annotated[int, Field(ge=1, le=8)] = _SERVO.levels  # coarse to fine: pyramid levels
+    levels: Annotated[int, Field(strict=True, ge=1, le=8)] = _SERVO.levels  # coarse to fine: pyramid levels
     bootstrap: bool = _SERVO.bootstrap  # one gated global registration when a task starts
     bootstrap_psr: Positive = _SERVO.bootstrap_psr  # its least peak-to-sidelobe ratio [dimensionless]
 
@@ -198,13 +221,17 @@ class PlanningTable(_Strict):
     """The ``[planning]`` table; :meth:`to_params` builds the :class:`~servonav.planning.PlanParams`
     (meanings there; its defaults are these)."""
 
-    graph_dim: Literal[1, 2, 3] = _PLAN.graph_dim
+    graph_dim: Annotated[int, Field(strict=True, ge=1, le=3)] = _PLAN.graph_dim
     domain: Literal["virtual", "hybrid", "estimated"] | Positive = _PLAN.domain  # or d_min [m]
     delta: Positive = _PLAN.delta  # domain probe step δ [m]
-    margin: NonNegative = _PLAN.margin  # lattice half-width across the segment [fraction of its length]
-    workers: Annotated[int, Field(ge=0)] = _PLAN.workers  # worker processes; 0 = all cores
-    max_reinit: Annotated[int, Field(ge=0)] = _PLAN.max_reinit
-    max_extent_steps: Annotated[int, Field(gt=0)] = _PLAN.max_extent_steps  # [steps of δ]
+    # lattice half-width across the segment [fraction of its length]
+    margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False), NotBool] = _PLAN.margin
+    workers: Count = _PLAN.workers  # worker processes; 0 = all usable CPUs, more are capped
+    max_reinit: Count = _PLAN.max_reinit
+    max_extent_steps: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_extent_steps  # [steps of δ]
+    task_timeout_s: Positive = _PLAN.task_timeout_s  # the longest wait for a worker's next result [s]
+    max_nodes: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_nodes  # lattice nodes of one pair
+    max_tasks: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_tasks  # worst-case domain tasks
     cost: Literal["distance", "memory", "energy"] = _PLAN.cost  # path cost (planning/kinggraph.py)
     false_convergence: bool = _PLAN.false_convergence  # beyond the thesis: tasks also fail on it
     refine: Literal["local", "reinit"] = _PLAN.refine  # graph update: split rejected edges, or thesis
@@ -248,8 +275,8 @@ class GoalTable(_Strict):
     pose: Pose | None = None
     easting: Finite | None = None
     northing: Finite | None = None
-    lat: Annotated[float, Field(ge=-90, le=90)] | None = None
-    lon: Annotated[float, Field(ge=-180, le=180)] | None = None
+    lat: Annotated[float, Field(ge=-90, le=90), NotBool] | None = None
+    lon: Annotated[float, Field(ge=-180, le=180), NotBool] | None = None
     altitude_m: Positive | None = None
     yaw_deg: Finite | None = None
 
@@ -291,7 +318,7 @@ class PTRTable(_Strict):
     # simulated quadrotor drifts out of the view (benchmarks/bench_ptr.py shows both).
     eps_min: Positive = 0.01
     eps_max: Positive = 1.5
-    settle: Annotated[int, Field(ge=0)] = 20  # null twists after each memory update [iterations]
+    settle: Annotated[int, Field(strict=True, ge=0)] = 20  # null twists after each memory update [iterations]
 
     @model_validator(mode="before")
     @classmethod
@@ -319,6 +346,22 @@ class MissionFile(_Strict):
     start: GoalTable | None = None
     initial: PoseTable | None = None
     desired: PoseTable | None = None
+
+    @field_validator("servo")
+    @classmethod
+    def _sigma_fits(cls, v: ServoTable, info) -> ServoTable:
+        cam = info.data.get("camera")
+        if cam is not None and v.sigma > max(cam.width, cam.height):
+            raise ValueError(f"{SUBKEY}sigma{SUBKEY} sigma = {v.sigma:g} px is wider than the {cam.width} "
+                             f"x {cam.height} image (a blur beyond the image size is meaningless)")
+        return v
+
+
+# Keys that never change a memory (run-time settings): left out of the mission digest.
+RUN_TIME_KEYS = frozenset({
+    "planning.workers", "planning.task_timeout_s", "planning.max_nodes", "planning.max_tasks",
+    "servo.switching", "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
+})
 
 
 @dataclass
@@ -348,14 +391,32 @@ class Mission:
     def error(self, key: str, reason: str) -> MissionError:
         return MissionError(self.path, key, reason)
 
+    def digest_parts(self) -> dict[str, str]:
+        """Digest (16 hex digits) of each mission key that shapes a memory: the scene texture and
+        size, the camera intrinsics, every ``[servo]``, ``[planning]`` and ``[ptr]`` key except the
+        run-time ones (:data:`RUN_TIME_KEYS`: workers, switching, ...), and the goals. The world,
+        start and task poses are where a memory is used, not what it is."""
+        def h(obj: Any) -> str:
+            if isinstance(obj, np.ndarray):
+                data = np.ascontiguousarray(obj).tobytes() + str(obj.shape).encode()
+            else:
+                data = json.dumps(obj, sort_keys=True, default=str).encode()
+            return hashlib.sha256(data).hexdigest()[:16]
+
+        c = self.camera
+        parts = {"scene.texture": h(self.scene.texture), "scene.size_m": h(list(self.scene.size_m)),
+                 "scene.textureless": h(self.raw.scene.textureless),
+                 "camera": h([c.width, c.height, c.fx, c.fy, c.cx, c.cy]),
+                 "goals": h([np.round(g, 12).tolist() for g in self.goals])}
+        for table in ("servo", "planning", "ptr"):
+            for k, v in getattr(self.raw, table).model_dump().items():
+                if f"{table}.{k}" not in RUN_TIME_KEYS:
+                    parts[f"{table}.{k}"] = h(v)
+        return parts
+
     def digest(self) -> str:
-        """SHA-256 of what determines a plan: the scene texture and every setting (not the world)."""
-        h = hashlib.sha256()
-        h.update(np.ascontiguousarray(self.scene.texture).tobytes())
-        d = self.raw.model_dump(exclude={"world", "start", "initial", "desired"})
-        d["ptr"]["eps_d"] = d["ptr"].pop("eps_slope")  # the key's old name: digests stay as they were
-        h.update(json.dumps(d, sort_keys=True, default=str).encode())
-        return h.hexdigest()
+        """SHA-256 of what shapes a memory (:meth:`digest_parts`)."""
+        return hashlib.sha256(json.dumps(self.digest_parts(), sort_keys=True).encode()).hexdigest()
 
 
 def _format_loc(loc: tuple) -> str:
@@ -380,6 +441,9 @@ def validation_error(exc: ValidationError, prefix: str = "") -> InputError:
     if prefix:
         key = prefix if key == "(top level)" else f"{prefix}.{key}"
     msg = err["msg"].removeprefix("Value error, ")
+    if msg.startswith(SUBKEY):  # a table validator naming one of its keys
+        sub, msg = msg[len(SUBKEY):].split(SUBKEY + " ", 1)
+        return InputError(f"{key}.{sub}", msg)
     if err["type"] == "extra_forbidden":
         msg = "unknown key"
     elif err["type"] == "missing" and err["loc"] and isinstance(err["loc"][-1], int):
@@ -392,36 +456,69 @@ def validation_error(exc: ValidationError, prefix: str = "") -> InputError:
     return InputError(key, msg)
 
 
+def regular_file(path: Path, key: str, what: str = "file", report: Path | None = None) -> Path:
+    """``path`` if it is a regular file (symbolic links followed); otherwise a :class:`MissionError`
+    (on ``report``, default ``path``) saying why: not found, a symbolic-link loop, a folder, a FIFO..."""
+    report = path if report is None else report
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        where = f": {os.path.abspath(path)}" if key else ""
+        raise MissionError(report, key, f"{what} not found{where}") from None
+    except OSError as exc:
+        why = "symbolic-link loop" if exc.errno == errno.ELOOP else (exc.strerror or str(exc))
+        raise MissionError(report, key, f"{why}: {os.path.abspath(path)}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "a FIFO" if stat.S_ISFIFO(st.st_mode) else \
+            "a device or socket"
+        raise MissionError(report, key, f"not a regular file ({kind}): {os.path.abspath(path)}")
+    return path
+
+
+MAX_MISSION_BYTES = 16 << 20
+
+
 def read_toml(path: str | Path) -> dict:
+    """A TOML file as a dict (a UTF-8 byte-order mark is accepted); every problem a MissionError."""
     path = Path(path)
-    if not path.is_file():
-        raise MissionError(path, "", "file not found")
+    regular_file(path, "")
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise MissionError(path, "", f"not valid TOML ({exc})") from None
+            data = f.read(MAX_MISSION_BYTES + 1)
+    except OSError as exc:
+        raise MissionError(path, "", exc.strerror or str(exc)) from None
+    if len(data) > MAX_MISSION_BYTES:
+        raise MissionError(path, "", f"larger than {MAX_MISSION_BYTES >> 20} MB; not a mission file")
+    try:
+        text = data.decode("utf-8").removeprefix("\ufeff")
     except UnicodeDecodeError:
         raise MissionError(path, "", "not a text (UTF-8) file") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise MissionError(path, "", f"not valid TOML ({exc})") from None
+    except RecursionError:
+        raise MissionError(path, "", "not valid TOML (nested too deeply)") from None
 
 
 def _scene(path: Path, table: str, tex: str, size_m, gsd_m, rects) -> PlanarScene:
-    tex_path = (path.parent / tex).resolve()
-    if not tex_path.is_file():
-        raise MissionError(path, f"{table}.texture", f"file not found: {tex_path}")
+    tex_path = path.parent / tex
+    regular_file(tex_path, f"{table}.texture", report=path)
     try:
+        tex_path = tex_path.resolve()
         return PlanarScene.from_file(tex_path, size_m, gsd_m, rects)
     except SceneError as exc:
         raise MissionError(path, f"{table}.texture", str(exc)) from None
+    except (OSError, RuntimeError) as exc:
+        raise MissionError(path, f"{table}.texture", f"cannot read {tex_path} ({exc})") from None
 
 
 def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None):
     """The ``[scene]`` (``frame`` None) or ``[world]`` texture placed by its georeference, with the
     mission's frame; None when the file has no georeference."""
-    tex_path = (path.parent / tex).resolve()
-    if not tex_path.is_file():
-        raise MissionError(path, f"{table}.texture", f"file not found: {tex_path}")
+    tex_path = regular_file(path.parent / tex, f"{table}.texture", report=path)
     try:
+        tex_path = tex_path.resolve()
         raster = read_raster(tex_path)
         if raster.transform is None:
             return None
@@ -486,7 +583,77 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     if need == "task" and (m.initial is None or m.desired is None):
         key = "initial" if m.initial is None else "desired"
         raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
+    check_memory(m, processes=1 if need == "task" else None)
+    if need == "mission":
+        check_work(m)
     return m
+
+
+BYTES_PER_PIXEL = 256  # peak working set of one positioning task per image pixel (measured, any DoF)
+
+
+def check_memory(m: Mission, processes: int | None = None) -> None:
+    """Refuse a camera whose positioning tasks would not fit in the memory available, before any
+    allocation: :data:`BYTES_PER_PIXEL` per pixel in each of ``processes`` (default: the planner and
+    its workers)."""
+    from .planning.parallel import usable_cpus
+    from .resources import available_bytes, human_bytes
+
+    if processes is None:
+        w = m.raw.planning.workers
+        processes = 1 + (min(w, usable_cpus()) if w else usable_cpus())
+    c = m.camera
+    per = BYTES_PER_PIXEL * c.width * c.height
+    have = available_bytes()
+    if have is not None and per * processes > have:
+        raise MissionError(m.path, "camera", f"a {c.width} x {c.height} image needs about "
+                           f"{human_bytes(per)} per process, {human_bytes(per * processes)} for "
+                           f"{processes} processes; {human_bytes(have)} available (reduce camera.width "
+                           "and camera.height, or planning.workers)")
+
+
+def _domain_centres(goals: list[np.ndarray], share_m: float) -> int:
+    """Goal-pair centres at least ``share_m`` apart (closer ones share one domain evaluation)."""
+    seen: list[np.ndarray] = []
+    for a, b in zip(goals, goals[1:], strict=False):
+        c = 0.5 * (a[:3, 3] + b[:3, 3])
+        if not any(np.linalg.norm(c - x) <= share_m for x in seen):
+            seen.append(c)
+    return len(seen)
+
+
+def check_work(m: Mission) -> None:
+    """Refuse, before any work, a mission whose worst case exceeds ``planning.max_tasks`` positioning
+    tasks (convergence domains: centres x directions x ``max_extent_steps``; teaching: candidates)
+    or, for a given d_min, ``planning.max_nodes`` lattice nodes per goal pair."""
+    from .planning.tessellate import lattice_nodes
+
+    p, goals = m.raw.planning, m.goals
+    pairs = [(a, b) for a, b in zip(goals, goals[1:], strict=False)
+             if np.linalg.norm(a[:3, 3] - b[:3, 3]) > 0]
+    if isinstance(p.domain, str):
+        centres = _domain_centres(goals, p.delta)
+        dirs = 3 ** p.graph_dim - 1
+        tasks = centres * dirs * p.max_extent_steps * (3 if p.domain == "estimated" else 1)
+        if tasks > p.max_tasks:
+            raise MissionError(m.path, "planning.max_extent_steps", f"the convergence domains may take "
+                               f"{tasks} positioning tasks ({centres} goal-pair centres x {dirs} "
+                               f"directions x {p.max_extent_steps} steps), more than planning.max_tasks = "
+                               f"{p.max_tasks}; lower planning.max_extent_steps or raise planning.max_tasks")
+    else:
+        for i, (a, b) in enumerate(pairs):
+            nodes = lattice_nodes(a, b, float(p.domain), p.graph_dim, p.margin)
+            if nodes > p.max_nodes:
+                raise MissionError(m.path, "planning.domain", f"d_min = {p.domain:g} m gives a lattice of "
+                                   f"{nodes:.3g} nodes for goal pair {i}, more than planning.max_nodes = "
+                                   f"{p.max_nodes}; raise the d_min, lower planning.margin or raise "
+                                   "planning.max_nodes")
+    step = m.raw.ptr.step
+    candidates = sum(float(np.linalg.norm(a[:3, 3] - b[:3, 3])) / step for a, b in pairs)
+    if candidates > p.max_tasks:
+        raise MissionError(m.path, "ptr.step", f"teaching would render {candidates:.3g} candidate images "
+                           f"(one every {step:g} m), more than planning.max_tasks = {p.max_tasks}; "
+                           "raise ptr.step or planning.max_tasks")
 
 
 def _goal(path: Path, table: str, goal: GoalTable, m: Mission, strict: bool = True) -> np.ndarray:

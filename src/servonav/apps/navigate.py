@@ -35,7 +35,8 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), mission_keys=m.digest_parts(),
+                                sensor=camera_sensor(m.camera),
                                 feature=feature_info(m.settings.feature))
     rec = open_recorder(getattr(args, "mcap", None))
     res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),

@@ -22,7 +22,8 @@ from ..worlds.factory import make_robot, make_world
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
+    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), mission_keys=m.digest_parts(),
+                                sensor=camera_sensor(m.camera),
                                 feature=feature_info(ptr_feature(m)))
     world = make_world(m)
     start = m.start if m.start is not None else m.goals[0]

@@ -28,6 +28,7 @@ def run(args) -> int:
     except TeachError as exc:
         raise m.error(f"goals[{exc.index}].pose", exc.reason) from None
     out = Path(args.out)
+    res.memory.mission_keys = m.digest_parts()
     res.memory.save(out / "memory")
     data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
                             "mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),

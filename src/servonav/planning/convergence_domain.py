@@ -178,7 +178,7 @@ def convergence_domain(
     try:
         items = [(np.asarray(center_wMc, float), np.asarray(d, float), float(delta), int(max_steps))
                  for d in directions]
-        out = pool.map(_sweep, items, done)
+        out = pool.map(_sweep, items, done, on=checker)
     finally:
         if own:
             pool.close()
@@ -240,7 +240,7 @@ def domain_min(
             start = center.copy()
             start[:3, 3] += k * delta * d
             items.append((center, target, start))
-        out = pool.map(_step, items)
+        out = pool.map(_step, items, on=checker)
         tasks += len(out)
         iters += sum(o[1] for o in out)
         return out

@@ -76,8 +76,11 @@ class RayWorkers:
         self._ref = self.ray.put(context)  # the scene goes to the object store once
 
     def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any],
-            done: Callable[[int], None] | None = None) -> list[Any]:
-        """Results in the order of ``items``; ``done(i)`` is called as each result is collected."""
+            done: Callable[[int], None] | None = None, on: Any = None) -> list[Any]:
+        """Results in the order of ``items``; ``done(i)`` is called as each result is collected.
+        ``on`` (the :class:`~.parallel.Workers` interface) must be None or this pool's context."""
+        if on is not None and on is not self.context:
+            raise ValueError("a Ray pool has one context; make one pool per context")
         call = _REMOTE["call"]
         refs = [call.remote(self._ref, fn, it) for it in items]
         out = []

@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import contextlib
 import copy
-import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -45,9 +44,9 @@ from .engine import EngineError, make_workers
 from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
 from .kinggraph import CLIMB_WEIGHT, KingGraph
-from .parallel import Workers
+from .parallel import DEADLINE_S, Workers, usable_cpus
 from .sensory_memory import MeasurementCache, build_memory, concatenate, pose_key
-from .tessellate import tessellate
+from .tessellate import lattice_nodes, tessellate
 
 EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails once its error doubled (servo.py)
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
@@ -84,11 +83,15 @@ class PlanParams:
         refine: graph update: "local" splits a rejected edge at its midpoint (module doc), "reinit"
             the thesis' re-initialization alone; refine_depth: splits of one lattice edge [count].
         engine, ray_address: where evaluations run ("local" pool | "ray", engine.py).
-        domain_reuse_m: a pair re-uses a domain evaluated within this distance [m] (0: never).
+        domain_reuse_m: a pair re-uses a domain evaluated within this distance [m] (0: only within δ,
+            closer than the probes can tell apart).
         early_exit: planning tasks fail once their error exceeds EARLY_EXIT_RATIO × the start's.
         edge_cache: ``servonav plan`` keeps judged edges beside the memory (edges.EdgeStore).
         domain_search: the planner's d_min: "bisect" (steps 1, 2, 4, … then bisection) or "sweep"
             (δ, 2δ, … as the thesis), directions in lock-step (convergence_domain.domain_min).
+        task_timeout_s: the longest wait for a worker's next result before the workers count as stuck [s].
+        max_nodes: the largest lattice of one goal pair, checked before it is built [count].
+        max_tasks: the worst-case positioning tasks of a mission's domains, checked at load [count].
     """
 
     graph_dim: int = 2
@@ -110,6 +113,9 @@ class PlanParams:
     domain_search: str = "bisect"  # the planner's d_min search: "bisect" | "sweep" (thesis)
     early_exit: bool = True  # planning tasks fail once they moved away (pns_plugins, servo.py)
     edge_cache: bool = True  # servonav plan keeps judged edges in OUT/edge_cache/ (edges.py)
+    task_timeout_s: float = DEADLINE_S  # the longest wait for a worker's next result [s] (parallel.py)
+    max_nodes: int = 1_000_000  # refuse a goal pair's lattice larger than this, before building it
+    max_tasks: int = 100_000  # refuse a mission whose worst-case domain tasks exceed this (mission.py)
 
 
 @dataclass
@@ -231,27 +237,34 @@ class Planner:
         self._centres: list[tuple[np.ndarray, str, str]] = []  # evaluated: (centre, key, settings)
         self._t0 = time.perf_counter()
         self.judged = self.rejected = self.from_store = 0
+        self.domains_shared = 0  # pairs that re-used a domain (domain_reuse_m, or within δ)
 
     # -- helpers ------------------------------------------------------------------------------------
     @property
     def workers(self) -> Workers:
-        if self._pool is None:
+        if self._pool is None and self.params.engine == "local":  # one pool for every stage, forked once
+            domain = (self.domain_checker, self.checker, *(self.estimate_checkers or ()))
+            self._pool = Workers(EdgeJudge(self.checker), self.params.workers, others=domain,
+                                 deadline_s=self.params.task_timeout_s)
+        elif self._pool is None:
             self._pool = make_workers(EdgeJudge(self.checker), self.params.workers, self.params.engine,
                                       self.params.ray_address)
         return self._pool
 
     def _domain_pool(self, checker: NavigabilityChecker):
         if self.params.engine == "local":
-            return Workers(checker, self.params.workers)
+            return self.workers
         pool = self._dpools.get(id(checker))
         if pool is None:
             pool = self._dpools[id(checker)] = make_workers(checker, self.params.workers, "ray",
                                                             self.params.ray_address)
         return pool
 
-    def close(self) -> None:
+    def close(self, kill: bool = False) -> None:
         for pool in (self._pool, *self._dpools.values()):
-            if pool is not None:
+            if isinstance(pool, Workers):
+                pool.close(kill)
+            elif pool is not None:
                 pool.close()
         self._pool, self._dpools = None, {}
         if self.store is not None:
@@ -339,19 +352,17 @@ class Planner:
             self.domains[key] = DomainResult.from_json(hit)
             self._centres.append((centre, key, setting))
             return self.domains[key]
-        if p.domain_reuse_m > 0:  # the first domain evaluated within the radius, in planning order
-            for c, k, s in self._centres:
-                if s == setting and np.linalg.norm(c - centre) <= p.domain_reuse_m:
-                    self.domains[key] = self.domains[k]
-                    if self.store is not None:
-                        self.store.put("domain-alias", key, k)
-                    return self.domains[k]
+        # the first domain evaluated within the radius, in planning order; within δ always (centres
+        # closer than the probe step, goals closer than about 2δ: the probes could not tell them apart)
+        for c, k, s in self._centres:
+            if s == setting and np.linalg.norm(c - centre) <= max(p.domain_reuse_m, p.delta):
+                self.domains_shared += 1
+                self.domains[key] = self.domains[k]
+                if self.store is not None:
+                    self.store.put("domain-alias", key, k)
+                return self.domains[k]
         pool = self._domain_pool(checker)
-        try:
-            dom = pair_domain(checker, wMa, wMb, p, config, pool=pool, until_min=True)
-        finally:
-            if p.engine == "local":
-                pool.close()
+        dom = pair_domain(checker, wMa, wMb, p, config, pool=pool, until_min=True)
         self.domains[key] = dom
         self._centres.append((centre, key, setting))
         if self.store is not None:
@@ -365,12 +376,20 @@ class Planner:
         d_min, dom = self.d_min(wMa, wMb)
         T["domain"] += time.perf_counter() - t
         if not d_min > 0:
-            why = "" if dom is None else f" (first task failed: {min(dom.reasons, key=len)})"
+            first = next((r for e, r in zip(dom.extents, dom.reasons, strict=False) if not e > 0), "") \
+                if dom is not None else ""
+            why = f" (first task failed: {first})" if first else ""
             if dom is not None and dom.note:
                 why += f"; {dom.note}"
             raise PlanningError("planning.domain", f"the convergence domain around the centre of goals "
                                 f"{i} and {i + 1} is empty at δ = {p.delta} m{why}; decrease "
                                 "planning.delta or give d_min")
+        nodes = lattice_nodes(wMa, wMb, d_min, p.graph_dim, p.margin, z_band=p.z_band)
+        if nodes > p.max_nodes:
+            raise PlanningError("planning.max_nodes", f"d_min = {d_min:.4g} m gives a lattice of {nodes:.3g} "
+                                f"nodes for goals {i} and {i + 1}, more than planning.max_nodes = "
+                                f"{p.max_nodes}; raise planning.delta, lower planning.margin or raise "
+                                "planning.max_nodes")
         t = time.perf_counter()
         lattice = tessellate(wMa, wMb, d_min, p.graph_dim, p.margin, z_band=p.z_band)
         T["tessellation"] += time.perf_counter() - t
@@ -455,7 +474,7 @@ class Planner:
                 if not pair.success:
                     break
         except BaseException:
-            self.close()
+            self.close(kill=True)  # interrupted or failed: stop the workers now
             raise
         if close:
             self.close()
@@ -463,11 +482,13 @@ class Planner:
         poses, gidx = concatenate([pp.path for pp in pairs]) if ok else ([], [])
         reason = "navigable path found" if ok else pairs[-1].reason
         return PlanResult(ok, reason, pairs, poses, gidx, [np.asarray(g) for g in goals],
-                          time.perf_counter() - self._t0, dict(self.times), self.workers_n)
+                          time.perf_counter() - self._t0, dict(self.times), self.workers_n,
+                          extra={"domain_evaluations": len(self._centres),
+                                 "domains_shared": self.domains_shared})
 
     @property
     def workers_n(self) -> int:
-        return max(1, self.params.workers or os.cpu_count() or 1)
+        return min(self.params.workers, usable_cpus()) if self.params.workers else usable_cpus()
 
 
 # -- PNS: the planner instantiated from a mission file ----------------------------------------------
@@ -489,7 +510,8 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     dof = getattr(settings, "dof", ()) if dof is None else dof
     dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
     mid = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
-    with contextlib.nullcontext(pool) if pool is not None else Workers(checker, p.workers) as pool:
+    own = Workers(checker, p.workers, deadline_s=p.task_timeout_s) if pool is None else None
+    with contextlib.nullcontext(pool) if own is None else own as pool:
         def domain(wMc: np.ndarray) -> DomainResult:
             if until_min:
                 return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof,
@@ -610,6 +632,7 @@ def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, Se
     lost_target = lost_targets(memory, mission.camera, mission.settings)
     if lost_target is not None and mission.settings.feature.normalized:
         memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
+    memory.mission_keys = mission.digest_parts()
     return res, memory
 
 

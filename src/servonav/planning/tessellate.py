@@ -105,13 +105,9 @@ def default_band(za: float, zb: float) -> tuple[float, float]:
     return 0.5 * min(za, zb), 2.0 * max(za, zb)
 
 
-def tessellate(
-    wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5, extra: int = 0,
-    z_band: tuple[float, float] | None = None,
-) -> Lattice:
-    """Lattice of search poses for the goal pair ``wMa -> wMb`` (module doc); ``extra`` = re-inits.
-
-    ``z_band`` (m = 3 only; default :func:`default_band`) must contain both goal altitudes."""
+def _layout(wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int, margin: float, extra: int,
+            z_band: tuple[float, float] | None):
+    """Shape, start index, spacing, axes and band of the lattice (:func:`tessellate`), nothing built."""
     if m not in (1, 2, 3):
         raise ValueError(f"graph dimension m must be 1, 2 or 3, got {m}")
     Xa, Xb = wMa[:3, 3], wMb[:3, 3]
@@ -130,14 +126,33 @@ def tessellate(
             raise ValueError(f"altitude band {band} does not contain both goal altitudes "
                              f"({Xa[2]:.6g}, {Xb[2]:.6g})")
         if axes[2, 2] > 1e-9:  # keep the layers l (-k..k) that have a node inside the band
-            zs = [Xa[2] + s * l * axes[2, 2] + np.array([0.0, L * axes[0, 2]]) for l in range(-k, k + 1)]
-            keep = [l for l, z in zip(range(-k, k + 1), zs, strict=True)
-                    if z.max() >= band[0] - 1e-9 and z.min() <= band[1] + 1e-9]
-            lo, hi = -keep[0], keep[-1]
+            top = float(axes[2, 2]) * s
+            z0, z1 = sorted((float(Xa[2]), float(Xa[2] + L * axes[0, 2])))
+            # layer l spans [z0 + l·top, z1 + l·top]: kept where that meets the band (no list of layers)
+            lo = min(k, max(0, int(np.floor((z1 - band[0] + 1e-9) / top))))
+            hi = min(k, max(0, int(np.floor((band[1] + 1e-9 - z0) / top))))
     shape = (n,) + (2 * k + 1,) * (m - 1)
     start = (0,) + (k,) * (m - 1)
     if m == 3:
         shape, start = (n, 2 * k + 1, lo + hi + 1), (0, k, lo)
-    goal = (n - 1,) + start[1:]
+    return shape, start, s, axes, band
+
+
+def lattice_nodes(wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5,
+                  extra: int = 0, z_band: tuple[float, float] | None = None) -> int:
+    """Number of nodes :func:`tessellate` would build (computed, not allocated: a work estimate)."""
+    return math.prod(_layout(wMa, wMb, d_min, m, margin, extra, z_band)[0])
+
+
+def tessellate(
+    wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5, extra: int = 0,
+    z_band: tuple[float, float] | None = None,
+) -> Lattice:
+    """Lattice of search poses for the goal pair ``wMa -> wMb`` (module doc); ``extra`` = re-inits.
+
+    ``z_band`` (m = 3 only; default :func:`default_band`) must contain both goal altitudes."""
+    shape, start, s, axes, band = _layout(wMa, wMb, d_min, m, margin, extra, z_band)
+    goal = (shape[0] - 1,) + start[1:]
+    Xa = wMa[:3, 3]
     origin = np.asarray(Xa, float) - s * (np.asarray(start, float) @ axes)
     return Lattice(origin, axes, s, shape, start, goal, np.array(wMa, float), np.array(wMb, float), band)

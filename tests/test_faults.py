@@ -1,0 +1,110 @@
+"""Fault injection: SIGINT, SIGTERM and SIGKILL at random (seeded) moments of ``plan``, ``navigate`` and
+``teach`` on the quick demo mission. Afterwards no process of ours remains (worker processes included:
+they carry the run's tag in their environment, so even orphans are found), every visible output is
+complete (a memory that loads, JSON that parses), SIGINT/SIGTERM leave no temporaries and exit 130/143
+with one line, and a rerun succeeds and removes whatever a SIGKILL left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import pytest
+
+from servonav.memory import SensoryMemory
+
+DATA = Path(__file__).resolve().parents[1] / "src" / "servonav" / "data"
+SRC = str(Path(__file__).resolve().parents[1] / "src")
+SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGKILL)
+OUTPUT = {"plan": ("memory", "plan.json"), "teach": ("memory", "teach.json"),
+          "navigate": ("navigation.json",)}
+
+
+def tagged() -> list[int]:
+    """Processes (any parent) whose environment carries a fault-test tag of this session."""
+    found = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            env = (d / "environ").read_bytes()
+            state = (d / "stat").read_text().rsplit(")", 1)[-1].split()[0]
+        except OSError:
+            continue
+        if b"SERVONAV_FAULT_TAG=" + TAG.encode() in env and state != "Z":
+            found.append(int(d.name))
+    return found
+
+
+TAG = uuid.uuid4().hex
+
+
+def run(args: list[str], cwd: Path, at: float | None = None, sig: int | None = None):
+    env = dict(os.environ, PYTHONPATH=SRC, SERVONAV_FAULT_TAG=TAG)
+    p = subprocess.Popen([sys.executable, "-m", "servonav.cli", *args], cwd=cwd, env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    if sig is not None:
+        try:
+            p.wait(at)
+        except subprocess.TimeoutExpired:
+            p.send_signal(sig)
+    out, err = p.communicate(timeout=60)
+    return p.returncode, err
+
+
+def check_complete(out: Path, command: str, allow_hidden: bool) -> None:
+    if not out.exists():
+        return
+    for entry in out.iterdir():
+        if entry.name.startswith("."):
+            assert allow_hidden, f"temporary left: {entry}"
+            continue
+        if entry.name == "memory":
+            assert len(SensoryMemory.load(entry)) >= 2
+        else:
+            assert entry.suffix in (".json", ".geojson"), entry
+            json.loads(entry.read_text())
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    d = tmp_path_factory.mktemp("faults")
+    for f in ("demo_quick.toml", "demo.png", "demo_newer.png"):
+        (d / f).write_bytes((DATA / f).read_bytes())
+    rc, err = run(["plan", "demo_quick.toml", "--out", "planned"], d)
+    assert rc == 0, err
+    return d
+
+
+@pytest.mark.parametrize("command,duration", [("plan", 3.0), ("navigate", 1.4), ("teach", 1.0)])
+def test_signals_at_random_moments(folder, command, duration):
+    rng = random.Random(f"faults-{command}")
+    extra = ["--memory", "planned/memory"] if command == "navigate" else []
+    out = folder / f"out-{command}"
+    args = [command, "demo_quick.toml", *extra, "--out", out.name]
+    for sig in SIGNALS:
+        at = rng.uniform(0.6, duration)
+        rc, err = run(args, folder, at, sig)
+        deadline = time.time() + 5
+        while tagged() and time.time() < deadline:
+            time.sleep(0.05)
+        assert tagged() == [], f"{command}: processes left after {sig.name} at {at:.2f} s"
+        if rc in (130, 143):
+            assert rc == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], (sig, rc)
+            assert err.strip().splitlines()[-1].endswith("interrupted" if rc == 130 else "terminated"), err
+            assert "Traceback" not in err, err
+        else:  # finished first (0), or killed: SIGKILL (-9), or a signal before the handler (-15, 1)
+            assert rc in (0, -sig, 1), (sig, rc, err)
+        check_complete(out, command, allow_hidden=sig == signal.SIGKILL)
+    rc, err = run(args, folder)
+    assert rc == 0, err
+    check_complete(out, command, allow_hidden=False)
+    assert all(out.joinpath(name).exists() for name in OUTPUT[command])
