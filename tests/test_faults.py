@@ -69,6 +69,8 @@ def check_complete(out: Path, command: str, allow_hidden: bool) -> None:
             continue
         if entry.name == "memory":
             assert len(SensoryMemory.load(entry)) >= 2
+        elif entry.name == "edge_cache":  # the planner's append-only store of judged edges
+            assert entry.is_dir()
         else:
             assert entry.suffix in (".json", ".geojson"), entry
             json.loads(entry.read_text())
