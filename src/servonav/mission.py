@@ -648,7 +648,9 @@ def check_work(m: Mission) -> None:
                                    f"{nodes:.3g} nodes for goal pair {i}, more than planning.max_nodes = "
                                    f"{p.max_nodes}; raise the d_min, lower planning.margin or raise "
                                    "planning.max_nodes")
-    step = m.raw.ptr.step
+    from .ptr import mission_teach_parameters
+
+    step = mission_teach_parameters(m)[0]
     candidates = sum(float(np.linalg.norm(a[:3, 3] - b[:3, 3])) / step for a, b in pairs)
     if candidates > p.max_tasks:
         raise MissionError(m.path, "ptr.step", f"teaching would render {candidates:.3g} candidate images "
