@@ -176,6 +176,37 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     return rows
 
 
+def visp_scenario() -> list[dict]:
+    """bench_servo's ViSP scenario (Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad):
+    iterations of plain Gauss-Newton against the coarse-to-fine and bootstrap variants."""
+    from bench_servo import KLIMT, visp_start
+
+    from servonav.camera import Camera
+    from servonav.geometry import pose_to_matrix
+    from servonav.scene import PlanarScene, read_texture
+    from servonav.servo import ServoSettings
+
+    if not KLIMT.is_file():
+        return []
+    scene = PlanarScene(read_texture(KLIMT)[0], (0.6, 0.43))
+    cam = Camera(320, 240, 870, 870, 160, 120)
+    goal = pose_to_matrix([0, 0, 1, np.pi, 0, 0])
+    rows = []
+    for label, kw in (("GN", {}), ("GN, levels 2", {"levels": 2}), ("GN, levels 3", {"levels": 3}),
+                      ("GN, bootstrap", {"bootstrap": True}),
+                      ("GN, bootstrap + levels 3", {"bootstrap": True, "levels": 3})):
+        st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), law="gauss-newton", gain=1.2,
+                                eps_d=5e-4, eps_o=5e-4, eps_t=1500, patience=10_000, **kw)
+        target = make_target(st, cam, *render(scene, cam, goal), goal)
+        robot = KinematicRobot(lambda M: render(scene, cam, M), visp_start())
+        r = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False)
+        rows.append({"part": "visp", "method": label, "converged": r.converged, "iterations": r.iterations,
+                     "ms": r.ms_per_iteration, "position_error_m": r.position_error})
+        print(f"| {label} | {'yes' if r.converged else 'no'} | {r.iterations} | {r.ms_per_iteration:.2f} |",
+              flush=True)
+    return rows
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--years", default=YEARS)
@@ -246,6 +277,12 @@ def main() -> None:
         for r in missions(model, worlds, tmp, args.half, METHODS):
             rows.append({"part": "mission"} | r)
 
+    print("\n## (d) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
+    print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
+    visp = visp_scenario()
+    if not visp:
+        print("skipped: no Klimt.pgm (Debian visp-images-data)")
+    rows += visp
     total = time.perf_counter() - t0
     print(f"\ntotal {total:.0f} s")
     if args.no_save:
@@ -253,6 +290,9 @@ def main() -> None:
     single = [r for r in rows if r["part"] == "single" and r["offset_fraction"] == 0.25]
     chain = [r for r in rows if r["part"] == "chain"]
     mis = [r for r in rows if r["part"] == "mission"]
+
+    late = [r["final_error_m"] for r in chain + mis if r.get("false_completion")]
+    plans = {r["method"]: (r["d_min_m"], r["images"]) for r in mis if r.get("planned")}
 
     def rate(rs, name):
         v = [r["success"] for r in rs if r["method"] == name]
@@ -266,7 +306,12 @@ def main() -> None:
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in METHODS)
                + (("; missions within 2 px: " + ", ".join(f"{k} {reached(mis, k, 'reached_2px')}"
                                                         for k in METHODS)) if mis else "")
-               + f"; false completions {sum(bool(r.get('false_completion')) for r in chain + mis)}")
+               + "; plans d_min / images: " + ", ".join(
+                   f"{k} {plans[k][0]:.0f} m / {plans[k][1]}" for k in METHODS if k in plans)
+               + f"; completions beyond 2 px: {len(late)}"
+               + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
+               + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
+                         if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap + levels 3")))
     save("bench_crossdate", rows, summary=summary,
          what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
                "pyramid ZN, bootstrap + pyramid; single tasks, memory chains, planned missions"),

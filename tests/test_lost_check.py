@@ -29,6 +29,7 @@ def test_place_contrast_model():
     assert place_contrast(1.0, 1.2, 0.4) == pytest.approx(1.0)  # α = 0.5: half the contrast, as predicted
     assert place_contrast(1.5, 1.5, 0.4) == pytest.approx(0.0)  # both alike: a false minimum
     assert place_contrast(2.0, 2.0, 0.4) == 0.0  # no correlation left at all
+    assert place_contrast(1.9, 2.5, 0.4) == 0.0  # α = 0.05: a ratio of noises, not a contrast
 
 
 def test_correct_chain_in_a_changed_world_is_not_lost(scene, camera):

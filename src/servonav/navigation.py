@@ -41,6 +41,7 @@ from .servo import Robot, ServoSettings, Target, current_error, make_target, pos
 SWITCHING = ("velocity", "error", "cost", "blend")
 LOST_RATIO = 0.8  # the lost check without calibration: see hybrid_servo_navigation
 LOST_CONTRAST = 0.5  # the calibrated lost check: see hybrid_servo_navigation
+LOST_MIN_CORRELATION = 0.25  # ... and the least correlation with the element it needs (place_contrast)
 COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next)
 BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
 
@@ -498,10 +499,11 @@ def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: flo
     ZN costs are ``2 (1 - ρ)`` (ρ = correlation). With the appearance correlation ``α = 1 - cost / 2``
     measured on the element, a robot at it would see the neighbour at a cost
     ``cost + α c_m`` (``c_m`` = the model's own cost between the two elements), so the contrast is
-    ``(cost_neighbour - cost) / (α c_m)``."""
+    ``(cost_neighbour - cost) / (α c_m)``. Below ``α =`` :data:`LOST_MIN_CORRELATION` the element is
+    not seen at all (the contrast would be a ratio of noises): 0."""
     alpha = float(np.clip(1.0 - cost / 2.0, 0.0, 1.0))
-    if alpha * model_neighbour_cost <= 1e-12:
-        return 0.0
+    if alpha < LOST_MIN_CORRELATION or model_neighbour_cost <= 1e-12:
+        return 0.0  # too little of the element is seen for a contrast to mean anything
     return (cost_neighbour - cost) / (alpha * model_neighbour_cost)
 
 
