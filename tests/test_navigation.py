@@ -194,3 +194,33 @@ def test_lost_robot_is_reported_not_a_false_completion(scene, camera, start):
     lost = outcome[0.8]
     assert not lost.completed and lost.outcome is Outcome.LOST and "lost" in lost.reason
     assert max(r for r in lost.neighbour_ratios if r is not None) > 0.8
+
+
+def test_memory_access_is_a_plug_in(scene, camera):
+    """A criterion object of one's own plugs into the navigation stage (here: switch once the cost
+    falls under a quarter of its first value on the element), and the named ones are objects too."""
+    from servonav.navigation import ErrorSwitch, LookAheadSwitch, VelocitySwitch, memory_access
+
+    assert memory_access("velocity") == VelocitySwitch() and memory_access("blend").name == "blend"
+    assert memory_access("error", 0.01) == ErrorSwitch(0.01) and LookAheadSwitch().name == "cost"
+
+    class QuarterCost:
+        name = "quarter"
+
+        def task(self, cur, nxt, settings, tap):
+            first = []
+
+            def stop(k, c, u):
+                first.append(c)
+                return "quarter of the first cost" if c < 0.25 * first[0] else None
+
+            return None, stop
+
+    spec = FeatureSpec("zn")
+    mem, poses = line_memory(scene, camera, spec, n=6)
+    st = ServoSettings.make(dof=2, feature=spec)
+    res = navigate(World(scene, camera), mem, poses, camera, st, switching=QuarterCost())
+    base = navigate(World(scene, camera), mem, poses, camera, st)
+    assert res.completed and res.switching == "quarter" and res.memory_updates == len(mem) - 1
+    assert res.iterations < base.iterations
+    assert res.final_position_error < 10 * st.eps_d

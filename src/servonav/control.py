@@ -24,6 +24,7 @@ zero (Tukey) weights instead of pulling the camera towards a false minimum.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -56,6 +57,35 @@ def dof_indices(dof: int | str | Sequence[str]) -> tuple[int, ...]:
     if len(set(names)) != len(names):
         raise ValueError(f"repeated DoF names in {list(names)}")
     return tuple(sorted(DOF_NAMES.index(n) for n in names))
+
+
+class VelocityLaw(Protocol):
+    """What the positioning-task loop asks of a control law: ``velocity(e, valid)`` -> twist ``(6,)``
+    (camera frame, m/s and rad/s; zeros on uncontrolled DoF) from the error ``e`` ``(N,)`` float32 and
+    the valid pixels ``valid`` ``(N,)`` bool (None: the whole support); ``n_support``, the number of
+    pixels of the desired support; ``set_mu(mu)``, the Levenberg–Marquardt damping schedule.
+    :class:`ControlLaw` implements it; :class:`LawWrapper` subclasses change its command."""
+
+    n_support: int
+
+    def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray: ...
+
+    def set_mu(self, mu: float) -> None: ...
+
+
+class LawWrapper:
+    """A :class:`VelocityLaw` around another (``base``): forwards ``n_support``, ``set_mu`` and, unless
+    a subclass overrides it, ``velocity``."""
+
+    def __init__(self, base: VelocityLaw) -> None:
+        self.base = base
+        self.n_support = base.n_support
+
+    def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        return self.base.velocity(e, valid)
+
+    def set_mu(self, mu: float) -> None:
+        self.base.set_mu(mu)
 
 
 class ControlLaw:

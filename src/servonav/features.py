@@ -93,6 +93,13 @@ def feature(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None
     return np.where(fm, flat, 0.0).astype(np.float32), fm
 
 
+def pixel_cost(e: np.ndarray, n: int) -> float:
+    """Per-pixel cost ``e·e / n`` of an error ``e`` ``(N,)`` that is zero off its ``n`` valid pixels
+    (feature units squared: grey levels² for luminance, ZN units² for zn and gzn); the cost every
+    switching and lost criterion compares. ``n`` < 1 counts as 1."""
+    return float(np.dot(e, e)) / max(int(n), 1)
+
+
 def cost(s: np.ndarray, s_star: np.ndarray, mask: np.ndarray) -> float:
     """Sum of squared differences over ``mask``, divided by the number of pixels (per-pixel SSD).
 

@@ -26,16 +26,18 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
 
 import numpy as np
 
 from .camera import Camera
-from .control import SingularTask
-from .features import PyramidLevel, pyramid_levels
+from .control import LawWrapper, SingularTask, VelocityLaw
+from .features import PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import bootstrap_gate
+from .robots import FrameTap
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
@@ -116,38 +118,17 @@ class NavigationResult:
         }
 
 
-class _Camera:
-    """Wraps a robot: remembers the last frame (for look-ahead costs); forwards commands and faults.
-
-    It deliberately has no ``true_pose``: the navigation stage cannot read the ground truth."""
-
-    def __init__(self, robot: Robot) -> None:
-        self.robot = robot
-        self.frame: tuple[np.ndarray, np.ndarray] | None = None
-
-    @property
-    def fault(self) -> str | None:
-        return getattr(self.robot, "fault", None)
-
-    def image(self):
-        self.frame = self.robot.image()
-        return self.frame
-
-    def command(self, twist: np.ndarray, dt: float) -> None:
-        self.robot.command(twist, dt)
-
-
-class _LookAhead:
+class _LookAhead(LawWrapper):
     """A control law for element ``l`` that also measures the cost to element ``l + 1``.
 
-    Duck-types :class:`~servonav.control.ControlLaw` (``velocity``, ``n_support``) so that the one
-    positioning-task loop can run it; ``ratio`` = cost(current) / cost(next) of the last image and,
-    with ``blend``, the command mixes both laws (see the module doc)."""
+    A :class:`~servonav.control.LawWrapper` of element ``l``'s law, so that the one positioning-task
+    loop runs it; ``ratio`` = cost(current) / cost(next) of the last image (per-pixel costs,
+    :func:`~servonav.features.pixel_cost`) and, with ``blend``, the command mixes both laws (see the
+    module doc)."""
 
-    def __init__(self, cur: Target, nxt: Target, settings: ServoSettings, cam: _Camera, blend: bool):
-        self.base = cur.law(settings)
-        self.n_support = self.base.n_support
-        self.next, self.cam, self.blend = nxt, cam, blend
+    def __init__(self, cur: Target, nxt: Target, settings: ServoSettings, tap: FrameTap, blend: bool):
+        super().__init__(cur.law(settings))
+        self.next, self.tap, self.blend = nxt, tap, blend
         try:
             self.next_law = nxt.law(settings)
         except SingularTask:
@@ -157,16 +138,14 @@ class _LookAhead:
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
         u = self.base.velocity(e, valid)
         self.ratio = np.inf
-        if self.next_law is None or self.cam.frame is None:
+        if self.next_law is None or self.tap.frame is None:
             return u
-        n_cur = int(valid.sum()) if valid is not None else self.n_support
-        c_cur = float(np.dot(e, e)) / max(n_cur, 1)
-        e_n, common = current_error(self.next, *self.cam.frame)
+        c_cur = pixel_cost(e, int(valid.sum()) if valid is not None else self.n_support)
+        e_n, common = current_error(self.next, *self.tap.frame)
         n_next = int(common.sum())
         if n_next < 0.5 * self.next_law.n_support:
             return u
-        c_next = float(np.dot(e_n, e_n)) / n_next
-        self.ratio = c_cur / max(c_next, 1e-30)
+        self.ratio = c_cur / max(pixel_cost(e_n, n_next), 1e-30)
         if not self.blend:
             return u
         hi, lo = BLEND_RATIOS
@@ -178,6 +157,98 @@ class _LookAhead:
         except SingularTask:
             return u
         return (1.0 - alpha) * u + alpha * u_next
+
+
+Stop = Callable[[int, float, np.ndarray], "str | None"]
+
+
+class MemoryAccess(Protocol):
+    """Sensory-memory access (thesis 4.4.2): how the task of element ``l`` ends so that ``l + 1``
+    starts. ``name`` is its ``[servo] switching`` value. ``task(cur, nxt, settings, tap)`` returns the
+    control law of element ``l``'s task (None: the target's own) and ``stop(k, cost, u) -> reason |
+    None``, which ends the task early as a success (None: only the task's own ‖u‖ < ε_v); ``nxt`` is
+    element ``l + 1``'s target (None at the last element); ``tap`` holds the robot's last frame.
+    ``lost_check``: whether the lost check applies where an element's task ends (it needs the robot
+    to have settled on the element)."""
+
+    name: str
+    lost_check: bool
+
+    def task(self, cur: Target, nxt: Target | None, settings: ServoSettings,
+             tap: FrameTap) -> tuple[VelocityLaw | None, Stop | None]: ...
+
+
+@dataclass(frozen=True)
+class VelocitySwitch:
+    """The thesis' criterion (Eq. 4.5): the task of each element runs to ‖u‖ < ε_v."""
+
+    name: ClassVar[str] = "velocity"
+    lost_check: ClassVar[bool] = True
+
+    def task(self, cur, nxt, settings, tap):
+        return None, None
+
+
+@dataclass
+class ErrorSwitch:
+    """PT&R's update criterion: switch when the per-pixel feature cost falls below ``eps_e``
+    (feature units², :func:`~servonav.features.pixel_cost`), or, with ``floor_patience``
+    [images], on the element's own cost floor (see :func:`hybrid_servo_navigation`); ``floors``
+    holds the floors met so far, over the elements of one navigation."""
+
+    eps_e: float
+    floor_patience: int | None = None
+    floors: list[float] = field(default_factory=list)
+    name: ClassVar[str] = "error"
+
+    @property
+    def lost_check(self) -> bool:
+        return bool(self.floor_patience)
+
+    def task(self, cur, nxt, settings, tap):
+        return None, _update_criterion(self.eps_e, self.floor_patience, self.floors)
+
+
+@dataclass(frozen=True)
+class LookAheadSwitch:
+    """Ours: switch when ``cost(current) < ρ · cost(next)`` (``"cost"``, ρ = :data:`COST_RATIO`),
+    or blend the two commands on the way there (``"blend"``, :data:`BLEND_RATIOS`)."""
+
+    blend: bool = False
+    lost_check: ClassVar[bool] = False
+
+    @property
+    def name(self) -> str:
+        return "blend" if self.blend else "cost"
+
+    def task(self, cur, nxt, settings, tap):
+        if nxt is None:
+            return None, None
+        try:
+            law = _LookAhead(cur, nxt, settings, tap, self.blend)
+        except SingularTask:
+            return None, None  # positioning_task reports the singular element
+        ratio = BLEND_RATIOS[1] if self.blend else COST_RATIO
+
+        def stop(k, c, u):
+            return "look-ahead switch" if law.ratio < ratio else None
+
+        return law, stop
+
+
+def memory_access(switching: str, eps_e: float | None = None,
+                  floor_patience: int | None = None) -> MemoryAccess:
+    """The criterion named ``switching`` (one of :data:`SWITCHING`); ``"error"`` needs ``eps_e``
+    (and takes ``floor_patience``)."""
+    if switching not in SWITCHING:
+        raise ValueError(f"unknown switching criterion {switching!r}; expected one of {SWITCHING}")
+    if switching == "error":
+        if eps_e is None:
+            raise ValueError('switching="error" needs eps_e (the per-pixel feature cost threshold)')
+        return ErrorSwitch(eps_e, floor_patience)
+    if switching == "velocity":
+        return VelocitySwitch()
+    return LookAheadSwitch(blend=switching == "blend")
 
 
 def memory_targets(
@@ -215,7 +286,7 @@ def hybrid_servo_navigation(
     camera: Camera,
     settings: ServoSettings,
     *,
-    switching: str = "velocity",
+    switching: str | MemoryAccess = "velocity",
     eps_e: float | None = None,
     truth: Callable[[], np.ndarray] | None = None,
     goal_wMc: np.ndarray | None = None,
@@ -234,14 +305,15 @@ def hybrid_servo_navigation(
         memory: the sensory memory; element ``k`` = image rendered from the model at ``memory.poses[k]``.
         camera: the camera model the memory was rendered with (interaction matrices).
         settings: servo settings; ``eps_t`` bounds each element's task, ``eps_v`` is ε_v of Eq. 4.5.
-        switching: memory-access criterion, one of :data:`SWITCHING` (see the module doc).
-        eps_e: per-pixel cost threshold of the ``"error"`` criterion (needed there).
-        floor_patience: ``"error"`` criterion, beyond the thesis: also move on once the element's
-            cost has not fallen by 2 % below its best for this many images (the element's own floor:
-            a world that is not the model never gets under an absolute ``eps_e``), provided that floor
-            is at most ``FLOOR_RISE`` (3) times the lowest floor met so far (a plateau far above it is
-            the robot stuck outside the element's basin, not at the element), and the lost check then
-            applies as with the ``velocity`` switching; None: off.
+        switching: memory-access criterion: a :class:`MemoryAccess`, or the name of one of
+            :data:`SWITCHING` (see the module doc; :func:`memory_access`).
+        eps_e: per-pixel cost threshold of the ``"error"`` criterion given by name (needed there).
+        floor_patience: ``"error"`` criterion given by name, beyond the thesis: also move on once the
+            element's cost has not fallen by 2 % below its best for this many images (the element's
+            own floor: a world that is not the model never gets under an absolute ``eps_e``),
+            provided that floor is at most ``FLOOR_RISE`` (3) times the lowest floor met so far (a
+            plateau far above it is the robot stuck outside the element's basin, not at the
+            element), and the lost check then applies as with the ``velocity`` switching; None: off.
         truth: ``() -> wMc`` ground truth, for the log only (trajectory, distance, final error).
         goal_wMc: the last goal, to report the final error (with ``truth``).
         max_iterations: bound on the iterations of the whole mission (default ``eps_t`` per element).
@@ -270,15 +342,13 @@ def hybrid_servo_navigation(
         ``reached_goal`` is set by the caller from the true pose (see :func:`evaluate_arrival`); here
         it equals ``completed``.
     """
-    if switching not in SWITCHING:
-        raise ValueError(f"unknown switching criterion {switching!r}; expected one of {SWITCHING}")
-    if switching == "error" and eps_e is None:
-        raise ValueError('switching="error" needs eps_e (the per-pixel feature cost threshold)')
+    access = (memory_access(switching, eps_e, floor_patience) if isinstance(switching, str)
+              else switching)
     if len(memory) == 0:
         raise ValueError("empty sensory memory")
     t0 = time.perf_counter()
     n = len(memory)
-    res = NavigationResult(False, "not started", switching=switching,
+    res = NavigationResult(False, "not started", switching=access.name,
                            memory_poses=[np.asarray(p, dtype=float) for p in memory.poses])
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
@@ -293,8 +363,7 @@ def hybrid_servo_navigation(
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
         res.trajectory.append(matrix_to_pose(truth()))
 
-    cam = _Camera(robot)
-    floors: list[float] = []  # "error" switching: the cost floors of the elements passed
+    tap = FrameTap(robot)
     budget = max_iterations
     index = start_index
     while True:
@@ -308,21 +377,7 @@ def hybrid_servo_navigation(
                 res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
                 break
             st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
-        law = None
-        stop = None
-        if not last and switching in ("cost", "blend"):
-            try:
-                law = _LookAhead(target(index), target(index + 1), st, cam, switching == "blend")
-            except SingularTask:
-                law = None  # positioning_task reports the singular element
-            if law is not None:
-                ratio = BLEND_RATIOS[1] if switching == "blend" else COST_RATIO
-                look = law
-
-                def stop(k, c, u, look=look, ratio=ratio):
-                    return "look-ahead switch" if look.ratio < ratio else None
-        elif switching == "error":
-            stop = _update_criterion(eps_e, floor_patience, floors)
+        law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
 
         def log(k, c, u, index=index):
             if truth is not None:
@@ -333,7 +388,7 @@ def hybrid_servo_navigation(
             if on_iteration is not None:
                 on_iteration(res.iterations + k, index, c, u)
 
-        r = positioning_task(cam, target(index), st, "navigability", log=False, law=law,
+        r = positioning_task(tap, target(index), st, "navigability", log=False, law=law,
                              on_iteration=log, stop=stop)
         res.iterations += r.iterations
         res.time_s += r.iterations * st.dt
@@ -342,9 +397,8 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
-        why = _lost(cam.frame, target, lost_target, index, res, positions, spacing, calibration,
-                    lost_ratio if switching == "velocity" or (switching == "error" and floor_patience)
-                    else None, lost_contrast)
+        why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
+                    lost_ratio if access.lost_check else None, lost_contrast)
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break
@@ -440,7 +494,7 @@ def frame_cost(target: Target, frame) -> float | None:
     except SingularTask:
         return None
     n_common = int(common.sum())
-    return float(np.dot(e, e)) / n_common if n_common else None
+    return pixel_cost(e, n_common) if n_common else None
 
 
 def lost_level(shape: tuple[int, int]) -> PyramidLevel | None:

@@ -34,11 +34,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .camera import Camera
-from .features import FeatureSpec, normalize, preprocess
+from .control import LawWrapper
+from .features import FeatureSpec, normalize, pixel_cost, preprocess
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory, camera_sensor, feature_info
 from .outcome import Outcome
 from .render import render
+from .robots import RobotWrapper
 from .scene import PlanarScene
 from .servo import ServoSettings, Target, positioning_task
 
@@ -266,19 +268,13 @@ SETTLE_ITERATIONS = 20
 HOVER_RATIO = 1.4e5 / 2e5  # ε_min / ε_max
 
 
-class _Settle:
+class _Settle(RobotWrapper):
     """Robot wrapper: after each memory update, send ``n`` null twists (thesis 3.5: 20 iterations at
     30 Hz against the image latency of the quadrotor). Forwards images and faults; no ground truth."""
 
     def __init__(self, robot, n: int) -> None:
-        self.robot, self.n, self.left, self.index = robot, int(n), 0, None
-
-    @property
-    def fault(self) -> str | None:
-        return getattr(self.robot, "fault", None)
-
-    def image(self):
-        return self.robot.image()
+        super().__init__(robot)
+        self.n, self.left, self.index = int(n), 0, None
 
     def notify(self, index: int) -> None:
         if self.index is not None and index != self.index:
@@ -420,26 +416,25 @@ def repeat(
 # -- positioning experiments (3.6.1): the two-threshold servo/hover switch -----------------------------
 
 
-class HoverSwitch:
-    """Control-law wrapper for the servo/hover switch (duck-types :class:`~servonav.control.ControlLaw`).
+class HoverSwitch(LawWrapper):
+    """Control-law wrapper for the servo/hover switch (a :class:`~servonav.control.LawWrapper`).
 
-    With the per-pixel cost ``C = e·e / n``: ``C ≤ eps_min`` → null twist (hovering mode);
-    ``eps_min < C < eps_max`` → the GZN law (servoing mode); ``C ≥ eps_max`` → null twist and
-    ``failure`` set (the task has failed). ``servo=False`` never servos (pure hover, the drift
-    baseline). ``modes`` logs ``"hover"``/``"servo"``/``"failed"`` per image.
+    With the per-pixel cost ``C = e·e / n`` (:func:`~servonav.features.pixel_cost`): ``C ≤ eps_min``
+    → null twist (hovering mode); ``eps_min < C < eps_max`` → the GZN law (servoing mode);
+    ``C ≥ eps_max`` → null twist and ``failure`` set (the task has failed). ``servo=False`` never
+    servos (pure hover, the drift baseline). ``modes`` logs ``"hover"``/``"servo"``/``"failed"`` per image.
     """
 
     def __init__(self, law, eps_min: float, eps_max: float, servo: bool = True) -> None:
         if not 0 < eps_min < eps_max:
             raise ValueError(f"need 0 < eps_min < eps_max, got {eps_min}, {eps_max}")
-        self.law, self.eps_min, self.eps_max, self.servo = law, eps_min, eps_max, servo
-        self.n_support = law.n_support
+        super().__init__(law)
+        self.eps_min, self.eps_max, self.servo = eps_min, eps_max, servo
         self.failure: str | None = None
         self.modes: list[str] = []
 
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-        n = int(valid.sum()) if valid is not None else self.n_support
-        c = float(np.dot(e, e)) / max(n, 1)
+        c = pixel_cost(e, int(valid.sum()) if valid is not None else self.n_support)
         if c >= self.eps_max:
             self.modes.append("failed")
             self.failure = self.failure or f"cost {c:.3g} >= eps_max {self.eps_max:.3g}"
@@ -448,24 +443,19 @@ class HoverSwitch:
             self.modes.append("hover")
             return np.zeros(6)
         self.modes.append("servo")
-        return self.law.velocity(e, valid)
+        return self.base.velocity(e, valid)
 
 
-class _Guarded:
+class _Guarded(RobotWrapper):
     """Robot wrapper that reports the switch's failure as a fault (ends the one servo loop)."""
 
     def __init__(self, robot, switch: HoverSwitch) -> None:
-        self.robot, self.switch = robot, switch
+        super().__init__(robot)
+        self.switch = switch
 
     @property
     def fault(self) -> str | None:
         return self.switch.failure or getattr(self.robot, "fault", None)
-
-    def image(self):
-        return self.robot.image()
-
-    def command(self, twist: np.ndarray, dt: float) -> None:
-        self.robot.command(twist, dt)
 
 
 @dataclass

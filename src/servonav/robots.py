@@ -1,0 +1,41 @@
+"""Robot wrappers: one base for the objects that stand between a positioning task and a robot.
+
+A robot is anything with ``image() -> (image, mask) | None``, ``command(twist, dt)`` (a camera-frame
+twist ``(6,)`` in m/s and rad/s held for ``dt`` seconds) and optionally ``fault`` (a str once it cannot
+go on); see :class:`servonav.servo.Robot`. A wrapper forwards all three and changes one; it has no
+``true_pose``, so code that only holds a wrapper cannot read the ground truth.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class RobotWrapper:
+    """Forwards ``image()``, ``command()`` and ``fault`` to ``robot``; subclasses override one."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+
+    @property
+    def fault(self) -> str | None:
+        return getattr(self.robot, "fault", None)
+
+    def image(self) -> tuple[np.ndarray, np.ndarray] | None:
+        return self.robot.image()
+
+    def command(self, twist: np.ndarray, dt: float) -> None:
+        self.robot.command(twist, dt)
+
+
+class FrameTap(RobotWrapper):
+    """Remembers the last frame the robot gave (``frame``: ``(image (H, W) float32, mask (H, W)
+    bool)`` or None), so that memory access can measure it against other elements too."""
+
+    def __init__(self, robot) -> None:
+        super().__init__(robot)
+        self.frame: tuple[np.ndarray, np.ndarray] | None = None
+
+    def image(self) -> tuple[np.ndarray, np.ndarray] | None:
+        self.frame = self.robot.image()
+        return self.frame
