@@ -35,9 +35,9 @@ from pathlib import Path
 from _results import save
 
 from servonav.mission import load_mission
-from servonav.navigation import navigate_mission
 from servonav.planning import plan_mission
 from servonav.planning.stage import mission_domain
+from servonav.pns import navigate_mission
 from servonav.worlds.mujoco_common import unavailable_reason
 
 DATA = files("servonav") / "data"

@@ -6,7 +6,7 @@ Missions (:mod:`servonav.worlds.mujoco_missions`, written as ordinary TOML files
 * the thesis bench: the UR5e (``robot = "mujoco-arm"``) with goals 40 cm apart at 15 cm over a 1 m
   print, 2 and 4 DoF; memory from :func:`servonav.planning.plan_mission` on our renderer with the
   virtual domain, and (``--hybrid``, default on) with the hybrid domain: the convergence-domain tasks
-  run by the MuJoCo arm in the world; navigation through :func:`servonav.navigation.navigate_mission`;
+  run by the MuJoCo arm in the world; navigation through :func:`servonav.pns.navigate_mission`;
 * the quadrotor (``robot = "mujoco-drone"``) at 100 m over a 500 m scene, two goals 41.2 m apart,
   100 ms simulated image latency, then its camera-pipeline latency; the same with the body-fixed
   camera (``gimbal = false``), without and with ``derotate``.
@@ -26,8 +26,8 @@ import numpy as np
 from _results import save
 
 from servonav.mission import load_mission
-from servonav.navigation import navigate_mission
 from servonav.planning import plan_mission
+from servonav.pns import navigate_mission
 from servonav.worlds import factory
 from servonav.worlds.mujoco_common import unavailable_reason
 from servonav.worlds.mujoco_missions import bench_mission, drone_mission

@@ -9,7 +9,7 @@ when ../shared/data/naip is present.
 Kinggraph-3 row (thesis ch. 8, aerial robots): 4 DoF (vx vy vz wz), m = 3, two goals 500 m apart at
 150 m and 200 m over the synthetic scene; virtual domain over the 26 directions (δ = 5 m), planned
 with each path cost (distance, memory, energy) and navigated by the kinematic robot with
-servonav.navigation.navigate_mission (thesis switching ‖u‖ < ε_v).
+servonav.pns.navigate_mission (thesis switching ‖u‖ < ε_v).
 
     python benchmarks/bench_planning.py [--workers N] [--no-naip] [--no-3d]
 """
@@ -150,8 +150,8 @@ def kinggraph3(workers: int) -> list[dict]:
     import cv2
 
     from servonav.mission import load_mission
-    from servonav.navigation import navigate_mission
     from servonav.planning import plan_mission
+    from servonav.pns import navigate_mission
 
     rows, d_min = [], None
     with tempfile.TemporaryDirectory() as tmp:

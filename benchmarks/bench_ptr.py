@@ -235,7 +235,7 @@ def ptr_vs_pns(out: Path) -> dict | None:
     except ImportError as exc:
         print(f"PNS not available ({exc}); skipped")
         return None
-    from servonav.navigation import navigate_mission
+    from servonav.pns import navigate_mission
 
     cam = Camera(160, 120, 200.0, 200.0)
     tex = aerial_texture(640, 480, seed=3).astype(np.float32)

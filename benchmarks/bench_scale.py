@@ -114,7 +114,7 @@ def replay(mission: Path, memory: Path) -> tuple[float, bool, float]:
     """Navigate the memory in the model: (final error m, reached, seconds)."""
     from servonav.memory import SensoryMemory
     from servonav.mission import load_mission
-    from servonav.navigation import navigate_mission
+    from servonav.pns import navigate_mission
 
     m = load_mission(mission)
     mem = SensoryMemory.load(memory)

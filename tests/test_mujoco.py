@@ -146,7 +146,7 @@ def test_thesis_bench_2dof_planned_memory(tmp_path):
     benchmarks/bench_mujoco.py): memory planned by plan_mission on our renderer (virtual domain),
     navigation with robot = "mujoco-arm" through navigate_mission: within 5 mm of the last goal."""
     _arm_or_skip()
-    from servonav.navigation import navigate_mission
+    from servonav.pns import navigate_mission
     from servonav.worlds.mujoco_missions import bench_mission
 
     mission, plan, memory = _planned(bench_mission(tmp_path, dof=2, distance=0.25))
@@ -163,7 +163,7 @@ def test_thesis_bench_2dof_planned_memory(tmp_path):
 def test_bench_4dof_planned_memory(tmp_path):
     """4 DoF (vx vy vz wz), a 10 cm leg of the bench, the start 4 mm off in altitude."""
     _arm_or_skip()
-    from servonav.navigation import navigate_mission
+    from servonav.pns import navigate_mission
     from servonav.worlds.mujoco_missions import bench_mission
 
     mission, plan, memory = _planned(bench_mission(tmp_path, dof=4, distance=0.1,

@@ -18,7 +18,7 @@ from servonav.geometry import matrix_to_pose, pose_to_matrix
 from servonav.io import write_json
 from servonav.memory import SensoryMemory, camera_sensor, feature_info
 from servonav.mission import load_mission
-from servonav.navigation import navigate_mission
+from servonav.pns import navigate_mission
 from servonav.render import render
 from servonav.report import FIGURES, make_figures, write_report
 from servonav.synth import aerial_texture

@@ -165,7 +165,7 @@ def test_budget_exhausted_near_the_goal_is_not_reached(tmp_path, aerial_tex):
     within the tolerance but before the last element did not reach the goal."""
     import cv2
 
-    from servonav.navigation import navigate_mission
+    from servonav.pns import navigate_mission
 
     cv2.imwrite(str(tmp_path / "tex.png"), aerial_tex)
     (tmp_path / "m.toml").write_text(MISSION.replace("[-0.027, 0.002,", "[0.03, 0.0,"))

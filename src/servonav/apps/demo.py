@@ -38,7 +38,7 @@ def install_demo(out: Path, quick: bool = False) -> Path:
 
 
 def run(args) -> int:
-    from ..planning import plan_mission
+    from ..pns import plan_mission
     from .navigate import navigate_with_progress
 
     out = Path(args.out)

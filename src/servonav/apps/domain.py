@@ -9,7 +9,7 @@ from pathlib import Path
 from ..control import dof_indices
 from ..io import write_json
 from ..mission import MissionError, load_mission
-from ..planning import mission_domain
+from ..pns import mission_domain
 from ..progress import progress
 
 

@@ -15,12 +15,12 @@ from ..io import write_json
 from ..mcaplog import open_recorder
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
-from ..navigation import navigate_mission
+from ..pns import navigate_mission
 from ..progress import progress
 
 
 def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
-    """:func:`~servonav.navigation.navigate_mission` with a progress bar over the memory elements."""
+    """:func:`~servonav.pns.navigate_mission` with a progress bar over the memory elements."""
     with progress("navigating", total=len(memory)) as update:
         state = {"index": 0}
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from ..gis import write_geojson
 from ..io import write_json
 from ..mission import load_mission
-from ..planning import plan_mission
 from ..planning.stage import BLOCKS
+from ..pns import plan_mission
 from ..progress import progress
 
 
