@@ -205,7 +205,7 @@ def test_memory_access_is_a_plug_in(scene, camera):
     assert memory_access("error", 0.01) == ErrorSwitch(0.01) and LookAheadSwitch().name == "cost"
 
     class QuarterCost:
-        name = "quarter"
+        name, lost_check = "quarter", False
 
         def task(self, cur, nxt, settings, tap):
             first = []
