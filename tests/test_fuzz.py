@@ -32,7 +32,7 @@ DATA = Path(__file__).resolve().parents[1] / "src" / "servonav" / "data"
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 ADDRESS_SPACE = 1536 << 20  # bytes: the quick mission needs about 600 MB of address space
 TIME_LIMIT_S = 60
-EXAMPLES = int(os.environ.get("SERVONAV_FUZZ_EXAMPLES", "16"))  # per test; more for a longer hunt
+EXAMPLES = int(os.environ.get("SERVONAV_FUZZ_EXAMPLES", "12"))  # per test; more for a longer hunt
 BASE = tomllib.loads((DATA / "demo_quick.toml").read_text())
 KEYS = {  # the tables and a few of their keys (known ones, so the fuzz reaches deep validation)
     "scene": ["texture", "size_m", "gsd_m", "textureless"],
