@@ -398,7 +398,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = part_a(tmp, kinds, args.quick)
     lengths = [250.0, 500.0, 1000.0] if args.quick else [250.0, 500.0, 1000.0, 2000.0, 4000.0]
-    print("\n(b) growth with mission length (320 x 240, f = 300 px, 150 m, 2 DoF ZN, all workers)")
+    print("\n(b) growth with mission length (320 x 240, f = 300 px, 150 m, 2 DoF ZN, 1 worker)")
     print("| scene | km | navigable | d_min m | nodes | edges judged / rejected / split | re-inits | "
           "images | wall s | CPU s |")
     print("|---|---|---|---|---|---|---|---|---|---|")
@@ -434,7 +434,7 @@ def main() -> None:
     parts = [", ".join(f"thesis nominal 640×512 2 DoF 1 worker {r['scene']}: {r['cpu_s']:.1f} CPU s, "
                        f"{r['edges_judged']} edges ({r['edges_rejected']} rejected), "
                        f"{r['reinitializations']} re-inits, {r['rss_mb']:.0f} MB" for r in a1)
-             + f" (thesis {THESIS_S} s)"]
+             + f" (thesis {THESIS_S} s, 640×512, 2 DoF, one task at a time)"]
     e = expo.get("synthetic", {})
     if e.get("cpu_s") is not None:
         parts.append(f"length exponent {e['cpu_s']:.2f} (CPU s) / {e['edges_judged']:.2f} (edges)")
