@@ -21,6 +21,7 @@ from pathlib import Path
 
 from . import __version__
 from .mission import MissionError
+from .navigation import SWITCHING
 
 COMMANDS: dict[str, str] = {
     "demo": "Run the whole PNS mission (plan, then hybrid navigation) on the shipped demo scene.",
@@ -44,6 +45,14 @@ def _mission_arg(p: argparse.ArgumentParser, what: str = "MISSION") -> None:
 def _mcap_arg(p: argparse.ArgumentParser) -> None:
     p.add_argument("--mcap", metavar="FILE", default=None,
                    help="also record an MCAP log (ROS 2 messages: images, commands, true pose, cost)")
+
+
+def _memory_args(p: argparse.ArgumentParser, written: str, switching_help: str | None = None) -> None:
+    """``--memory`` (a memory folder written by ``plan``), ``--out`` (where ``written`` goes) and
+    ``--switching`` (the memory access; default: ``[servo] switching``)."""
+    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    p.add_argument("--out", required=True, help=f"output folder; {written} is written there")
+    p.add_argument("--switching", choices=SWITCHING, default=None, help=switching_help)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -82,23 +91,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("navigate")
     _mission_arg(p)
-    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
-    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
-    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None,
-                   help="memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
-                        "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
+    _memory_args(p, "navigation.json",
+                 "memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
+                 "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
 
     _mcap_arg(p)
 
     p = add("replay")
     _mission_arg(p)
-    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    _memory_args(p, "replay.json", "memory access criterion (default: [servo] switching)")
     p.add_argument("--frames", required=True,
                    help="recorded frames: a folder of images (optional times.csv) or an MCAP file")
     p.add_argument("--topic", default="/camera/image", help="image topic of an MCAP file")
-    p.add_argument("--out", required=True, help="output folder; replay.json is written there")
-    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None,
-                   help="memory access criterion (default: [servo] switching)")
 
     p = add("fly")
     _mission_arg(p)
@@ -107,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--images", required=True, help="HOST:PORT of the vehicle's framed image stream (TCP)")
     p.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame = link lost")
     p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
-    p.add_argument("--switching", choices=("velocity", "error", "cost", "blend"), default=None)
+    p.add_argument("--switching", choices=SWITCHING, default=None)
     _mcap_arg(p)
 
     p = add("vehicle")

@@ -689,29 +689,25 @@ def _check_routes(path: Path, raw: MissionFile, n_goals: int) -> None:
 def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = True,
           frame: Frame | None = None) -> np.ndarray:
     """Pose vector -> wMc, refusing a view that falls outside the scene (``strict``)."""
-    from .render import ground_point
+    from .render import view_outside
 
     wMc = pose_to_matrix(np.array(pose, dtype=float))
     if wMc[2, 3] <= 0:
         raise MissionError(path, key, f"camera is not above the scene plane (Z = {pose[2]})")
-    if strict:
-        corners = [(0, 0), (camera.width - 1, 0), (0, camera.height - 1),
-                   (camera.width - 1, camera.height - 1)]
-        for u, v in corners:
-            p = ground_point(camera, wMc, u, v)
-            if p is None or not scene.contains(float(p[0]), float(p[1])):
-                where = "above the horizon" if p is None else f"at ({p[0]:.3g}, {p[1]:.3g}) m"
-                w, h = scene.size_m
-                on_map = ""
-                if frame is not None and frame.mapped:
-                    x0, y0, x1, y1 = scene.bounds
-                    (e0, n0), (e1, n1) = frame.to_map(np.array([[x0, y0], [x1, y1]]))
-                    on_map = f"; the raster covers easting {e0:.1f}..{e1:.1f}, northing {n0:.1f}..{n1:.1f}"
-                raise MissionError(
-                    path, key,
-                    f"view falls outside the scene (image corner {where}; scene is "
-                    f"{w:.4g} x {h:.4g} m centred on the origin{on_map})",
-                )
+    outside, p = view_outside(scene, camera, wMc) if strict else (False, None)
+    if outside:
+        where = "above the horizon" if p is None else f"at ({p[0]:.3g}, {p[1]:.3g}) m"
+        w, h = scene.size_m
+        on_map = ""
+        if frame is not None and frame.mapped:
+            x0, y0, x1, y1 = scene.bounds
+            (e0, n0), (e1, n1) = frame.to_map(np.array([[x0, y0], [x1, y1]]))
+            on_map = f"; the raster covers easting {e0:.1f}..{e1:.1f}, northing {n0:.1f}..{n1:.1f}"
+        raise MissionError(
+            path, key,
+            f"view falls outside the scene (image corner {where}; scene is "
+            f"{w:.4g} x {h:.4g} m centred on the origin{on_map})",
+        )
     return wMc
 
 

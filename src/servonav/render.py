@@ -125,3 +125,18 @@ def ground_point(camera: Camera, wMc: np.ndarray, u: float, v: float) -> np.ndar
         return None
     s = -wMc[2, 3] / ray_w[2]
     return (wMc[:3, 3] + s * ray_w)[:2]
+
+def view_outside(scene, camera: Camera, wMc: np.ndarray) -> tuple[bool, np.ndarray | None]:
+    """Whether the view from ``wMc`` (4x4 pose of the camera in the world) leaves the planar scene.
+
+    Tests the four image corners, top-left, top-right, bottom-left, bottom-right: returns ``(True,
+    p)`` for the first whose ground point ``p`` (world X, Y in metres; None when the corner looks
+    above the horizon) is not on ``scene`` (:meth:`~servonav.scene.PlanarScene.contains`), else
+    ``(False, None)``."""
+    for u, v in ((0, 0), (camera.width - 1, 0), (0, camera.height - 1),
+                 (camera.width - 1, camera.height - 1)):
+        p = ground_point(camera, wMc, u, v)
+        if p is None or not scene.contains(float(p[0]), float(p[1])):
+            return True, p
+    return False, None
+

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..camera import Camera
 from ..memory import camera_sensor, feature_info
-from ..render import ground_point, render
+from ..render import render, view_outside
 from ..scene import PlanarScene
 from ..servo import ServoSettings, Target, make_target
 
@@ -30,12 +30,8 @@ class CameraSensor:
         return render(self.scene, self.camera, wMc)
 
     def valid(self, wMc: np.ndarray) -> bool:
-        c = self.camera
-        for u, v in ((0, 0), (c.width - 1, 0), (0, c.height - 1), (c.width - 1, c.height - 1)):
-            p = ground_point(c, wMc, u, v)
-            if p is None or not self.scene.contains(float(p[0]), float(p[1])):
-                return False
-        return True
+        """Whether the whole view from ``wMc`` (4x4) lies on the scene."""
+        return not view_outside(self.scene, self.camera, wMc)[0]
 
     def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
                wMc: np.ndarray) -> Target:
