@@ -83,6 +83,19 @@ def test_quick_demo_plans_navigates_and_reports(demo):
     assert not list(demo.glob("demo*.png"))  # the textures stay in input/, out of the report
 
 
+def test_full_demo_reaches_the_goal(tmp_path):
+    """The README's first command: the whole demo mission, around its textureless patch, in the
+    newer world; the lost check must not stop a robot that follows its memory."""
+    out = tmp_path / "out"
+    _ok(servonav("demo", "--out", str(out)))
+    plan = json.loads((out / "plan.json").read_text())
+    nav = json.loads((out / "navigation.json").read_text())
+    assert plan["edges_rejected"] > 0  # the patch bends the path
+    assert nav["reached_goal"], nav["reason"]
+    assert nav["final_position_error_m"] < 2e-3
+    assert nav["memory_updates"] == plan["memory_size"] - 1
+
+
 @pytest.fixture(scope="module")
 def mission(demo) -> Path:
     return demo / "input" / "demo_quick.toml"

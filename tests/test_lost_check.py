@@ -28,8 +28,9 @@ def test_place_contrast_model():
     assert place_contrast(0.0, 0.4, 0.4) == pytest.approx(1.0)  # the world is the model
     assert place_contrast(1.0, 1.2, 0.4) == pytest.approx(1.0)  # α = 0.5: half the contrast, as predicted
     assert place_contrast(1.5, 1.5, 0.4) == pytest.approx(0.0)  # both alike: a false minimum
-    assert place_contrast(2.0, 2.0, 0.4) == 0.0  # no correlation left at all
-    assert place_contrast(1.9, 2.5, 0.4) == 0.0  # α = 0.05: a ratio of noises, not a contrast
+    assert place_contrast(2.0, 2.0, 0.4) is None  # no correlation left: the ratio test decides
+    assert place_contrast(1.9, 2.5, 0.4) is None  # α = 0.05: a ratio of noises, not a contrast
+    assert place_contrast(0.5, 0.9, 0.0) is None  # no model contrast to compare with
 
 
 def test_correct_chain_in_a_changed_world_is_not_lost(scene, camera):
@@ -57,7 +58,10 @@ def test_false_minimum_still_lost_with_calibration(scene, camera, start):
     robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(*start, 0.25))
     res = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
     assert not res.completed and "lost" in res.reason
-    assert min(c for c in res.place_contrasts if c is not None) < 0.5
+    # the last element's check decided: a low calibrated contrast, or (where the element is not seen
+    # enough for a contrast) the neighbour-cost ratio of a false minimum
+    c, r = res.place_contrasts[-1], res.neighbour_ratios[-1]
+    assert (c is not None and c < 0.5) or (c is None and r > 0.8), (c, r)
 
 
 def test_calibration_in_the_manifest_and_old_memories_load(scene, camera, tmp_path):

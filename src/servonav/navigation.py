@@ -545,7 +545,7 @@ def neighbour_costs(memory: SensoryMemory, target: Callable[[int], Target]) -> l
     return out
 
 
-def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: float) -> float:
+def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: float) -> float | None:
     """How much more the current image differs from the neighbouring element than from the element it
     converged on, as a fraction of what the model predicts for a robot at that element (1: as
     predicted, 0: no difference at all, the images are unrelated to both).
@@ -553,11 +553,14 @@ def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: flo
     ZN costs are ``2 (1 - ρ)`` (ρ = correlation). With the appearance correlation ``α = 1 - cost / 2``
     measured on the element, a robot at it would see the neighbour at a cost
     ``cost + α c_m`` (``c_m`` = the model's own cost between the two elements), so the contrast is
-    ``(cost_neighbour - cost) / (α c_m)``. Below ``α =`` :data:`LOST_MIN_CORRELATION` the element is
-    not seen at all (the contrast would be a ratio of noises): 0."""
+    ``(cost_neighbour - cost) / (α c_m)``. Below ``α =`` :data:`LOST_MIN_CORRELATION` (or without a
+    model contrast) the contrast would be a ratio of noises: None, and the lost check falls back on
+    the uncalibrated neighbour-cost ratio. Near a place that changed wholesale since the model (a
+    patch re-surfaced, a field re-sown) the coarse images correlate little, yet the full-resolution
+    cost still tells the element from its neighbour."""
     alpha = float(np.clip(1.0 - cost / 2.0, 0.0, 1.0))
     if alpha < LOST_MIN_CORRELATION or model_neighbour_cost <= 1e-12:
-        return 0.0  # too little of the element is seen for a contrast to mean anything
+        return None  # too little of the element is seen for a contrast to mean anything
     return (cost_neighbour - cost) / (alpha * model_neighbour_cost)
 
 
