@@ -531,3 +531,20 @@ def test_navigate_accepts_a_memory_planned_with_other_workers(tmp_path):
     m3 = quick(tmp_path, "eps_v = 0.00001", "eps_v = 0.00002", name="m3.toml")
     r = cli("navigate", str(m3), "--memory", str(tmp_path / "p" / "memory"), "--out", str(tmp_path / "n3"))
     one_line_error(r, "mission_digest", "servo.eps_v")
+
+
+def test_work_estimate_of_a_route_network_counts_shared_domains(tmp_path):
+    """A depot network counts its routes' goal pairs, and pairs whose centres lie within
+    ``domain_reuse_m`` share one domain evaluation, as the planner does (not one per consecutive goal)."""
+    rng = np.random.default_rng(0)
+    drops = "".join(f"[[goals]]\npose = [{x:.4f}, {y:.4f}, 0.25, 3.141592653589793, 0.0, 0.0]\n"
+                    for x, y in rng.uniform(-0.08, 0.08, size=(40, 2)))
+
+    def mission(reuse: str) -> Path:
+        return quick(tmp_path, "delta = 0.008", "delta = 0.008\nmax_extent_steps = 100\nmax_tasks = 20000"
+                     f"{reuse}\n\n[depot]\ngoal = 0\n\n{drops}")
+
+    # 40 routes from the depot, 40 distinct centres x 8 directions x 100 steps = 32000 > 20000
+    refused(mission(""), "planning.max_extent_steps", "max_tasks")
+    # within a 1 m reuse radius every route shares the first domain: 800 tasks
+    assert len(load_mission(mission("\ndomain_reuse_m = 1.0")).goals) == 42

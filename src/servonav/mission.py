@@ -612,10 +612,10 @@ def check_memory(m: Mission, processes: int | None = None) -> None:
                            "and camera.height, or planning.workers)")
 
 
-def _domain_centres(goals: list[np.ndarray], share_m: float) -> int:
+def _domain_centres(pairs: list[tuple[np.ndarray, np.ndarray]], share_m: float) -> int:
     """Goal-pair centres at least ``share_m`` apart (closer ones share one domain evaluation)."""
     seen: list[np.ndarray] = []
-    for a, b in zip(goals, goals[1:], strict=False):
+    for a, b in pairs:
         c = 0.5 * (a[:3, 3] + b[:3, 3])
         if not any(np.linalg.norm(c - x) <= share_m for x in seen):
             seen.append(c)
@@ -632,7 +632,12 @@ def check_work(m: Mission) -> None:
     pairs = [(a, b) for a, b in zip(goals, goals[1:], strict=False)
              if np.linalg.norm(a[:3, 3] - b[:3, 3]) > 0]
     if isinstance(p.domain, str):
-        centres = _domain_centres(goals, p.delta)
+        from .planning.routes import mission_routes
+
+        routes = mission_routes(m)  # a route network: every route's pairs, sharing as the planner does
+        legs = ([(goals[i], goals[j]) for r in routes for i, j in zip(r.goals, r.goals[1:], strict=False)]
+                if routes else list(zip(goals, goals[1:], strict=False)))
+        centres = _domain_centres(legs, max(p.domain_reuse_m, p.delta))
         dirs = 3 ** p.graph_dim - 1
         tasks = centres * dirs * p.max_extent_steps * (3 if p.domain == "estimated" else 1)
         if tasks > p.max_tasks:
