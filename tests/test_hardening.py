@@ -189,13 +189,18 @@ BAD = [
     ("domain = 1e-9", ('domain = "virtual"', "domain = 1e-9"), "planning.domain", "max_nodes"),
     ("delta = 1e-9, max_extent_steps = 1e9", ("delta = 0.008", "delta = 1e-9\nmax_extent_steps = 1000000000"),
      "planning.max_extent_steps", "max_tasks"),
-    ("ptr step = 1e-9", ("[[goals]]", "[ptr]\nstep = 1e-9\n\n[[goals]]"), "ptr.step", "max_tasks"),
 ]
 
 
 @pytest.mark.parametrize("what,change,key,words", BAD, ids=[b[0] for b in BAD])
 def test_bad_mission_values_are_refused(tmp_path, what, change, key, words):
     refused(quick(tmp_path, *change), key, words)
+
+
+def test_teach_work_is_estimated_for_teach_only(tmp_path):
+    p = quick(tmp_path, "[[goals]]", "[ptr]\nstep = 1e-9\n\n[[goals]]")
+    refused(p, "ptr.step", "max_tasks", need="teach")
+    assert len(load_mission(p).goals) == 2  # planning and navigating never render teach candidates
 
 
 def test_utf8_bom_is_accepted(tmp_path):

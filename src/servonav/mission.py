@@ -533,7 +533,8 @@ def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None)
 
 
 def load_mission(path: str | Path, need: str = "mission") -> Mission:
-    """Read and validate a mission (``need="mission"``: goals required) or a task (``need="task"``)."""
+    """Read and validate a mission (``need="mission"``: goals required; ``"teach"``: a mission that
+    PT&R will teach, whose candidate images are estimated too) or a task (``need="task"``)."""
     path = Path(path)
     data = read_toml(path)
     try:
@@ -577,15 +578,15 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         m.initial = _pose(path, "initial.pose", raw.initial.pose, scene, camera, strict=False)
     if raw.desired is not None:
         m.desired = _pose(path, "desired.pose", raw.desired.pose, scene, camera)
-    if need == "mission" and len(m.goals) < 2:
+    if need in ("mission", "teach") and len(m.goals) < 2:
         raise MissionError(path, "goals", f"a mission needs at least two [[goals]], got {len(m.goals)}")
     _check_routes(path, raw, len(m.goals))
     if need == "task" and (m.initial is None or m.desired is None):
         key = "initial" if m.initial is None else "desired"
         raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
     check_memory(m, processes=1 if need == "task" else None)
-    if need == "mission":
-        check_work(m)
+    if need in ("mission", "teach"):
+        check_work(m, teach=need == "teach")
     return m
 
 
@@ -622,10 +623,10 @@ def _domain_centres(pairs: list[tuple[np.ndarray, np.ndarray]], share_m: float) 
     return len(seen)
 
 
-def check_work(m: Mission) -> None:
+def check_work(m: Mission, teach: bool = False) -> None:
     """Refuse, before any work, a mission whose worst case exceeds ``planning.max_tasks`` positioning
-    tasks (convergence domains: centres x directions x ``max_extent_steps``; teaching: candidates)
-    or, for a given d_min, ``planning.max_nodes`` lattice nodes per goal pair."""
+    tasks (convergence domains: centres x directions x ``max_extent_steps``; with ``teach``, PT&R's
+    candidate images) or, for a given d_min, ``planning.max_nodes`` lattice nodes per goal pair."""
     from .planning.tessellate import lattice_nodes
 
     p, goals = m.raw.planning, m.goals
@@ -653,6 +654,8 @@ def check_work(m: Mission) -> None:
                                    f"{nodes:.3g} nodes for goal pair {i}, more than planning.max_nodes = "
                                    f"{p.max_nodes}; raise the d_min, lower planning.margin or raise "
                                    "planning.max_nodes")
+    if not teach:
+        return
     from .ptr import mission_teach_parameters
 
     step = mission_teach_parameters(m)[0]

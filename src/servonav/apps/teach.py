@@ -17,7 +17,7 @@ from ..ptr import TeachError, line_candidates, mission_teach_parameters, ptr_fea
 
 
 def run(args) -> int:
-    m = load_mission(args.mission, need="mission")
+    m = load_mission(args.mission, need="teach")
     spec = ptr_feature(m)
     step, eps_slope = mission_teach_parameters(m)
     try:
