@@ -54,6 +54,9 @@ METHODS = {
     "GZN": {"feature": FeatureSpec("gzn", 1.0)},
     "pyramid ZN": {"feature": FeatureSpec("zn"), "levels": 4},
     "bootstrap + pyramid": {"feature": FeatureSpec("zn"), "levels": 4, "bootstrap": True},
+    "MIND": {"feature": FeatureSpec("mind", 1.0)},
+    "pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4},
+    "bootstrap + pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4, "bootstrap": True},
 }
 
 
@@ -215,9 +218,15 @@ def main() -> None:
     ap.add_argument("--paths", type=int, default=2, help="chains per year")
     ap.add_argument("--half", type=float, default=400.0, help="missions: half the goal distance (m)")
     ap.add_argument("--no-missions", action="store_true")
+    ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of the methods")
+    ap.add_argument("--no-visp", action="store_true")
     ap.add_argument("--no-save", action="store_true")
     args = ap.parse_args()
     years = [y.strip() for y in args.years.split(",") if y.strip()]
+    unknown = [k for k in args.methods.split(",") if k not in METHODS]
+    if unknown:
+        ap.error(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
+    methods = {k: METHODS[k] for k in args.methods.split(",")}
     model, worlds = world_files(years)
     if model is None or not worlds:
         print(f"skipped: no NAIP 2009 model and later GeoTIFFs in {NAIP}")
@@ -236,7 +245,7 @@ def main() -> None:
           f"{args.tasks} seeded tasks per year and offset\n")
     print("| method | " + " | ".join(f"{f:.2f} view ({f * side:.0f} m)" for f in fractions)
           + " | ms/iteration |\n|---|" + "---|" * (len(fractions) + 1))
-    for name, kw in METHODS.items():
+    for name, kw in methods.items():
         per = {f: [] for f in fractions}
         ms = []
         for year, world in worlds.items():
@@ -256,7 +265,7 @@ def main() -> None:
           f"along {args.paths} seeded {length:.0f} m paths per year\n")
     print("| method | reached | lost | false completions | median final error | ms/iteration |")
     print("|---|---|---|---|---|---|")
-    for name, kw in METHODS.items():
+    for name, kw in methods.items():
         out = []
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
@@ -275,12 +284,12 @@ def main() -> None:
               "navigated in each world\n")
         print("| method | world | reached (2 px) | final error | lost | ms/iteration | why it ended |")
         print("|---|---|---|---|---|---|---|")
-        for r in missions(model, worlds, tmp, args.half, METHODS):
+        for r in missions(model, worlds, tmp, args.half, methods):
             rows.append({"part": "mission"} | r)
 
     print("\n## (d) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
-    visp = visp_scenario()
+    visp = [] if args.no_visp else visp_scenario()
     if not visp:
         print("skipped: no Klimt.pgm (Debian visp-images-data)")
     rows += visp

@@ -5,10 +5,21 @@ Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data
 * ``luminance``: ``I`` itself (Eq. 2.21);
 * ``zn``: zero-mean, **unit standard deviation** luminance ``Ĩ = (I - mean) / std`` over the valid
   pixels (Eq. 5.1): invariant to an affine illumination change ``a I + b``;
-* ``gzn``: Gaussian filter of ``sigma`` pixels, then ZN (Eq. 3.2-3.3).
+* ``gzn``: Gaussian filter of ``sigma`` pixels, then ZN (Eq. 3.2-3.3);
+* ``mind`` (beyond the thesis): the *modality independent neighbourhood descriptor* (Heinrich et al.,
+  Medical Image Analysis 16(7), 2012) of ``I``: :data:`MIND_CHANNELS` channels per pixel, one per
+  neighbour offset ``r`` of the 8-neighbourhood, ``exp(-D(x, x + r) / V(x))`` where ``D`` is the
+  Gaussian-weighted (``sigma`` pixels) patch SSD between ``x`` and ``x + r`` and ``V`` its mean over
+  the offsets, each pixel's channels then divided by their maximum; the whole ``(C N,)`` vector is
+  then zero-mean, unit-std normalised as ZN is, so that its cost is ``2 (1 - ρ)`` too. It describes
+  the *shape* of the local structure, not its grey levels: invariant to a local affine change
+  ``a(x) I + b(x)`` and to a contrast inversion, which a field changing crop or a lake changing colour
+  is, so the cost of two images of one place taken years apart keeps its minimum at the place.
 
-Features are flattened row-major to ``(N,)`` float32, with a boolean mask of the same length; masked
-entries hold 0 and never take part in a cost, a mean or a control law.
+Features are flattened row-major to ``(N,)`` float32 (``(C N,)``, channel-major, for a feature of ``C``
+channels), with a boolean mask of the same length; masked entries hold 0 and never take part in a
+cost, a mean or a control law. Each channel is an image attached to the scene, so its interaction
+matrix is that of a luminance (Eq. 2.24) taken on the channel's own gradients.
 
 **Image mappings** (ViSP 3.7's luminance mappings): a feature may be taken on a *mapping* of the
 camera image rather than on the image itself, through a small interface (:class:`ImageMapping`):
@@ -28,12 +39,15 @@ import numpy as np
 
 from .camera import Camera
 
-FEATURES = ("luminance", "zn", "gzn")
+FEATURES = ("luminance", "zn", "gzn", "mind")
+MIND_OFFSETS = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))  # (du, dv) px
+MIND_CHANNELS = len(MIND_OFFSETS)
 
 
 @dataclass(frozen=True)
 class FeatureSpec:
-    """Which photometric feature, and its Gaussian ``sigma`` (pixels) for ``gzn``."""
+    """Which photometric feature, and its Gaussian ``sigma`` (pixels): the filter of ``gzn``, the patch
+    weight of ``mind``."""
 
     kind: str = "zn"
     sigma: float = 1.0
@@ -41,12 +55,12 @@ class FeatureSpec:
     def __post_init__(self) -> None:
         if self.kind not in FEATURES:
             raise ValueError(f"unknown feature {self.kind!r}; expected one of {', '.join(FEATURES)}")
-        if self.kind == "gzn" and not self.sigma > 0:
-            raise ValueError(f"gzn needs sigma > 0, got {self.sigma}")
+        if self.kind in ("gzn", "mind") and not self.sigma > 0:
+            raise ValueError(f"{self.kind} needs sigma > 0, got {self.sigma}")
 
     @property
     def normalized(self) -> bool:
-        return self.kind in ("zn", "gzn")
+        return self.kind in ("zn", "gzn", "mind")
 
 
 def smooth(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
@@ -83,10 +97,57 @@ def normalize(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float, 
     return out, mean, std
 
 
-def feature(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
-    """Feature vector ``(N,)`` float32 and mask ``(N,)`` bool of an image (see module docstring)."""
+def _shifted(image: np.ndarray, du: int, dv: int) -> np.ndarray:
+    """``out[v, u] = image[v + dv, u + du]``, the edge replicated beyond the image."""
+    h, w = image.shape
+    pad = max(abs(du), abs(dv))
+    p = np.pad(image, pad, mode="edge")
+    return p[pad + dv:pad + dv + h, pad + du:pad + du + w]
+
+
+def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """MIND descriptor (module doc) of a ``(H, W)`` image: ``(C, H, W)`` float32 channels in (0, 1]
+    and the ``(H, W)`` bool mask where they are defined (every pixel of the patches valid).
+
+    ``V`` is kept within [1e-3, 1e3] times its mean over the image, so that a flat area (``V`` near 0:
+    noise only) does not turn its noise into full-contrast structure. The channels are then smoothed
+    by the same Gaussian: their image gradients, of which the interaction matrix is made, hold over a
+    wider basin (on the NAIP series, single tasks from a quarter of the view: 78 % → 83 %).
+    """
+    filled = np.where(mask, image, 0.0).astype(np.float32)
+    d = np.stack([cv2.GaussianBlur((filled - _shifted(filled, du, dv)) ** 2, (0, 0), sigma)
+                  for du, dv in MIND_OFFSETS])
+    v = d.mean(axis=0)
+    valid = mask.copy()
+    if not mask.all():
+        k = 2 * (1 + int(np.ceil(6 * sigma))) + 1
+        valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+    ref = float(v[valid].mean()) if valid.any() else 0.0
+    v = np.clip(v, 1e-3 * ref + 1e-12, 1e3 * ref + 1e-12)
+    out = np.exp(-(d - d.min(axis=0, keepdims=True)) / v[None])  # max over the channels = 1
+    out = np.stack([cv2.GaussianBlur(c, (0, 0), sigma) for c in out])  # smooth for its gradients
+    out[:, ~valid] = 0.0
+    return out.astype(np.float32), valid
+
+
+def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(C, H, W)`` channels a feature is taken on, from the preprocessed ``(H, W)`` image and its
+    mask, and their common ``(H, W)`` mask: the image itself (``C = 1``) but for ``mind``."""
+    if spec.kind == "mind":
+        return mind(image, mask, spec.sigma)
+    return image[None], mask
+
+
+def _flat(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
+    """The ``(C N,)`` channels of an image, not normalised, and their ``(C N,)`` mask."""
     img, m = preprocess(spec, image, mask)
-    flat, fm = img.reshape(-1), m.reshape(-1)
+    ch, cm = channels(spec, img, m)
+    return ch.reshape(-1), np.tile(cm.reshape(-1), len(ch))
+
+
+def feature(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
+    """Feature vector ``(C N,)`` float32 and mask ``(C N,)`` bool of an image (module docstring)."""
+    flat, fm = _flat(spec, image, mask)
     if spec.normalized:
         s, _, _ = normalize(flat, fm)
         return s, fm
@@ -115,13 +176,12 @@ def cost(s: np.ndarray, s_star: np.ndarray, mask: np.ndarray) -> float:
 
 def image_cost(spec: FeatureSpec, image: np.ndarray, desired: np.ndarray) -> float:
     """Cost between two images under a feature, over the pixels valid in both."""
-    s, m = feature(spec, image)
-    sd, md = feature(spec, desired)
+    f, m = _flat(spec, image)
+    fd, md = _flat(spec, desired)
     both = m & md
     if spec.normalized:  # normalize over the common support so both use the same pixels
-        s, _, _ = normalize(preprocess(spec, image)[0].reshape(-1), both)
-        sd, _, _ = normalize(preprocess(spec, desired)[0].reshape(-1), both)
-    return cost(s, sd, both)
+        return cost(normalize(f, both)[0], normalize(fd, both)[0], both)
+    return cost(np.where(both, f, 0.0), np.where(both, fd, 0.0), both)
 
 
 # Derivative-of-Gaussian-like 7-tap filter (the one ViSP's vpImageFilter::derivativeFilter uses):

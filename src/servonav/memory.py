@@ -291,4 +291,4 @@ def camera_sensor(camera) -> dict[str, Any]:
 
 def feature_info(spec) -> dict[str, Any]:
     """Feature description stored in a memory manifest."""
-    return {"kind": spec.kind, "sigma": spec.sigma if spec.kind == "gzn" else None}
+    return {"kind": spec.kind, "sigma": spec.sigma if spec.kind in ("gzn", "mind") else None}

@@ -43,6 +43,7 @@ from .control import ControlLaw, SingularTask, dof_indices
 from .features import (
     FeatureSpec,
     ImageMapping,
+    channels,
     gradients,
     luminance_interaction,
     normalize,
@@ -239,7 +240,6 @@ def make_target(
         image, mask = mapping.map(image, mask)
         camera = mapping.camera(camera)
     pre, pmask = preprocess(spec, image, mask)
-    gu, gv, gmask = gradients(pre, pmask)
     if settings.depth == "plane" and wMc is not None:
         a, h = plane_inverse_depth(camera, wMc)
         x, y = camera.normalized_grid
@@ -248,9 +248,11 @@ def make_target(
     else:
         z = settings.constant_z or (float(wMc[2, 3]) if wMc is not None else 1.0)
         inv_z, depth = 1.0 / z, z
-    L = luminance_interaction(camera, gu, gv, inv_z)
-    support = (gmask & pmask).reshape(-1)
-    flat = pre.reshape(-1)
+    chans, pmask = channels(spec, pre, pmask)
+    grads = [gradients(ch, pmask) for ch in chans]
+    L = np.concatenate([luminance_interaction(camera, gu, gv, inv_z) for gu, gv, _ in grads])
+    support = np.tile((grads[0][2] & pmask).reshape(-1), len(chans))
+    flat = chans.reshape(-1)
     if spec.normalized:
         s, _, std = normalize(flat, support)
         L = zn_interaction(L, s, support, std)
@@ -273,7 +275,10 @@ def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
     if target.mapping is not None:
         image, mask = target.mapping.map(image, mask)
     pre, pmask = preprocess(target.spec, image, mask)
-    flat = pre.reshape(-1)
+    chans, pmask = channels(target.spec, pre, pmask)
+    flat = chans.reshape(-1)
+    if len(chans) > 1:
+        pmask = np.tile(pmask, (len(chans), 1))
     if pmask.all():
         common, w = target.support, target.weight
     else:
@@ -399,6 +404,7 @@ def positioning_task(
             if log:
                 res.costs.append(c)
                 res.velocities.append(u.copy())
+            fine = ladder.finest  # u and c of this image are the finest level's
             if ladder.observe(c, u):  # moved one level finer: costs of two levels do not compare
                 res.level_switches.append(k + 1)
                 rising, prev_cost = 0, np.inf
@@ -408,7 +414,8 @@ def positioning_task(
             if rising >= settings.patience:
                 res.end(Outcome.DIVERGED, f"diverged (cost rose {rising} iterations in a row)")
                 break
-        fine = ladder.finest
+        else:
+            fine = ladder.finest
         res.iterations = k + 1
         if on_iteration is not None:
             on_iteration(k, prev_cost, u)
