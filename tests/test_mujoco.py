@@ -346,3 +346,31 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     arm = make_robot(m, make_world(m), m.goals[0])
     assert isinstance(arm, ma.MujocoArm)
     assert pose_error(arm.true_pose(), m.goals[0])[0] < 1e-8
+
+
+def test_mujoco_frames_get_every_effect_of_the_world():
+    """The MuJoCo robots' frames get the world's own effects (the renderer's): an occluder painted where
+    it stands on the ground, optical blur, dropped frames; none of them is left out."""
+    import cv2
+
+    from servonav.worlds.mujoco_drone import MujocoDrone
+    from servonav.worlds.world import Occluder, World
+
+    scene = PlanarScene(aerial_texture(400, 400, seed=2), (1.0, 1.0))
+    wMc = nadir(0.0, 0.0, 0.25)
+
+    def frame(world: World):
+        return MujocoDrone(scene, CAM, wMc, world=world).image()
+
+    plain, _ = frame(World(scene, CAM))
+    occ = Occluder((0.04, 0.04), (0.0, 0.0), (0.0, 0.0), value=255.0)  # 32 px at the image centre
+    seen, _ = frame(World(scene, CAM, occluders=[occ]))
+    assert np.all(seen[60 - 12:60 + 12, 80 - 12:80 + 12] == 255.0)
+    assert np.array_equal(seen[:, :40], plain[:, :40])  # elsewhere the same frame
+    blurred, _ = frame(World(scene, CAM, blur_sigma=2.0))
+    assert not np.array_equal(blurred, plain)
+    assert np.allclose(blurred, cv2.GaussianBlur(plain, (0, 0), 2.0), atol=1e-3)  # mask: all the print
+    lossy = World(scene, CAM, drop_rate=0.5, seed=1)
+    robot = MujocoDrone(scene, CAM, wMc, world=lossy)
+    frames = [robot.image() for _ in range(20)]
+    assert lossy.dropped == sum(f is None for f in frames) and 3 <= lossy.dropped <= 17

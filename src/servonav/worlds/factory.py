@@ -38,7 +38,7 @@ def make_robot(mission, world: World, wMc: np.ndarray):
 
 
 def _mujoco_robot(mission, world: World, wMc: np.ndarray):
-    """The MuJoCo arm or drone over the world's texture; the world's photometric effects on its frames."""
+    """The MuJoCo arm or drone over the world's texture; its frames get the world's effects."""
     from .mujoco_common import Lighting, unavailable_reason
 
     w = mission.world
@@ -49,24 +49,17 @@ def _mujoco_robot(mission, world: World, wMc: np.ndarray):
         raise mission.error("world.texture", "the MuJoCo worlds need the world texture centred on the "
                             "scene's: give the world's size_m or gsd_m")
     lighting = Lighting.from_table(w.lighting)
-
-    def effects(img: np.ndarray) -> np.ndarray:
-        img = world.photometric(img)
-        if world.noise_std > 0:
-            img = img + world.rng.normal(0.0, world.noise_std, img.shape).astype(np.float32)
-        return img
-
     try:
         if w.robot == "mujoco-arm":
             from .mujoco_arm import MujocoArm, base_for
 
             base = base_for(mission.goals or [wMc]) if w.base is None else np.asarray(w.base, dtype=float)
             return MujocoArm(world.scene, mission.camera, wMc, base=base, lighting=lighting,
-                             joint_limits=dict(w.joint_limits), photometric=effects)
+                             joint_limits=dict(w.joint_limits), world=world)
         from .mujoco_drone import MujocoDrone
 
         return MujocoDrone(world.scene, mission.camera, wMc, lighting=lighting, gimbal=w.gimbal,
-                           derotate=w.derotate, latency_s=w.latency_s or 0.0, photometric=effects)
+                           derotate=w.derotate, latency_s=w.latency_s or 0.0, world=world)
     except ValueError as exc:
         raise mission.error("world.base" if w.robot == "mujoco-arm" else "start", str(exc)) from None
     except RuntimeError as exc:  # no robot model installed

@@ -31,6 +31,7 @@ from .mujoco_common import (
     set_camera_intrinsics,
     set_clip,
 )
+from .world import World
 
 JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
           "wrist_3_joint")
@@ -92,7 +93,8 @@ class MujocoArm:
         joint_limits: ``{joint: (lo, hi)}`` radians, tightening the model's ranges.
         timestep: physics step (s).
         damping: λ of the damped least squares (m or rad).
-        photometric: optional ``img -> img`` applied to each frame (illumination, noise of a World).
+        world: the :class:`~servonav.worlds.world.World` whose effects every frame gets (dropped
+            frames, occluders, light, blur, noise: the same as its own renderer's); None: none.
     """
 
     def __init__(
@@ -105,12 +107,12 @@ class MujocoArm:
         joint_limits: dict[str, tuple[float, float]] | None = None,
         timestep: float = 0.002,
         damping: float = 1e-3,
-        photometric=None,
+        world: World | None = None,
     ) -> None:
         mujoco = self.mujoco = import_mujoco()
         self.scene, self.camera = scene, camera
         self.base = base_for([wMc]) if base is None else np.asarray(base, dtype=float)
-        self.damping, self.photometric = damping, photometric
+        self.damping, self.world = damping, world
         self.model_path = ur5e_xml()
         spec = mujoco.MjSpec.from_file(str(self.model_path))
         for light in list(spec.worldbody.lights):
@@ -201,10 +203,15 @@ class MujocoArm:
         return best
 
     # -- robot interface ---------------------------------------------------------------------------
-    def image(self) -> tuple[np.ndarray, np.ndarray]:
+    def image(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The flange camera's frame: grey (H, W) float32 with NaN off the print, and its mask; None
+        for a frame the world drops."""
+        if self.world is not None and self.world.drop():
+            return None
         img, mask = self.renderer.render(self.data)
-        if self.photometric is not None:
-            img = self.photometric(img)
+        if self.world is not None:
+            wMc = camera_pose(self.data, self.renderer.cam_id)
+            img = self.world.sensor_effects(self.world.occlude(img, mask, wMc, self.time), mask)
         return img, mask
 
     def command(self, twist: np.ndarray, dt: float) -> None:

@@ -43,6 +43,7 @@ from .mujoco_common import (
     set_camera_intrinsics,
     set_clip,
 )
+from .world import World
 
 # Camera axes in the body frame (body: x forward, y left, z up): image right = -y, image down = -x
 # (image top = forward), optical axis = -z (down).
@@ -113,7 +114,8 @@ class MujocoDrone:
         latency_s: simulated image latency (s).
         timestep: physics step (s); the controller runs at every step.
         max_speed: horizontal/vertical speed set-point bound (m/s); max_tilt: radians.
-        photometric: optional ``img -> img`` applied to each frame.
+        world: the :class:`~servonav.worlds.world.World` whose effects every frame gets (dropped
+            frames, occluders, light, blur, noise: the same as its own renderer's); None: none.
     """
 
     def __init__(
@@ -128,13 +130,13 @@ class MujocoDrone:
         timestep: float = 0.005,
         max_speed: float = 3.0,
         max_tilt: float = 0.35,
-        photometric=None,
+        world: World | None = None,
     ) -> None:
         mujoco = self.mujoco = import_mujoco()
         self.scene, self.camera, self.gimbal = scene, camera, gimbal
         self.derotate = bool(derotate) and not gimbal
         self.latency_s, self.max_speed, self.max_tilt = float(latency_s), max_speed, max_tilt
-        self.photometric = photometric
+        self.world = world
         found = _menagerie_x2(mujoco)
         if found is None:
             spec = mujoco.MjSpec.from_string(_X2_LIKE.format(timestep=timestep))
@@ -247,8 +249,11 @@ class MujocoDrone:
         while len(self.history) > 2 and self.history[1][0] <= self.time - self.latency_s:
             self.history.popleft()
 
-    def image(self) -> tuple[np.ndarray, np.ndarray]:
-        """The frame taken ``latency_s`` ago (grey float32 with NaN off the plane, mask)."""
+    def image(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The frame taken ``latency_s`` ago (grey float32 with NaN off the plane, mask); None for a
+        frame the world drops."""
+        if self.world is not None and self.world.drop():
+            return None
         t0 = time.perf_counter()
         qpos = self.history[0][1]
         for t, q in self.history:
@@ -265,10 +270,12 @@ class MujocoDrone:
         self.mujoco.mj_kinematics(self.model, d)
         self.mujoco.mj_camlight(self.model, d)
         img, mask = self.renderer.render(d)
+        if self.world is not None:  # the occluders where the camera saw them, before any warp
+            img = self.world.occlude(img, mask, self._camera_wMc(qpos), self.time - self.latency_s)
         if self.derotate:
             img, mask = self._level(img, mask, self._camera_wMc(qpos))
-        if self.photometric is not None:
-            img = self.photometric(img)
+        if self.world is not None:
+            img = self.world.sensor_effects(img, mask)
         self.render_ms.append(1e3 * (time.perf_counter() - t0))
         return img, mask
 

@@ -104,29 +104,50 @@ class World:
         return out.astype(np.float32)
 
     def view(self, wMc: np.ndarray, t: float | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """Image (H, W) float32 (NaN = no data) and mask of the world seen from ``wMc`` at time ``t``
-        (default: ``self.time``). Never dropped."""
-        t = self.time if t is None else float(t)
+        """Image (H, W) float32 (NaN = no data) and mask of the world seen from ``wMc`` (4x4, camera
+        in the world) at time ``t`` (s; default: ``self.time``). Never dropped."""
         img, mask = render(self.scene, self.camera, wMc)
-        if self.occluders:
-            img = img.copy()
-            for occ in self.occluders:
-                paint_occluder(img, mask, self.camera, wMc, occ.corners(t), occ.value)
+        img = self.occlude(img, mask, wMc, t)
+        return self.sensor_effects(img, mask), mask
+
+    def occlude(self, img: np.ndarray, mask: np.ndarray, wMc: np.ndarray,
+                t: float | None = None) -> np.ndarray:
+        """``img`` (H, W) seen from ``wMc`` with the occluders present at time ``t`` (s; default
+        ``self.time``) painted in (a copy when there are any; pixels outside ``mask`` untouched)."""
+        if not self.occluders:
+            return img
+        t = self.time if t is None else float(t)
+        img = img.copy()
+        for occ in self.occluders:
+            paint_occluder(img, mask, self.camera, wMc, occ.corners(t), occ.value)
+        return img
+
+    def sensor_effects(self, img: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """The light and the camera on a view of the scene (H, W): illumination change and clipping
+        (:meth:`photometric`), optical blur (``blur_sigma`` px, inside ``mask``), additive Gaussian
+        noise (``noise_std`` grey levels, from the world's generator). Float32; NaN outside ``mask``
+        once blurred. Every image source of this world applies them (the renderer here, the
+        MuJoCo robots' frames)."""
         img = self.photometric(img)
         if self.blur_sigma > 0:
             filled = np.where(mask, img, 0.0).astype(np.float32)
             img = np.where(mask, cv2.GaussianBlur(filled, (0, 0), self.blur_sigma), np.nan)
         if self.noise_std > 0:
             img = img + self.rng.normal(0.0, self.noise_std, img.shape).astype(np.float32)
-        return img.astype(np.float32, copy=False), mask
+        return img.astype(np.float32, copy=False)
 
     def frame(self, wMc: np.ndarray, t: float | None = None) -> tuple[np.ndarray, np.ndarray] | None:
         """What the camera delivers at time ``t``: :meth:`view`, or ``None`` (dropped frame)."""
+        return None if self.drop() else self.view(wMc, t)
+
+    def drop(self) -> bool:
+        """Whether the next frame is lost (probability ``drop_rate``, from the world's generator);
+        counts the frames asked for and the frames dropped."""
         self.frames += 1
         if self.drop_rate > 0 and self.rng.random() < self.drop_rate:
             self.dropped += 1
-            return None
-        return self.view(wMc, t)
+            return True
+        return False
 
 
 class PoseHistory:
