@@ -42,8 +42,10 @@ from servonav.geometry import matrix_to_pose, nadir  # noqa: E402
 from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
 from servonav.mission import load_mission  # noqa: E402
 from servonav.navigation import hybrid_servo_navigation  # noqa: E402
-from servonav.planning import plan_mission  # noqa: E402
-from servonav.pns import navigate_mission  # noqa: E402
+from servonav.pns import (
+    navigate_mission,  # noqa: E402
+    plan_mission,  # noqa: E402
+)
 from servonav.render import render  # noqa: E402
 from servonav.servo import make_target, positioning_task  # noqa: E402
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402

@@ -35,9 +35,7 @@ from pathlib import Path
 from _results import save
 
 from servonav.mission import load_mission
-from servonav.planning import plan_mission
-from servonav.planning.stage import mission_domain
-from servonav.pns import navigate_mission
+from servonav.pns import mission_domain, navigate_mission, plan_mission
 from servonav.worlds.mujoco_common import unavailable_reason
 
 DATA = files("servonav") / "data"

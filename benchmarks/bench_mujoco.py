@@ -4,7 +4,7 @@ render, servo and physics.
 Missions (:mod:`servonav.worlds.mujoco_missions`, written as ordinary TOML files):
 
 * the thesis bench: the UR5e (``robot = "mujoco-arm"``) with goals 40 cm apart at 15 cm over a 1 m
-  print, 2 and 4 DoF; memory from :func:`servonav.planning.plan_mission` on our renderer with the
+  print, 2 and 4 DoF; memory from :func:`servonav.pns.plan_mission` on our renderer with the
   virtual domain, and (``--hybrid``, default on) with the hybrid domain: the convergence-domain tasks
   run by the MuJoCo arm in the world; navigation through :func:`servonav.pns.navigate_mission`;
 * the quadrotor (``robot = "mujoco-drone"``) at 100 m over a 500 m scene, two goals 41.2 m apart,
@@ -25,10 +25,9 @@ import time
 import numpy as np
 from _results import save
 
+from servonav import pns
 from servonav.mission import load_mission
-from servonav.planning import plan_mission
-from servonav.pns import navigate_mission
-from servonav.worlds import factory
+from servonav.pns import navigate_mission, plan_mission
 from servonav.worlds.mujoco_common import unavailable_reason
 from servonav.worlds.mujoco_missions import bench_mission, drone_mission
 
@@ -59,20 +58,20 @@ class Timed:
 
 
 class Instrumented:
-    """Context: the factory's robots of ``navigate_mission`` come wrapped in :class:`Timed`."""
+    """Context: the robots of ``navigate_mission`` come wrapped in :class:`Timed`."""
 
     def __enter__(self):
-        self.original, self.robots = factory.make_robot, []
+        self.original, self.robots = pns.make_robot, []
 
         def make(*args, **kw):
             self.robots.append(Timed(self.original(*args, **kw)))
             return self.robots[-1]
 
-        factory.make_robot = make
+        pns.make_robot = make
         return self
 
     def __exit__(self, *exc):
-        factory.make_robot = self.original
+        pns.make_robot = self.original
 
 
 HEADER = ("| mission | domain | d_min (mm) | nodes | memory | plan (s) | iterations | reached | "

@@ -35,8 +35,7 @@ from servonav.camera import Camera
 from servonav.features import FeatureSpec
 from servonav.geometry import nadir, pose_to_matrix
 from servonav.mission import load_mission
-from servonav.planning import plan_mission
-from servonav.pns import navigate_mission
+from servonav.pns import navigate_mission, plan_mission
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, current_error, make_target

@@ -150,8 +150,7 @@ def kinggraph3(workers: int) -> list[dict]:
     import cv2
 
     from servonav.mission import load_mission
-    from servonav.planning import plan_mission
-    from servonav.pns import navigate_mission
+    from servonav.pns import navigate_mission, plan_mission
 
     rows, d_min = [], None
     with tempfile.TemporaryDirectory() as tmp:

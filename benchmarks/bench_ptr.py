@@ -7,7 +7,7 @@
    ("parking") 8 m at 13 m altitude over a model that is a *snapshot taken at 30 m* (the world rendered
    from 30 m is the model's texture). Then a second round trip from where the first ended.
 3. PT&R against PNS on a textureless-zone mission (a uniform rectangle across the straight line):
-   PT&R teaches the straight line and fails in the zone; PNS (servonav.planning.plan_mission) detours.
+   PT&R teaches the straight line and fails in the zone; PNS (servonav.pns.plan_mission) detours.
 
     python benchmarks/bench_ptr.py [--out DIR] [--only positioning,roundtrip,pns]
 """
@@ -28,20 +28,13 @@ from servonav.features import FeatureSpec
 from servonav.geometry import nadir
 from servonav.io import write_json
 from servonav.mission import load_mission
-from servonav.ptr import (
-    HOVER_RATIO,
-    hover_servo,
-    mission_teach_parameters,
-    ptr_feature,
-    ptr_settings,
-    repeat,
-    teach,
-)
+from servonav.pns import mission_robot, mission_world
+from servonav.ptr import HOVER_RATIO, hover_servo, repeat, teach
+from servonav.ptr_root import mission_teach_parameters, ptr_feature, ptr_settings
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, make_target
 from servonav.synth import aerial_texture
-from servonav.worlds.factory import make_robot, make_world
 from servonav.worlds.quadrotor import QuadrotorRobot
 from servonav.worlds.world import Occluder, World
 
@@ -159,8 +152,8 @@ def run_round_trips(path: Path, trips: int = 2) -> dict:
     m = load_mission(path)
     p = m.raw.ptr
     t = teach(m.scene, m.camera, m.goals, ptr_feature(m), *mission_teach_parameters(m), m.digest())
-    world = make_world(m)
-    robot = make_robot(m, world, m.goals[0])
+    world = mission_world(m)
+    robot = mission_robot(m, world, m.goals[0])
     st = ptr_settings(m)
     out = {"memory_size": len(t.memory), "teach_s": t.seconds, "trips": []}
     for _ in range(trips):
@@ -231,7 +224,7 @@ def round_trips(out: Path) -> dict:
 
 def ptr_vs_pns(out: Path) -> dict | None:
     try:
-        from servonav.planning import plan_mission
+        from servonav.pns import plan_mission
     except ImportError as exc:
         print(f"PNS not available ({exc}); skipped")
         return None
@@ -250,7 +243,7 @@ def ptr_vs_pns(out: Path) -> dict | None:
     res = {}
     t0 = time.perf_counter()
     t = teach(m.scene, m.camera, m.goals, ptr_feature(m), *mission_teach_parameters(m), m.digest())
-    robot = make_robot(m, make_world(m), m.goals[0])
+    robot = mission_robot(m, mission_world(m), m.goals[0])
     r = repeat(robot, t.memory, m.camera, ptr_settings(m), m.raw.ptr.eps_e, truth=robot.true_pose)
     leg = r.legs[0]
     res["PT&R"] = {"memory": len(t.memory), "reached": leg.reached_goal, "error_m": leg.final_position_error,

@@ -285,7 +285,7 @@ def network_mission(tmp: Path, n: int, workers: int, engine: str, reuse: float, 
 
 def plan_network(mission: Path):
     from servonav.mission import load_mission
-    from servonav.planning.stage import plan_mission_routes
+    from servonav.pns import plan_mission_routes
 
     m = load_mission(mission)
     t, c = time.perf_counter(), cpu_now()

@@ -248,7 +248,7 @@ def test_camera_that_cannot_fit_is_refused_before_allocating(tmp_path, monkeypat
 
 
 def test_close_goals_share_one_domain_evaluation(tmp_path):
-    from servonav.planning import plan_mission
+    from servonav.pns import plan_mission
 
     goals = "".join(f"[[goals]]\npose = [{-0.003 + 0.0006 * i:.6f}, 0.0, 0.25, 3.14159265358979, 0, 0]\n\n"
                     for i in range(11))

@@ -133,7 +133,7 @@ def test_arm_positioning_task_4dof(bench):
 def _planned(path):
     """Load a mission file and plan it on our renderer: ``(mission, plan.json dict, memory)``."""
     from servonav.mission import load_mission
-    from servonav.planning import plan_mission
+    from servonav.pns import plan_mission
 
     mission = load_mission(path)
     res, memory = plan_mission(mission)
@@ -196,13 +196,13 @@ def test_drone_at_altitude_planned_two_goal_mission(tmp_path):
     """The quadrotor at 100 m over a 500 m scene, memory planned by plan_mission: the two-goal
     mission (goals 17.9 m apart) completes, the camera pipeline latency is measured (100 ms simulated
     delay on top)."""
-    from servonav.worlds.factory import make_robot, make_world
+    from servonav.pns import mission_robot, mission_world
     from servonav.worlds.mujoco_drone import MujocoDrone
     from servonav.worlds.mujoco_missions import drone_mission
 
     mission, plan, memory = _planned(drone_mission(tmp_path, goals_xy=((-8.0, 0.0), (8.0, 4.0))))
     assert plan["d_min_m"] >= 2.0 and plan["memory_size"] >= 3  # metres at 100 m altitude
-    drone = make_robot(mission, make_world(mission), mission.start)
+    drone = mission_robot(mission, mission_world(mission), mission.start)
     assert isinstance(drone, MujocoDrone) and drone.latency_s == 0.1
     res = hybrid_servo_navigation(drone, memory, mission.camera, mission.settings,
                                   truth=drone.true_pose, goal_wMc=mission.goals[-1],
@@ -266,7 +266,7 @@ def test_hybrid_plan_forked_after_rendering_fails_clearly(tmp_path):
     renders (this one) must end with a clear MissionError, not hang."""
     _arm_or_skip()
     from servonav.mission import MissionError, load_mission
-    from servonav.planning import plan_mission
+    from servonav.pns import plan_mission
     from servonav.worlds.mujoco_missions import bench_mission
 
     _plane_world(PlanarScene(aerial_texture(64, 64, seed=1), (1.0, 1.0)), CAM)  # a context here
@@ -317,7 +317,7 @@ def test_factory_builds_mujoco_robots(tmp_path):
     import cv2
 
     from servonav.mission import MissionError, load_mission
-    from servonav.worlds.factory import make_robot, make_world
+    from servonav.pns import mission_robot, mission_world
 
     cv2.imwrite(str(tmp_path / "print.png"), aerial_texture(400, 400, seed=2))
     base = """[scene]\ntexture = "print.png"\nsize_m = [1.0, 1.0]\n[camera]\nwidth = 160\nheight = 120
@@ -326,14 +326,14 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     drone = tmp_path / "drone.toml"
     drone.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {ambient = 0.5, diffuse = 0.5}\n')
     m = load_mission(drone)
-    robot = make_robot(m, make_world(m), m.goals[0])
+    robot = mission_robot(m, mission_world(m), m.goals[0])
     img, mask = robot.image()
     assert img.shape == (120, 160) and mask.all()
     assert robot.gimbal and not robot.derotate
     fixed = tmp_path / "fixed.toml"
     fixed.write_text(base + '[world]\nrobot = "mujoco-drone"\ngimbal = false\nderotate = true\n')
     m = load_mission(fixed)
-    robot = make_robot(m, make_world(m), m.goals[0])
+    robot = mission_robot(m, mission_world(m), m.goals[0])
     assert not robot.gimbal and robot.derotate and robot.image()[1].all()  # level in hover
     bad = tmp_path / "bad.toml"
     bad.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {shine = 1.0}\n')
@@ -343,7 +343,7 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     arm_file = tmp_path / "arm.toml"
     arm_file.write_text(base + '[world]\nrobot = "mujoco-arm"\n')
     m = load_mission(arm_file)
-    arm = make_robot(m, make_world(m), m.goals[0])
+    arm = mission_robot(m, mission_world(m), m.goals[0])
     assert isinstance(arm, ma.MujocoArm)
     assert pose_error(arm.true_pose(), m.goals[0])[0] < 1e-8
 

@@ -15,10 +15,10 @@ from test_planning import PositionSensor, ReachChecker
 from servonav.camera import Camera
 from servonav.geometry import matrix_to_pose, nadir
 from servonav.mission import MissionError, load_mission
-from servonav.planning import KingGraph, Planner, PlanParams, astar, plan_mission, tessellate
+from servonav.planning import KingGraph, Planner, PlanParams, astar, tessellate
 from servonav.planning.kinggraph import CLIMB_WEIGHT, TIE
 from servonav.planning.tessellate import default_band
-from servonav.pns import navigate_mission
+from servonav.pns import navigate_mission, plan_mission
 from servonav.scene import PlanarScene
 from servonav.sensors.camera import CameraSensor
 

@@ -139,7 +139,7 @@ def test_killed_plan_resumes_without_judging_an_edge_twice(tmp_path):
 @pytest.mark.parametrize("cost", ["memory"])
 def test_a_new_goal_reuses_earlier_work(tmp_path, cost):
     from servonav.mission import load_mission
-    from servonav.planning import plan_mission
+    from servonav.pns import plan_mission
 
     one = load_mission(write_mission(tmp_path, f'cost = "{cost}"\nworkers = 1'))
     res1, _ = plan_mission(one, cache_dir=tmp_path / "cache")
@@ -169,7 +169,7 @@ goals = [0, 1, 2]
 
 def plan_network(tmp: Path, planning: str, name: str):
     from servonav.mission import load_mission
-    from servonav.planning.stage import plan_mission_routes
+    from servonav.pns import plan_mission_routes
 
     m = load_mission(write_mission(tmp, planning, ROUTES, name, domain="0.012"))
     plans, _ = plan_mission_routes(m, cache_dir=None)
@@ -200,7 +200,7 @@ def test_ray_engine_without_ray_is_a_clear_error(tmp_path, monkeypatch):
     import builtins
 
     from servonav.mission import MissionError, load_mission
-    from servonav.planning import plan_mission
+    from servonav.pns import plan_mission
 
     real = builtins.__import__
 

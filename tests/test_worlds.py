@@ -179,3 +179,24 @@ def test_budget_exhausted_near_the_goal_is_not_reached(tmp_path, aerial_tex):
     assert res.reached_goal is False and out["reached_goal"] is False
     res, out = navigate_mission(m, mem)
     assert res.completed and res.reached_goal and out["reached_goal"] is True
+
+
+def test_factory_errors_name_the_key_and_the_root_names_the_file(tmp_path, aerial_tex, scene, camera):
+    """The world factory takes typed parts and raises ``InputError(key, reason)``; the composition
+    root turns it into the mission file's ``FILE: KEY: REASON``."""
+    import cv2
+
+    from servonav.errors import InputError
+    from servonav.mission import MissionError, WorldTable
+    from servonav.pns import mission_robot, mission_world
+    from servonav.worlds.factory import make_robot
+
+    with pytest.raises(InputError) as err:
+        make_robot(WorldTable.model_construct(robot="tank"), World(scene, camera), nadir(0, 0, 0.25))
+    assert err.value.key == "world.robot" and "tank" in err.value.reason
+    cv2.imwrite(str(tmp_path / "tex.png"), aerial_tex)
+    (tmp_path / "m.toml").write_text(MISSION)
+    m = load_mission(tmp_path / "m.toml")
+    m.raw.world = WorldTable.model_construct(robot="tank")
+    with pytest.raises(MissionError, match=r"m\.toml: world\.robot: robot 'tank'"):
+        mission_robot(m, mission_world(m), m.goals[0])

@@ -20,6 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
+from .errors import InputError
 from .mission import MissionError
 from .navigation import SWITCHING
 
@@ -208,6 +209,10 @@ def main(argv: list[str] | None = None) -> int:
             return int(module.run(args) or 0)
     except MissionError as exc:
         print(f"servonav {cmd}: error: {exc}", file=sys.stderr)
+        return 2
+    except InputError as exc:  # a setting a root did not name the file of: the mission's
+        where = getattr(args, "mission", None)
+        print(f"servonav {cmd}: error: {exc.in_file(where) if where else exc}", file=sys.stderr)
         return 2
     except MemoryError:
         print(f"servonav {cmd}: error: out of memory (reduce camera width/height, planning.workers or "

@@ -633,9 +633,10 @@ def check_work(m: Mission, teach: bool = False) -> None:
     pairs = [(a, b) for a, b in zip(goals, goals[1:], strict=False)
              if np.linalg.norm(a[:3, 3] - b[:3, 3]) > 0]
     if isinstance(p.domain, str):
-        from .planning.routes import mission_routes
+        from .planning.routes import network_routes
 
-        routes = mission_routes(m)  # a route network: every route's pairs, sharing as the planner does
+        # a route network: every route's pairs, sharing as the planner does
+        routes = network_routes(m.raw.routes, m.raw.depot, len(goals))
         legs = ([(goals[i], goals[j]) for r in routes for i, j in zip(r.goals, r.goals[1:], strict=False)]
                 if routes else list(zip(goals, goals[1:], strict=False)))
         centres = _domain_centres(legs, max(p.domain_reuse_m, p.delta))
@@ -656,9 +657,9 @@ def check_work(m: Mission, teach: bool = False) -> None:
                                    "planning.max_nodes")
     if not teach:
         return
-    from .ptr import mission_teach_parameters
+    from .ptr import teach_parameters
 
-    step = mission_teach_parameters(m)[0]
+    step = teach_parameters(m.camera, m.goals, m.raw.ptr.step)[0]
     candidates = sum(float(np.linalg.norm(a[:3, 3] - b[:3, 3])) / step for a, b in pairs)
     if candidates > p.max_tasks:
         raise MissionError(m.path, "ptr.step", f"teaching would render {candidates:.3g} candidate images "

@@ -1,26 +1,35 @@
 """The PNS composition root: a validated mission -> the typed parts of Photometric Navigation by
-Servoing (thesis ch. 6-7), and the three mission-level runs the command line offers.
+Servoing (thesis ch. 6-7), and the mission-level runs the command line offers.
 
 PNS is one set of plug-ins of the sensor-agnostic SNA stages: a camera over a planar textured scene
 (:class:`~servonav.sensors.camera.CameraSensor`), ZN/GZN luminance servoing (:mod:`servonav.servo`),
 judged by :class:`~servonav.planning.navigability.ServoNavigability`; the robot and its world come
 from ``[world]`` (:mod:`servonav.worlds.factory`). This module is the only place that reads a
-:class:`~servonav.mission.Mission` to build them; the planner (:class:`~servonav.planning.Planner`)
-and the navigation stage (:func:`~servonav.navigation.hybrid_servo_navigation`) take the parts.
-Errors of the stages (:class:`~servonav.planning.stage.PlanningError`) become the mission file's
-``FILE: KEY: REASON`` (:class:`~servonav.errors.MissionError`).
+:class:`~servonav.mission.Mission` to build them: the planner (:class:`~servonav.planning.Planner`),
+the worlds and the navigation stage (:func:`~servonav.navigation.hybrid_servo_navigation`) take the
+parts. What they raise for a setting that cannot be used (:class:`~servonav.errors.InputError`, and
+its kinds :class:`~servonav.planning.stage.PlanningError`,
+:class:`~servonav.planning.engine.EngineError`) becomes the mission file's ``FILE: KEY: REASON``
+(:class:`~servonav.errors.MissionError`) here.
 
-Planning (:func:`plan_mission`, :func:`mission_domain` and the plug-ins :func:`pns_plugins`) is
-defined beside the planner in :mod:`servonav.planning.stage` and offered here; navigation
-(:func:`navigate_mission`) is defined here.
+Runs: :func:`plan_mission`, :func:`plan_mission_routes`, :func:`mission_domain`,
+:func:`navigate_mission`, :func:`replay_mission`. PT&R's root is :mod:`servonav.ptr_root`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+import dataclasses
+import functools
+import hashlib
+import json
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
+from .control import dof_indices
+from .errors import InputError
 from .geometry import matrix_to_pose
 from .memory import SensoryMemory
 from .navigation import (
@@ -28,12 +37,166 @@ from .navigation import (
     evaluate_arrival,
     goal_tolerance,
     hybrid_servo_navigation,
+    lost_targets,
     memory_access,
+    neighbour_costs,
 )
-from .planning.stage import estimate_plugins, mission_domain, plan_mission, pns_plugins
+from .planning.convergence_domain import DomainResult
+from .planning.edges import EdgeStore
+from .planning.navigability import ServoNavigability
+from .planning.routes import Route, RoutePlan, network_routes, plan_routes
+from .planning.sensory_memory import build_memory
+from .planning.stage import EARLY_EXIT_RATIO, Planner, PlanResult, pair_domain
+from .sensors.camera import CameraSensor
 from .worlds.factory import make_robot, make_world
+from .worlds.world import World
 
-__all__ = ["pns_plugins", "estimate_plugins", "mission_domain", "plan_mission", "navigate_mission"]
+__all__ = ["in_file", "mission_world", "mission_robot", "pns_plugins", "estimate_plugins",
+           "mission_domain", "verdict_digest", "mission_routes", "plan_mission", "plan_mission_routes",
+           "navigate_mission", "replay_mission"]
+
+PLANNER = "sna-kinggraph-astar"  # the memory's "planner" entry
+
+
+@contextlib.contextmanager
+def in_file(mission) -> Iterator[None]:
+    """Within: an :class:`~servonav.errors.InputError` of a stage, world or sensor becomes the
+    :class:`~servonav.errors.MissionError` of ``mission``'s file (the command line's exit code 2)."""
+    try:
+        yield
+    except InputError as exc:
+        raise exc.in_file(mission.path) from None
+
+
+# -- the parts -----------------------------------------------------------------------------------------
+def mission_world(mission) -> World:
+    """The simulated world of ``[world]``: its own texture (default: the model's) and effects."""
+    return make_world(mission.world, mission.world_scene or mission.scene, mission.camera)
+
+
+def mission_robot(mission, world: World, wMc: np.ndarray) -> Any:
+    """The robot of ``[world] robot`` with its camera at ``wMc`` (4x4, camera in the world) in ``world``."""
+    with in_file(mission):
+        return make_robot(mission.world, world, wMc, mission.goals)
+
+
+def pns_plugins(mission, settings=None, config: str = "virtual",
+                planning: bool = False) -> tuple[CameraSensor, ServoNavigability]:
+    """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
+
+    ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``);
+    ``"real"`` also takes the desired measurements in the world (thesis Eq. 6.1: the world's view at
+    the pose). ``[planning] false_convergence`` sets the checker's rule; ``planning=True`` (the
+    planner's checkers, not ``servonav domain``'s) also applies ``[planning] early_exit``.
+    """
+    settings = settings or mission.settings
+    fc = mission.planning.false_convergence
+    give_up = EARLY_EXIT_RATIO if planning and mission.planning.early_exit else 0.0
+    sensor = CameraSensor(mission.scene, mission.camera)
+    if config in ("hybrid", "real"):
+        world = mission_world(mission)
+        desired = sensor if config == "hybrid" else CameraSensor(mission.scene, mission.camera,
+                                                                 view=world.view)
+        robots = functools.partial(make_robot, mission.world, world, goals=mission.goals)
+        return sensor, ServoNavigability(desired, settings, robots, false_convergence=fc,
+                                         give_up_ratio=give_up)
+    return sensor, ServoNavigability(sensor, settings, false_convergence=fc, give_up_ratio=give_up)
+
+
+def estimate_plugins(mission) -> tuple[ServoNavigability, ServoNavigability]:
+    """The hybrid and virtual checkers at 2 DoF (vx, vy) of ``domain = "estimated"``."""
+    st2 = dataclasses.replace(mission.settings, dof=dof_indices(2))
+    return (pns_plugins(mission, st2, "hybrid", planning=True)[1],
+            pns_plugins(mission, st2, "virtual", planning=True)[1])
+
+
+def verdict_digest(mission) -> str:
+    """SHA-256 of what shapes an edge verdict or a convergence domain: the scene model (texture,
+    size, textureless zones), the camera, the servo settings, the domain step and bounds, and the
+    world for a hybrid domain. Goals, path cost, lattice and workers do not: a plan with other goals
+    or another cost re-uses the verdicts."""
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(mission.scene.texture).tobytes())
+    raw = mission.raw
+    d = raw.model_dump(include={"scene", "camera", "servo"})
+    d["planning"] = raw.planning.model_dump(include={"delta", "max_extent_steps", "domain", "graph_dim",
+                                                     "false_convergence", "early_exit"})
+    if raw.planning.domain in ("hybrid", "estimated"):
+        d["world"] = None if raw.world is None else raw.world.model_dump()
+    h.update(json.dumps(d, sort_keys=True, default=str).encode())
+    return h.hexdigest()
+
+
+def mission_routes(mission) -> list[Route]:
+    """The mission's routes (``[[routes]]`` or ``[depot]``); empty for an ordinary mission."""
+    return network_routes(mission.raw.routes, mission.raw.depot, len(mission.goals))
+
+
+def _planner(mission, progress=None, cache_dir=None) -> tuple[Planner, EdgeStore | None]:
+    p = mission.planning.to_params()
+    sensor, checker = pns_plugins(mission, planning=True)
+    domain_checker = pns_plugins(mission, config="hybrid", planning=True)[1] if p.domain == "hybrid" else None
+    estimate = estimate_plugins(mission) if p.domain == "estimated" else None
+    store = None if cache_dir is None else EdgeStore(cache_dir, verdict_digest(mission))
+    return Planner(sensor, checker, p, domain_checker, progress, estimate, store), store
+
+
+def _distinct_legs(mission, legs: list[tuple[int, int]], where: Callable[[int, int], str]) -> None:
+    """Refuse a leg ``(a, b)`` of goal indices whose goals are at the same position."""
+    for a, b in legs:
+        if np.linalg.norm(mission.goals[a][:3, 3] - mission.goals[b][:3, 3]) == 0:
+            raise mission.error(f"goals[{b}].pose", where(a, b))
+
+
+# -- the runs --------------------------------------------------------------------------------------------
+def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
+    """Convergence domain around the centre of the mission's first two goals (``servonav domain``);
+    ``config`` = "virtual" | "hybrid" | "real"."""
+    p = mission.planning.to_params()
+    settings = settings or mission.settings
+    with in_file(mission):
+        _, checker = pns_plugins(mission, settings, config)
+        return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
+
+
+def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, SensoryMemory | None]:
+    """Plan a PNS mission: ``(PlanResult, SensoryMemory)`` (memory None when planning failed).
+
+    ``cache_dir``: folder of the persistent edge cache (:class:`~.planning.edges.EdgeStore`; None:
+    none). Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
+    """
+    _distinct_legs(mission, [(i, i + 1) for i in range(len(mission.goals) - 1)],
+                   lambda a, b: "same position as the previous goal")
+    with in_file(mission):
+        planner, _ = _planner(mission, progress, cache_dir)
+        res = planner.plan(mission.goals)
+    res.mission = str(mission.path.resolve())
+    res.extra["false_convergence"] = planner.params.false_convergence
+    if not res.success:
+        return res, None
+    memory = build_memory(planner.sensor, mission.settings, res.path_poses, res.goal_indices,
+                          planner.measurements, mission.digest(),
+                          {"planner": PLANNER, "d_min_m": res.d_min})
+    lost_target = lost_targets(memory, mission.camera, mission.settings)
+    if lost_target is not None and mission.settings.feature.normalized:
+        memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
+    memory.mission_keys = mission.digest_parts()
+    return res, memory
+
+
+def plan_mission_routes(mission, progress=None, cache_dir=None) -> tuple[list[RoutePlan], float]:
+    """Plan a route network (``[[routes]]`` or ``[depot]``, :mod:`.planning.routes`): ``(plans, seconds)``."""
+    routes = mission_routes(mission)
+    for r in routes:
+        _distinct_legs(mission, list(zip(r.goals[:-1], r.goals[1:], strict=False)),
+                       lambda a, b, r=r: f"same position as goal {a} (route {r.name})")
+    with in_file(mission):
+        planner, store = _planner(mission, progress, cache_dir)
+        plans, seconds = plan_routes(planner, mission.goals, routes, mission.settings, mission.digest(),
+                                     store)
+    for p in plans:
+        p.result.mission = str(mission.path.resolve())
+    return plans, seconds
 
 
 def navigate_mission(mission, memory: SensoryMemory, switching: str | None = None,
@@ -48,19 +211,20 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     threshold from ``[ptr] eps_e``."""
     switching = switching or mission.raw.servo.switching
     access = memory_access(switching, mission.raw.ptr.eps_e if switching == "error" else None)
-    world = make_world(mission)
+    world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
     start = mission.start if mission.start is not None and not route else mission.goals[
         route[0] if route else 0]
-    robot = make_robot(mission, world, start)
+    robot = mission_robot(mission, world, start)
     if wrap_robot is not None:
         robot = wrap_robot(robot)
     st = mission.settings
     goal = mission.goals[route[-1] if route else -1]
     budget = max_iterations or st.eps_t * len(memory)
-    res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
-                                  truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
-                                  on_iteration=on_iteration)
+    with in_file(mission):
+        res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
+                                      truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
+                                      on_iteration=on_iteration)
     tol = goal_tolerance(st)
     evaluate_arrival(res, tol)
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
@@ -74,3 +238,17 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
         "goal_distance_m": float(np.linalg.norm(goal[:3, 3] - start[:3, 3])),
     }
     return res, out
+
+
+def replay_mission(mission, memory: SensoryMemory, frames, switching: str | None = None) -> dict:
+    """The navigation stage of ``mission`` through ``memory`` on recorded ``frames`` (open loop,
+    :func:`servonav.replay.replay_frames`): the ``replay.json`` dictionary."""
+    from .replay import replay_frames
+
+    switching = switching or mission.raw.servo.switching
+    with in_file(mission):
+        data = replay_frames(memory, frames, mission.camera, mission.settings, switching,
+                             mission.raw.ptr.eps_e if switching == "error" else None)
+    frames_out = data.pop("frames")
+    return data | {"frame": mission.frame.to_json(), "mission": str(mission.path.resolve()),
+                   "frames": frames_out}

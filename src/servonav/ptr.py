@@ -228,12 +228,6 @@ def teach_parameters(camera: Camera, goals: Sequence[np.ndarray], step: float | 
             float(eps_slope) if eps_slope is not None else float(eps_slope_px) / px)
 
 
-def mission_teach_parameters(mission) -> tuple[float, float]:
-    """:func:`teach_parameters` from the mission's ``[ptr]`` keys."""
-    p = mission.raw.ptr
-    return teach_parameters(mission.camera, mission.goals, p.step, p.eps_slope, p.eps_slope_px)
-
-
 def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
     """The same visual path travelled backwards (the return leg of a round trip)."""
     n = len(memory)
@@ -244,17 +238,6 @@ def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
         goal_indices=sorted(n - 1 - g for g in memory.goal_indices),
         info=dict(memory.info, reversed=not memory.info.get("reversed", False)),
     )
-
-
-def ptr_feature(mission) -> FeatureSpec:
-    """PT&R's feature: GZN with the mission's ``[servo] sigma`` (thesis 3.4.1), whatever
-    ``[servo] feature`` says (that one is PNS's)."""
-    return FeatureSpec("gzn", mission.raw.servo.sigma)
-
-
-def ptr_settings(mission) -> ServoSettings:
-    """The mission's servo settings with PT&R's GZN feature."""
-    return dataclasses.replace(mission.settings, feature=ptr_feature(mission))
 
 
 # -- repeat ---------------------------------------------------------------------------------------------

@@ -149,24 +149,25 @@ class ReplayRobot:
                              "command": np.asarray(twist, dtype=float).tolist()})
 
 
-def replay_frames(mission, memory, frames: Iterator[Frame], switching: str | None = None) -> dict:
-    """Run the navigation stage of ``mission`` through ``memory`` on ``frames`` (open loop).
+def replay_frames(memory, frames: Iterator[Frame], camera, settings, switching: str,
+                  eps_e: float | None = None) -> dict:
+    """Run the navigation stage through ``memory`` on ``frames`` (open loop): the ``camera`` the
+    memory was made with, the servo ``settings``, the memory access ``switching`` (``eps_e``: the
+    per-pixel cost threshold of ``"error"``).
 
     Returns the ``replay.json`` dictionary: per evaluated frame its time, command (camera-frame twist,
     m/s and rad/s), cost and memory element, and the navigation's outcome (``completed`` when memory
     access reached the last element on these frames)."""
     from .navigation import hybrid_servo_navigation
 
-    switching = switching or mission.raw.servo.switching
-    robot = ReplayRobot(frames, mission.camera.shape)
+    robot = ReplayRobot(frames, camera.shape)
     costs: list[tuple[float, int]] = []
     res = hybrid_servo_navigation(
-        robot, memory, mission.camera, mission.settings, switching=switching,
-        eps_e=mission.raw.ptr.eps_e if switching == "error" else None,
+        robot, memory, camera, settings, switching=switching, eps_e=eps_e,
         max_iterations=None, lost_ratio=None,
         on_iteration=lambda k, index, c, u: costs.append((float(c), int(index))))
     rows = [r | {"cost": c, "memory_index": i} for r, (c, i) in zip(robot.log, costs, strict=False)]
     return {"frames_evaluated": len(rows), "completed": bool(res.completed), "reason": res.reason,
             "memory_updates": int(res.memory_updates), "switching": switching,
             "memory_size": len(memory), "memory_poses": [np.asarray(p, float).tolist() for p in memory.poses],
-            "frame": mission.frame.to_json(), "mission": str(mission.path.resolve()), "frames": rows}
+            "frames": rows}

@@ -17,7 +17,7 @@ from ..progress import progress
 def run_routes(m, out: Path) -> int:
     """A route network: ``OUT/routes/NAME/memory`` per route, ``OUT/routes.json``, ``OUT/plan.json``."""
     from ..planning.routes import routes_index
-    from ..planning.stage import plan_mission_routes
+    from ..pns import plan_mission_routes
 
     cache = out / "edge_cache" if m.planning.edge_cache else None
     with progress("planning routes") as update:

@@ -16,8 +16,7 @@ from ..mcaplog import open_recorder
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
 from ..progress import progress
-from ..ptr import ptr_feature, ptr_settings, repeat
-from ..worlds.factory import make_robot, make_world
+from ..ptr_root import ptr_feature, repeat_mission
 
 
 def run(args) -> int:
@@ -25,13 +24,7 @@ def run(args) -> int:
     memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), mission_keys=m.digest_parts(),
                                 sensor=camera_sensor(m.camera),
                                 feature=feature_info(ptr_feature(m)))
-    world = make_world(m)
-    start = m.start if m.start is not None else m.goals[0]
     rec = open_recorder(getattr(args, "mcap", None))
-    robot = make_robot(m, world, start)
-    if rec is not None:
-        robot = rec.wrap(robot)
-    st = ptr_settings(m)
     n_legs, n = (2 if args.round_trip else 1), len(memory)
     with progress("repeating", total=n_legs * n) as update:
         state = {"at": 0}
@@ -42,14 +35,7 @@ def run(args) -> int:
                 update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, element {index}/{n - 1}")
                 state["at"] = at
 
-        res = repeat(robot, memory, m.camera, st, m.raw.ptr.eps_e, round_trip=args.round_trip,
-                     truth=robot.true_pose, settle_iterations=m.raw.ptr.settle,
-                     floor_patience=m.raw.ptr.floor_patience or None,
-                     max_iterations=st.eps_t * len(memory), on_element=tick)
-    data = res.to_json() | {"mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
-                            "robot": m.world.robot,
-                            "memory_size": len(memory), "eps_e": m.raw.ptr.eps_e,
-                            "frames_dropped": getattr(world, "dropped", 0)}
+        res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
     out = Path(args.out)
     write_json(out / "navigation.json", data)
     if rec is not None:

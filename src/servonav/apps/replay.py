@@ -9,7 +9,8 @@ from pathlib import Path
 from ..io import write_json
 from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import MissionError, load_mission
-from ..replay import FramesError, read_frames, replay_frames
+from ..pns import replay_mission
+from ..replay import FramesError, read_frames
 
 
 def run(args) -> int:
@@ -17,7 +18,7 @@ def run(args) -> int:
     memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
                                 feature=feature_info(m.settings.feature))
     try:
-        data = replay_frames(m, memory, read_frames(args.frames, args.topic, m.settings.dt), args.switching)
+        data = replay_mission(m, memory, read_frames(args.frames, args.topic, m.settings.dt), args.switching)
     except FramesError as exc:
         raise MissionError("--frames", "", str(exc)) from None
     out = Path(args.out)

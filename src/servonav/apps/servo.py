@@ -7,8 +7,8 @@ from pathlib import Path
 from ..io import write_json
 from ..mcaplog import open_recorder
 from ..mission import load_mission
+from ..pns import mission_robot, mission_world
 from ..servo import make_target, positioning_task
-from ..worlds.factory import make_robot, make_world
 from ..worlds.world import World
 
 
@@ -16,13 +16,13 @@ def run(args) -> int:
     m = load_mission(args.mission, need="task")
     config = args.config
     model = World(m.scene, m.camera)  # the model: ideal camera on the scene texture
-    world = make_world(m) if config in ("hybrid", "real") else model
+    world = mission_world(m) if config in ("hybrid", "real") else model
     # Desired image: from the model (virtual, hybrid) or from the world (real).
     source = world if config == "real" else model
     img, mask = source.view(m.desired)
     target = make_target(m.settings, m.camera, img, mask, m.desired)
     rec = open_recorder(getattr(args, "mcap", None))
-    robot = make_robot(m, world, m.initial)
+    robot = mission_robot(m, world, m.initial)
     if rec is not None:
         robot = rec.wrap(robot)
     res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose)

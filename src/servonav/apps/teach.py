@@ -9,32 +9,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..geometry import matrix_to_pose
 from ..io import write_json
 from ..mission import load_mission
 from ..progress import progress
-from ..ptr import TeachError, line_candidates, mission_teach_parameters, ptr_feature, teach
+from ..ptr_root import teach_candidates, teach_mission
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="teach")
-    spec = ptr_feature(m)
-    step, eps_slope = mission_teach_parameters(m)
-    try:
-        total = sum(len(line_candidates(a, b, step)) for a, b in zip(m.goals, m.goals[1:], strict=False))
-        with progress("teaching", total=total) as update:
-            res = teach(m.scene, m.camera, m.goals, spec, step, eps_slope, m.digest(),
-                        on_candidate=lambda k, c: update(1, info=f"C = {c:.3f}"))
-    except TeachError as exc:
-        raise m.error(f"goals[{exc.index}].pose", exc.reason) from None
+    with progress("teaching", total=teach_candidates(m)) as update:
+        res, data = teach_mission(m, on_candidate=lambda k, c: update(1, info=f"C = {c:.3f}"))
     out = Path(args.out)
-    res.memory.mission_keys = m.digest_parts()
     res.memory.save(out / "memory")
-    data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
-                            "mission": str(Path(args.mission).resolve()), "frame": m.frame.to_json(),
-                            "step_m": step,
-                            "eps_slope": eps_slope, "eps_d": eps_slope,  # (old name of the key)
-                            "feature": {"kind": spec.kind, "sigma": spec.sigma}}
     write_json(out / "teach.json", data)
     print(f"visual memory of {len(res.memory)} GZN images from {len(res.candidates)} candidates "
           f"(goals at elements {res.memory.goal_indices}) in {res.seconds:.2f} s")

@@ -11,16 +11,16 @@ from pathlib import Path
 from ..geometry import matrix_to_pose
 from ..io import write_json
 from ..mission import load_mission
-from ..worlds.factory import make_robot, make_world
+from ..pns import mission_robot, mission_world
 
 
 def run(args) -> int:
     from ..link import VehicleSim
 
     m = load_mission(args.mission, need="mission")
-    world = make_world(m)
+    world = mission_world(m)
     start = m.start if m.start is not None else m.goals[0]
-    robot = make_robot(m, world, start)
+    robot = mission_robot(m, world, start)
     sim = VehicleSim(robot, m.settings.dt, args.rate, host=args.host, mav_port=args.mavlink_port,
                      image_port=args.image_port, accept_timeout_s=args.wait)
     print(f"vehicle ({m.world.robot}) waiting: MAVLink udpin:{args.host}:{args.mavlink_port}, "

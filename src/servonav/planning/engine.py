@@ -16,17 +16,14 @@ from __future__ import annotations
 from collections.abc import Callable, Iterable
 from typing import Any
 
+from ..errors import InputError
 from .parallel import Workers
 
 ENGINES = ("local", "ray")
 
 
-class EngineError(RuntimeError):
+class EngineError(InputError):
     """The engine cannot run here (Ray not installed, cluster unreachable): ``key`` names the setting."""
-
-    def __init__(self, key: str, reason: str) -> None:
-        self.key, self.reason = key, reason
-        super().__init__(f"{key}: {reason}")
 
 
 def _ray():

@@ -17,6 +17,7 @@ of its edge), so both engines write the same bytes.
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -35,16 +36,17 @@ class Route:
     goals: tuple[int, ...]
 
 
-def mission_routes(mission) -> list[Route]:
-    """The mission's routes (``[[routes]]`` or ``[depot]``); empty for an ordinary mission."""
-    raw = mission.raw
-    routes = [Route(r.name or f"route{i:03d}", tuple(r.goals)) for i, r in enumerate(raw.routes)]
-    if raw.depot is not None:
-        d = raw.depot.goal
-        for g in range(len(mission.goals)):
+def network_routes(routes: Sequence[Any], depot: Any, n_goals: int) -> list[Route]:
+    """The routes of a network: ``routes`` (``[[routes]]`` tables: ``goals``, optional ``name``), then,
+    with a ``depot`` (``goal``, ``round_trip``), one route from it to each of the ``n_goals`` goals;
+    empty for an ordinary mission."""
+    out = [Route(r.name or f"route{i:03d}", tuple(r.goals)) for i, r in enumerate(routes)]
+    if depot is not None:
+        d = depot.goal
+        for g in range(n_goals):
             if g != d:
-                routes.append(Route(f"depot-{g:03d}", (d, g, d) if raw.depot.round_trip else (d, g)))
-    return routes
+                out.append(Route(f"depot-{g:03d}", (d, g, d) if depot.round_trip else (d, g)))
+    return out
 
 
 def _plan_route(ctx: tuple, goals: list[np.ndarray]) -> tuple[Any, dict, dict]:
@@ -70,11 +72,13 @@ class RoutePlan:
     memory: SensoryMemory | None
 
 
-def plan_routes(planner, mission, routes: list[Route], sensor, store: EdgeStore | None = None
-                ) -> tuple[list[RoutePlan], float]:
-    """Plan every route with ``planner`` (stage.Planner); returns the plans and the seconds."""
+def plan_routes(planner, goals: Sequence[np.ndarray], routes: list[Route], settings: Any, digest: str,
+                store: EdgeStore | None = None) -> tuple[list[RoutePlan], float]:
+    """Plan every route with ``planner`` (stage.Planner) between its ``goals`` (4x4 wMc, indexed by
+    the routes); the memories are built with the servo ``settings`` and carry the mission ``digest``.
+    Returns the plans and the seconds."""
     t0 = time.perf_counter()
-    poses = {r: [mission.goals[i] for i in r.goals] for r in routes}
+    poses = {r: [goals[i] for i in r.goals] for r in routes}
     results = {}
     for r in routes:  # every domain first, in route order: the same domains whatever the engine
         for a, b in zip(poses[r][:-1], poses[r][1:], strict=False):
@@ -112,11 +116,10 @@ def plan_routes(planner, mission, routes: list[Route], sensor, store: EdgeStore 
     plans = []
     for r in routes:
         res = results[r]
-        res.mission = str(mission.path.resolve())
         mem = None
         if res.success:
-            mem = build_memory(sensor, mission.settings, res.path_poses, res.goal_indices,
-                               planner.measurements, mission.digest(),
+            mem = build_memory(planner.sensor, settings, res.path_poses, res.goal_indices,
+                               planner.measurements, digest,
                                {"planner": "sna-kinggraph-astar", "d_min_m": res.d_min,
                                 "route": r.name, "route_goals": list(r.goals)})
         plans.append(RoutePlan(r, res, mem))

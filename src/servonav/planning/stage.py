@@ -14,7 +14,8 @@ failing step of any direction (:func:`~.convergence_domain.domain_min`: the same
 sweep). Targets are reused by every edge ending at the same node (:mod:`.edges`), and judged edges
 may be kept on disk (``store``, :class:`~.edges.EdgeStore`) so a killed or extended plan resumes.
 
-:class:`Planner` is sensor-agnostic; :func:`plan_mission` instantiates it for PNS from a mission file.
+:class:`Planner` is sensor-agnostic; :func:`servonav.pns.plan_mission` instantiates it for PNS from a
+mission file.
 """
 
 from __future__ import annotations
@@ -28,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from ..geometry import interpolate_poses, matrix_to_pose, pose_to_matrix
-from ..memory import SensoryMemory
 from .astar import astar
 from .convergence_domain import (
     DomainResult,
@@ -40,24 +41,21 @@ from .convergence_domain import (
     segment_candidates,
 )
 from .edges import EdgeJudge, EdgeStore, judge_item
-from .engine import EngineError, make_workers
+from .engine import make_workers
 from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
 from .kinggraph import CLIMB_WEIGHT, KingGraph
 from .parallel import DEADLINE_S, Workers, usable_cpus
-from .sensory_memory import MeasurementCache, build_memory, concatenate, pose_key
+from .sensory_memory import MeasurementCache, concatenate, pose_key
 from .tessellate import lattice_nodes, tessellate
 
 EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails once its error doubled (servo.py)
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
 
 
-class PlanningError(RuntimeError):
-    """The stage cannot proceed: ``key`` names the setting to change."""
-
-    def __init__(self, key: str, reason: str) -> None:
-        self.key, self.reason = key, reason
-        super().__init__(f"{key}: {reason}")
+class PlanningError(InputError):
+    """The stage cannot proceed: ``key`` names the setting to change (the composition root,
+    :mod:`servonav.pns`, names the mission file)."""
 
 
 @dataclass
@@ -491,7 +489,7 @@ class Planner:
         return min(self.params.workers, usable_cpus()) if self.params.workers else usable_cpus()
 
 
-# -- PNS: the planner instantiated from a mission file ----------------------------------------------
+# -- the convergence domain of one goal pair ---------------------------------------------------------
 def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
                 config: str, dof: tuple[int, ...] | None = None,
                 done: Callable[[int], None] | None = None, pool: Any = None,
@@ -539,123 +537,3 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
                     "extents_m": [float(e) for e in d.extents]} for t, d in found if d is not best]
     best.false_convergence = getattr(settings, "false_convergence", None)
     return best
-
-
-def pns_plugins(mission, settings=None, config: str = "virtual", planning: bool = False):
-    """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
-
-    ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``);
-    ``"real"`` also takes the desired measurements in the world (thesis Eq. 6.1: the world's view at
-    the pose). ``[planning] false_convergence`` sets the checker's rule; ``planning=True`` (the
-    planner's checkers, not ``servonav domain``'s) also applies ``[planning] early_exit``.
-    """
-    from ..sensors.camera import CameraSensor
-    from ..worlds.factory import make_robot, make_world
-    from .navigability import ServoNavigability
-
-    settings = settings or mission.settings
-    fc = getattr(mission.planning, "false_convergence", True)
-    give_up = EARLY_EXIT_RATIO if planning and getattr(mission.planning, "early_exit", True) else 0.0
-    sensor = CameraSensor(mission.scene, mission.camera)
-    if config in ("hybrid", "real"):
-        world = make_world(mission)
-        desired = sensor if config == "hybrid" else CameraSensor(mission.scene, mission.camera,
-                                                                 view=world.view)
-        return sensor, ServoNavigability(desired, settings, lambda wMc: make_robot(mission, world, wMc),
-                                         false_convergence=fc, give_up_ratio=give_up)
-    return sensor, ServoNavigability(sensor, settings, false_convergence=fc, give_up_ratio=give_up)
-
-
-def estimate_plugins(mission):
-    """The hybrid and virtual checkers at 2 DoF (vx, vy) of ``domain = "estimated"``."""
-    import dataclasses
-
-    from ..control import dof_indices
-
-    st2 = dataclasses.replace(mission.settings, dof=dof_indices(2))
-    return (pns_plugins(mission, st2, "hybrid", planning=True)[1],
-            pns_plugins(mission, st2, "virtual", planning=True)[1])
-
-
-def mission_domain(mission, config: str = "virtual", settings=None, done=None) -> DomainResult:
-    """Convergence domain around the centre of the mission's first two goals (``servonav domain``);
-    ``config`` = "virtual" | "hybrid" | "real"."""
-    p = mission.planning.to_params()
-    settings = settings or mission.settings
-    _, checker = pns_plugins(mission, settings, config)
-    return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
-
-
-def verdict_digest(mission) -> str:
-    """SHA-256 of what shapes an edge verdict or a convergence domain: the scene model (texture,
-    size, textureless zones), the camera, the servo settings, the domain step and bounds, and the
-    world for a hybrid domain. Goals, path cost, lattice and workers do not: a plan with other goals
-    or another cost re-uses the verdicts."""
-    import hashlib
-    import json
-
-    h = hashlib.sha256()
-    h.update(np.ascontiguousarray(mission.scene.texture).tobytes())
-    raw = mission.raw
-    d = raw.model_dump(include={"scene", "camera", "servo"})
-    d["planning"] = raw.planning.model_dump(include={"delta", "max_extent_steps", "domain", "graph_dim",
-                                                     "false_convergence", "early_exit"})
-    if raw.planning.domain in ("hybrid", "estimated"):
-        d["world"] = None if raw.world is None else raw.world.model_dump()
-    h.update(json.dumps(d, sort_keys=True, default=str).encode())
-    return h.hexdigest()
-
-
-def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, SensoryMemory | None]:
-    """Plan a PNS mission: ``(PlanResult, SensoryMemory)`` (memory None when planning failed).
-
-    ``cache_dir``: folder of the persistent edge cache (:class:`~.edges.EdgeStore`; None: none).
-    Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
-    """
-    planner, store = _mission_planner(mission, progress, cache_dir)
-    for i in range(len(mission.goals) - 1):
-        if np.linalg.norm(mission.goals[i][:3, 3] - mission.goals[i + 1][:3, 3]) == 0:
-            raise mission.error(f"goals[{i + 1}].pose", "same position as the previous goal")
-    try:
-        res = planner.plan(mission.goals)
-    except (PlanningError, EngineError) as exc:
-        raise mission.error(exc.key, exc.reason) from None
-    res.mission = str(mission.path.resolve())
-    res.extra["false_convergence"] = planner.params.false_convergence
-    if not res.success:
-        return res, None
-    memory = build_memory(planner.sensor, mission.settings, res.path_poses, res.goal_indices,
-                          planner.measurements, mission.digest(),
-                          {"planner": "sna-kinggraph-astar", "d_min_m": res.d_min})
-    from ..navigation import lost_targets, neighbour_costs
-
-    lost_target = lost_targets(memory, mission.camera, mission.settings)
-    if lost_target is not None and mission.settings.feature.normalized:
-        memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
-    memory.mission_keys = mission.digest_parts()
-    return res, memory
-
-
-def _mission_planner(mission, progress=None, cache_dir=None) -> tuple[Planner, EdgeStore | None]:
-    p = mission.planning.to_params()
-    sensor, checker = pns_plugins(mission, planning=True)
-    domain_checker = pns_plugins(mission, config="hybrid", planning=True)[1] if p.domain == "hybrid" else None
-    estimate = estimate_plugins(mission) if p.domain == "estimated" else None
-    store = None if cache_dir is None else EdgeStore(cache_dir, verdict_digest(mission))
-    return Planner(sensor, checker, p, domain_checker, progress, estimate, store), store
-
-
-def plan_mission_routes(mission, progress=None, cache_dir=None):
-    """Plan a route network (``[[routes]]`` or ``[depot]``, :mod:`.routes`): ``(plans, seconds)``."""
-    from .routes import mission_routes, plan_routes
-
-    routes = mission_routes(mission)
-    for r in routes:
-        for a, b in zip(r.goals[:-1], r.goals[1:], strict=False):
-            if np.linalg.norm(mission.goals[a][:3, 3] - mission.goals[b][:3, 3]) == 0:
-                raise mission.error(f"goals[{b}].pose", f"same position as goal {a} (route {r.name})")
-    planner, store = _mission_planner(mission, progress, cache_dir)
-    try:
-        return plan_routes(planner, mission, routes, planner.sensor, store)
-    except (PlanningError, EngineError) as exc:
-        raise mission.error(exc.key, exc.reason) from None

@@ -159,10 +159,10 @@ def _comparison_images(mission, nav: dict, k: int = 4):
     at the memory pose, and the world seen from the logged true pose closest to it (the pose where the
     robot reached that element; the report is a logger and may read the ground truth)."""
     from ..geometry import pose_to_matrix
+    from ..pns import mission_world
     from ..render import render
-    from ..worlds.factory import make_world
 
-    world = make_world(mission)
+    world = mission_world(mission)
     traj = np.asarray([p for p in nav["trajectory"] if p is not None], dtype=float)
     mem = np.asarray(nav["memory_poses"], dtype=float)
     if not len(traj) or not len(mem):
