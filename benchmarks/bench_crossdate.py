@@ -2,7 +2,8 @@
 summer as the world, for four positioning methods.
 
 Methods (all in the one servo loop, 2 DoF, Gauss-Newton): plain ZN; GZN (σ = 1 px); 4-level
-pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``).
+pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``);
+pyramid MIND (``feature = "mind"``, ``levels = 4``, and 3).
 
 Scene as benchmarks/bench_outdated.py (b): 160 x 120 camera, f = 75 px, 250 m above the 5 m GSD
 NAIP tiles: a 533 x 400 m view at 3.3 m per image pixel. Success = final error within 2 ground
@@ -16,6 +17,8 @@ pixels (2 x 3.3 m) of the goal.
     switching, lost check on); reached, lost, false completion (completed but not at the end).
 (c) Missions (unless ``--no-missions``): bench_outdated's NAIP mission with goals ``--half`` x 2 apart,
     planned on the model with each method's law (virtual domain), navigated in each world.
+(e) What the data allows: where the ZN and MIND costs of the world against the model's goal image
+    are least, within ±20 m of the goal (the years' content registration and changes put it there).
 
     python benchmarks/bench_crossdate.py [--years 2010,2015,2020] [--tasks 6] [--paths 2] [--no-missions]
 """
@@ -47,7 +50,7 @@ from servonav.pns import (
     plan_mission,  # noqa: E402
 )
 from servonav.render import render  # noqa: E402
-from servonav.servo import make_target, positioning_task  # noqa: E402
+from servonav.servo import current_error, make_target, positioning_task  # noqa: E402
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
 
 YEARS = "2010,2012,2014,2015,2016,2017,2018,2019,2020"
@@ -56,10 +59,10 @@ METHODS = {
     "GZN": {"feature": FeatureSpec("gzn", 1.0)},
     "pyramid ZN": {"feature": FeatureSpec("zn"), "levels": 4},
     "bootstrap + pyramid": {"feature": FeatureSpec("zn"), "levels": 4, "bootstrap": True},
-    "MIND": {"feature": FeatureSpec("mind", 1.0)},
     "pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4},
-    "bootstrap + pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4, "bootstrap": True},
+    "pyramid MIND (3 levels)": {"feature": FeatureSpec("mind", 1.0), "levels": 3},
 }
+NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost check off too
 
 
 def world_files(years: list[str]) -> tuple[Path | None, dict[str, Path]]:
@@ -104,6 +107,33 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
     return out
 
 
+def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0) -> list[float]:
+    """What the data allows: for the single tasks' goals, the distance (m) from the goal to the
+    minimum of the feature's cost of the world against the model's goal image over a ``reach`` x
+    ``reach`` grid (``step`` m) of positions around it. The two years' content registration and the
+    changes between them put it there; no method that minimises this cost ends nearer."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    view = cam.ground_footprint(z)
+    rng = np.random.default_rng(seed)
+    st = dataclasses.replace(m.settings, feature=spec, levels=1)
+    grid = np.arange(-reach, reach + step / 2, step)
+    out = []
+    for goal in random_goals(m.scene, view, 0.25 * 120 * z / cam.fx, n, rng):
+        rng.uniform(0, 2 * np.pi)  # the single tasks' direction draw: the same goals
+        target = make_target(st, cam, *render(m.scene, cam, goal), goal)
+        best, where = np.inf, (0.0, 0.0)
+        for dy in grid:
+            for dx in grid:
+                M = goal.copy()
+                M[:2, 3] += (dx, dy)
+                e, common = current_error(target, *render(m.world_scene, cam, M))
+                c = float(np.dot(e, e)) / max(int(common.sum()), 1)
+                if c < best:
+                    best, where = c, (dx, dy)
+        out.append(float(np.hypot(*where)))
+    return out
+
+
 def polyline(start_xy, heading: float, spacing: float, hops: int, rng) -> list[np.ndarray]:
     """Positions every ``spacing`` m along a path that turns by up to ±30° at each hop."""
     p = np.asarray(start_xy, float)
@@ -115,8 +145,10 @@ def polyline(start_xy, heading: float, spacing: float, hops: int, rng) -> list[n
     return out
 
 
-def chains(m, settings, spacing: float, length: float, paths: int, seed: int) -> list[dict]:
-    """Memories rendered from the model along seeded paths, navigated in the world."""
+def chains(m, settings, spacing: float, length: float, paths: int, seed: int,
+           lost_check: bool = True) -> list[dict]:
+    """Memories rendered from the model along seeded paths, navigated in the world (with the lost
+    check, or without it: then a robot in a false minimum completes)."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     view = cam.ground_footprint(z)
     tol = 2 * z / cam.fx
@@ -137,7 +169,8 @@ def chains(m, settings, spacing: float, length: float, paths: int, seed: int) ->
                                feature_info(settings.feature))
         robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), poses[0])
         res = hybrid_servo_navigation(robot, memory, cam, settings, truth=robot.true_pose,
-                                      goal_wMc=poses[-1], max_iterations=settings.eps_t * len(poses))
+                                      goal_wMc=poses[-1], max_iterations=settings.eps_t * len(poses),
+                                      **({} if lost_check else {"lost_ratio": None}))
         err = res.final_position_error
         rows.append({"completed": res.completed, "reached": bool(res.completed and err < tol),
                      "lost": "lost" in res.reason, "false_completion": bool(res.completed and err >= tol),
@@ -267,12 +300,17 @@ def main() -> None:
           f"along {args.paths} seeded {length:.0f} m paths per year\n")
     print("| method | reached | lost | false completions | median final error | ms/iteration |")
     print("|---|---|---|---|---|---|")
-    for name, kw in methods.items():
+    variants = [(k, kw, True) for k, kw in methods.items()]
+    variants += [(k, kw, False) for k, kw in methods.items() if k == NO_LOST]
+    for name, kw, lost_check in variants:
         out = []
+        if not lost_check:
+            name += ", no lost check"
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
             st = dataclasses.replace(m.settings, **kw)
-            for r in chains(m, st, spacing_fraction * side, length, args.paths, seed=int(year)):
+            for r in chains(m, st, spacing_fraction * side, length, args.paths, seed=int(year),
+                            lost_check=lost_check):
                 out.append(r)
                 rows.append({"part": "chain", "method": name, "year": year} | r)
         n = len(out)
@@ -289,6 +327,19 @@ def main() -> None:
         for r in missions(model, worlds, tmp, args.half, methods):
             rows.append({"part": "mission"} | r)
 
+    print("\n## (e) what the data allows: distance from the goal to the cost minimum over ±20 m "
+          "(2 m grid), the single tasks' goals\n")
+    print("| feature | minimum within 2 px | median distance |\n|---|---|---|")
+    for kind in ("zn", "mind"):
+        dists = []
+        for year, world in worlds.items():
+            m = load_mission(naip_mission(tmp, model, world, args.half))
+            d = ceiling(m, FeatureSpec(kind, 1.0), args.tasks, seed=int(year))
+            dists += d
+            rows.append({"part": "ceiling", "feature": kind, "year": year, "distances_m": d})
+        print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
+              f"{np.median(dists):.1f} m |", flush=True)
+
     print("\n## (d) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
     visp = [] if args.no_visp else visp_scenario()
@@ -303,8 +354,13 @@ def main() -> None:
     chain = [r for r in rows if r["part"] == "chain"]
     mis = [r for r in rows if r["part"] == "mission"]
 
-    late = [r["final_error_m"] for r in chain + mis if r.get("false_completion")]
+    on = [r for r in chain + mis if not r["method"].endswith("no lost check")]
+    late = [r["final_error_m"] for r in on if r.get("false_completion")]
+    off = [r["final_error_m"] for r in chain if r["method"].endswith("no lost check")
+           and r.get("false_completion")]
     plans = {r["method"]: (r["d_min_m"], r["images"]) for r in mis if r.get("planned")}
+    ceil = {k: np.mean([d < 2 * z / fx for r in rows if r.get("feature") == k for d in r["distances_m"]])
+            for k in ("zn", "mind")}
 
     def rate(rs, name):
         v = [r["success"] for r in rs if r["method"] == name]
@@ -314,19 +370,23 @@ def main() -> None:
         v = [r for r in rs if r["method"] == name]
         return f"{sum(bool(r.get(key)) for r in v)}/{len(v)}"
 
-    summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}" for k in METHODS)
-               + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in METHODS)
+    chain_names = list(dict.fromkeys(r["method"] for r in chain))
+    summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}" for k in methods)
+               + f" (cost minimum within 2 px: ZN {100 * ceil['zn']:.0f} %, MIND {100 * ceil['mind']:.0f} %)"
+               + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px: " + ", ".join(f"{k} {reached(mis, k, 'reached_2px')}"
-                                                        for k in METHODS)) if mis else "")
+                                                        for k in methods)) if mis else "")
                + "; plans d_min / images: " + ", ".join(
-                   f"{k} {plans[k][0]:.0f} m / {plans[k][1]}" for k in METHODS if k in plans)
-               + f"; completions beyond 2 px: {len(late)}"
+                   f"{k} {plans[k][0]:.0f} m / {plans[k][1]}" for k in methods if k in plans)
+               + f"; completions beyond 2 px with the lost check: {len(late)}"
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
+               + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap + levels 3")))
     save("bench_crossdate", rows, summary=summary,
          what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
-               "pyramid ZN, bootstrap + pyramid; single tasks, memory chains, planned missions"),
+               "pyramid ZN, bootstrap + pyramid, pyramid MIND; single tasks, memory chains, planned "
+               "missions, and where each feature's cost minimum lies"),
          meta={"years": list(worlds), "tasks_per_offset": args.tasks, "paths": args.paths,
                "offset_fractions": list(fractions), "spacing_fraction": spacing_fraction,
                "image": [160, 120], "fx": fx, "altitude_m": z, "dof": 2, "workers": 1,
