@@ -48,11 +48,10 @@ def _mcap_arg(p: argparse.ArgumentParser) -> None:
                    help="also record an MCAP log (ROS 2 messages: images, commands, true pose, cost)")
 
 
-def _memory_args(p: argparse.ArgumentParser, written: str, switching_help: str | None = None) -> None:
-    """``--memory`` (a memory folder written by ``plan``), ``--out`` (where ``written`` goes) and
-    ``--switching`` (the memory access; default: ``[servo] switching``)."""
-    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
-    p.add_argument("--out", required=True, help=f"output folder; {written} is written there")
+def _memory_args(p: argparse.ArgumentParser, switching_help: str | None = None, by: str = "plan") -> None:
+    """``--memory`` (a memory folder written by ``by``) and ``--switching`` (the memory access;
+    default: ``[servo] switching``)."""
+    p.add_argument("--memory", required=True, help=f"visual memory folder written by {by}")
     p.add_argument("--switching", choices=SWITCHING, default=None, help=switching_help)
 
 
@@ -64,59 +63,51 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"servonav {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
 
-    def add(name: str) -> argparse.ArgumentParser:
-        return sub.add_parser(name, help=COMMANDS[name], description=COMMANDS[name])
+    def add(name: str, written: str | None = None, what: str | None = "MISSION") -> argparse.ArgumentParser:
+        """The subcommand ``name``: its ``WHAT.toml`` argument and ``--out`` (where ``written`` goes)."""
+        p = sub.add_parser(name, help=COMMANDS[name], description=COMMANDS[name])
+        if what is not None:
+            _mission_arg(p, what)
+        if written is not None:
+            p.add_argument("--out", required=True, help=f"output folder; {written} is written there")
+        return p
 
-    p = add("demo")
+    p = add("demo", what=None)
     p.add_argument("--out", required=True, help="output folder (created)")
     p.add_argument("--quick", action="store_true", help="smaller mission, for a smoke test")
 
-    p = add("servo")
-    _mission_arg(p, "TASK")
-    p.add_argument("--out", required=True, help="output folder; servo.json is written there")
+    p = add("servo", "servo.json", "TASK")
     p.add_argument("--config", choices=("virtual", "hybrid", "real"), default="virtual",
                    help="virtual: model only; hybrid: world images to a model target; real: both world")
     _mcap_arg(p)
 
-    p = add("domain")
-    _mission_arg(p)
-    p.add_argument("--out", required=True, help="output folder; domain.json is written there")
+    p = add("domain", "domain.json")
     p.add_argument("--config", choices=("virtual", "hybrid", "real"), default="virtual",
                    help="virtual: model only; hybrid: robot in the world to model images; real: world "
                         "images to world images (thesis Table 6.1)")
     p.add_argument("--dof", default=None, help="override [servo] dof (2, 4, 6 or names)")
 
-    p = add("plan")
-    _mission_arg(p)
-    p.add_argument("--out", required=True, help="output folder; memory/ and plan.json are written there")
+    add("plan", "memory/ and plan.json")
 
-    p = add("navigate")
-    _mission_arg(p)
-    _memory_args(p, "navigation.json",
-                 "memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
+    p = add("navigate", "navigation.json")
+    _memory_args(p, "memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
                  "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
-
     _mcap_arg(p)
 
-    p = add("replay")
-    _mission_arg(p)
-    _memory_args(p, "replay.json", "memory access criterion (default: [servo] switching)")
+    p = add("replay", "replay.json")
+    _memory_args(p, "memory access criterion (default: [servo] switching)")
     p.add_argument("--frames", required=True,
                    help="recorded frames: a folder of images (optional times.csv) or an MCAP file")
     p.add_argument("--topic", default="/camera/image", help="image topic of an MCAP file")
 
-    p = add("fly")
-    _mission_arg(p)
-    p.add_argument("--memory", required=True, help="visual memory folder written by plan")
+    p = add("fly", "navigation.json")
+    _memory_args(p)
     p.add_argument("--mavlink", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:14540")
     p.add_argument("--images", required=True, help="HOST:PORT of the vehicle's framed image stream (TCP)")
     p.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame = link lost")
-    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
-    p.add_argument("--switching", choices=SWITCHING, default=None)
     _mcap_arg(p)
 
-    p = add("vehicle")
-    _mission_arg(p)
+    p = add("vehicle", "vehicle.json")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on")
     p.add_argument("--mavlink-port", type=int, default=14540, help="UDP port for MAVLink setpoints")
     p.add_argument("--image-port", type=int, default=5600, help="TCP port of the image stream")
@@ -124,20 +115,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the ground station")
     p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: when "
                    "the ground station disconnects)")
-    p.add_argument("--out", required=True, help="output folder; vehicle.json is written there")
 
-    p = add("teach")
-    _mission_arg(p)
-    p.add_argument("--out", required=True, help="output folder; memory/ and teach.json are written there")
+    add("teach", "memory/ and teach.json")
 
-    p = add("repeat")
-    _mission_arg(p)
+    p = add("repeat", "navigation.json")
     p.add_argument("--memory", required=True, help="visual memory folder written by teach")
-    p.add_argument("--out", required=True, help="output folder; navigation.json is written there")
     p.add_argument("--round-trip", action="store_true", help="go to the last goal and come back")
     _mcap_arg(p)
 
-    p = add("report")
+    p = add("report", what=None)
     p.add_argument("dir", help="an output folder of demo/plan/navigate/servo/teach/repeat")
     return parser
 

@@ -163,75 +163,77 @@ def convergence_domain(
     config: str = "virtual",
     dof: tuple[int, ...] = (),
     done: Callable[[int], None] | None = None,
+    *,
+    until_min: bool = False,
+    search: str = "sweep",
 ) -> DomainResult:
-    """Evaluate the convergence domain around ``center_wMc`` (4x4) along ``directions`` (k, 3).
+    """Evaluate the convergence domain around ``center_wMc`` (4x4, camera in the world) along
+    ``directions`` (k, 3; unit vectors, world frame).
 
-    ``delta`` is the step δ (metres); ``workers`` a :class:`Workers` pool (whose context must be
-    ``checker``) or a number of processes. Directions run in parallel, steps within one in order;
-    ``done(j)`` is called as direction ``j``'s extent is collected (progress).
+    ``delta`` is the step δ (metres), ``max_steps`` the cap of one direction (steps of δ); ``workers``
+    a pool (:class:`Workers`, or the engine's, whose context must be ``checker``) or a number of
+    processes; ``config`` and ``dof`` (indices) are recorded in the result. Directions run in
+    parallel, steps within one in order; ``done(j)`` is called as direction ``j``'s extent is
+    collected (progress).
+
+    ``until_min`` (the planner's :func:`domain_min`): d_min only, directions in lock-step: step k
+    (the tasks from k·δ, all directions in parallel) runs only when every direction converged at
+    k − 1, so the evaluation stops at the first failure of any direction. The same d_min (the smallest
+    extent is the first failure, minus δ) for 3^m − 1 tasks per step up to d_min instead of every
+    direction's whole extent; the extents of the directions that did not fail are lower bounds
+    (``lower_bound``). There ``search = "bisect"`` (beyond the thesis, ``[planning] domain_search``):
+    steps 1, 2, 4, 8, … until one direction fails, then bisection between the last step where all
+    converged and that one. Where every direction converges from each step up to its extent and from
+    none beyond (the assumption under which the sweep stops at the first failure), it finds the same
+    d_min with about 2 log2(d_min / δ) steps instead of d_min / δ.
     """
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
+    if search not in ("sweep", "bisect"):
+        raise ValueError(f"unknown domain search {search!r}; expected sweep or bisect")
     t0 = time.perf_counter()
-    own = not isinstance(workers, Workers)
+    own = isinstance(workers, int)  # else a pool (parallel.Workers, engine.RayWorkers) of ``checker``
     pool = Workers(checker, workers) if own else workers
+    center, dirs = np.asarray(center_wMc, float), np.asarray(directions, float)
     try:
-        items = [(np.asarray(center_wMc, float), np.asarray(d, float), float(delta), int(max_steps))
-                 for d in directions]
-        out = pool.map(_sweep, items, done, on=checker)
+        if until_min:
+            ext, tasks, iters, capped, reasons = _lock_step(checker, pool, center, dirs, float(delta),
+                                                            int(max_steps), search)
+        else:
+            items = [(center, np.asarray(d, float), float(delta), int(max_steps)) for d in directions]
+            out = pool.map(_sweep, items, done, on=checker)
+            ext, capped, reasons = [o[0] for o in out], [o[3] for o in out], [o[4] for o in out]
+            tasks, iters = sum(o[1] for o in out), sum(o[2] for o in out)
     finally:
         if own:
             pool.close()
-    extents = [o[0] for o in out]
-    return DomainResult(
-        extents, float(min(extents)), time.perf_counter() - t0, np.asarray(directions),
-        np.asarray(center_wMc, float), float(delta), config, tuple(dof),
-        sum(o[1] for o in out), sum(o[2] for o in out), [o[3] for o in out], [o[4] for o in out],
-    )
+    return DomainResult(ext, float(min(ext)), time.perf_counter() - t0, dirs, center, float(delta),
+                        config, tuple(dof), tasks, iters, capped, reasons, lower_bound=until_min)
+
+
+def domain_min(checker: NavigabilityChecker, center_wMc: np.ndarray, directions: np.ndarray,
+               delta: float, max_steps: int = 200, workers: Workers | int = 1, config: str = "virtual",
+               dof: tuple[int, ...] = (), search: str = "sweep") -> DomainResult:
+    """d_min only (:func:`convergence_domain` with ``until_min``): what the planner needs."""
+    return convergence_domain(checker, center_wMc, directions, delta, max_steps, workers, config, dof,
+                              until_min=True, search=search)
 
 
 def _step(checker: NavigabilityChecker, item) -> tuple[bool, int, str]:
-    """One task of :func:`domain_min`: ``item = (centre, target, start)``."""
+    """One task of the lock-step search: ``item = (centre, target, start)``."""
     center, target, start = item
     v = checker.judge(start, target, center)
     return v.navigable, v.iterations, v.reason
 
 
-def domain_min(
-    checker: NavigabilityChecker,
-    center_wMc: np.ndarray,
-    directions: np.ndarray,
-    delta: float,
-    max_steps: int = 200,
-    workers: Workers | int = 1,
-    config: str = "virtual",
-    dof: tuple[int, ...] = (),
-    search: str = "sweep",
-) -> DomainResult:
-    """d_min only, directions in lock-step: step k (the tasks from k·δ, all directions in parallel)
-    runs only when every direction converged at k − 1, so the evaluation stops at the first failure
-    of any direction. The same d_min as :func:`convergence_domain` (the smallest extent is the first
-    failure, minus δ) for 3^m − 1 tasks per step up to d_min instead of every direction's whole
-    extent; the extents of the directions that did not fail are lower bounds (``lower_bound``).
-
-    ``search = "bisect"`` (beyond the thesis, ``[planning] domain_search``): steps 1, 2, 4, 8, … until
-    one direction fails, then bisection between the last step where all converged and that one. Where
-    every direction converges from each step up to its extent and from none beyond (the assumption
-    under which the sweep stops at the first failure), it finds the same d_min with about
-    2 log2(d_min / δ) steps instead of d_min / δ."""
-    if delta <= 0:
-        raise ValueError(f"delta must be positive, got {delta}")
-    t0 = time.perf_counter()
-    own = isinstance(workers, int)  # else a pool (parallel.Workers, engine.RayWorkers) of ``checker``
-    pool = Workers(checker, workers) if own else workers
-    center = np.asarray(center_wMc, float)
-    dirs = np.asarray(directions, float)
+def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.ndarray, delta: float,
+               max_steps: int, search: str) -> tuple[list[float], int, int, list[bool], list[str]]:
+    """The lock-step search of :func:`convergence_domain` (``until_min``): ``(extents, tasks,
+    iterations, capped, reasons)``."""
     target = checker.target(center)
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
     tasks = iters = 0
-    if search not in ("sweep", "bisect"):
-        raise ValueError(f"unknown domain search {search!r}; expected sweep or bisect")
 
     def probe(k: int) -> list[tuple[bool, int, str]]:
         nonlocal tasks, iters
@@ -245,36 +247,31 @@ def domain_min(
         iters += sum(o[1] for o in out)
         return out
 
-    try:
-        if search == "sweep":
-            steps = iter(range(1, max_steps + 1))
+    if search == "sweep":
+        steps = iter(range(1, max_steps + 1))
+    else:
+        doubling = [2 ** i for i in range(max_steps.bit_length()) if 2 ** i <= max_steps]
+        steps = iter(doubling + ([max_steps] if doubling[-1] != max_steps else []))
+    lo, hi, fail = 0, None, None  # all converged at lo; some direction failed at hi
+    for k in steps:
+        out = probe(k)
+        if all(o[0] for o in out):
+            lo = k
+            continue
+        hi, fail = k, out
+        break
+    while hi is not None and hi - lo > 1:  # bisect only: the sweep has hi = lo + 1
+        mid = (lo + hi) // 2
+        out = probe(mid)
+        if all(o[0] for o in out):
+            lo = mid
         else:
-            doubling = [2 ** i for i in range(max_steps.bit_length()) if 2 ** i <= max_steps]
-            steps = iter(doubling + ([max_steps] if doubling[-1] != max_steps else []))
-        lo, hi, fail = 0, None, None  # all converged at lo; some direction failed at hi
-        for k in steps:
-            out = probe(k)
-            if all(o[0] for o in out):
-                lo = k
-                continue
-            hi, fail = k, out
-            break
-        while hi is not None and hi - lo > 1:  # bisect only: the sweep has hi = lo + 1
-            mid = (lo + hi) // 2
-            out = probe(mid)
-            if all(o[0] for o in out):
-                lo = mid
-            else:
-                hi, fail = mid, out
-        for j in range(len(dirs)):
-            ext[j] = lo * delta
-            if fail is not None:
-                capped[j] = False
-                reasons[j] = fail[j][2] if not fail[j][0] else "converging (stopped at d_min)"
-                if fail[j][0]:
-                    ext[j] = hi * delta
-    finally:
-        if own:
-            pool.close()
-    return DomainResult(ext, float(min(ext)), time.perf_counter() - t0, dirs, center, float(delta),
-                        config, tuple(dof), tasks, iters, capped, reasons, lower_bound=True)
+            hi, fail = mid, out
+    for j in range(len(dirs)):
+        ext[j] = lo * delta
+        if fail is not None:
+            capped[j] = False
+            reasons[j] = fail[j][2] if not fail[j][0] else "converging (stopped at d_min)"
+            if fail[j][0]:
+                ext[j] = hi * delta
+    return ext, tasks, iters, capped, reasons

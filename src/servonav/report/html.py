@@ -89,31 +89,40 @@ def json_table(name: str, data: dict) -> str:
     return f'<h2 id="{html.escape(name)}">{html.escape(name)}.json</h2>{where}<table>{"".join(rows)}</table>'
 
 
+def _navigation_line(nav: dict) -> str:
+    err = nav.get("final_position_error_m")
+    state = '<span class="ok">reached the goal</span>' if nav.get("reached_goal") else \
+        '<span class="bad">did not reach the goal</span>'
+    return (f"Navigation {state} ({html.escape(str(nav.get('reason', '')))}): "
+            f"{_fmt(nav.get('iterations'))} iterations, {_fmt(nav.get('memory_updates'))} memory "
+            f"updates, final position error "
+            f"{'–' if err is None else f'{err * 1e3:.3g} mm'}, {_fmt(nav.get('seconds'))} s.")
+
+
+def _plan_line(plan: dict) -> str:
+    return (f"Plan: d_min = {_fmt((plan.get('d_min_m') or 0) * 1e3)} mm, "
+            f"{_fmt(plan.get('nodes_initial'))} lattice nodes, {_fmt(plan.get('edges_evaluated'))} "
+            f"edges evaluated ({_fmt(plan.get('edges_rejected'))} rejected), memory of "
+            f"{_fmt(plan.get('memory_size'))} images, {_fmt(plan.get('seconds'))} s.")
+
+
+def _domain_line(dom: dict) -> str:
+    return (f"Convergence domain: d_min = {_fmt((dom.get('d_min_m') or 0) * 1e3)} mm "
+            f"({_fmt(dom.get('seconds'))} s).")
+
+
+def _servo_line(servo: dict) -> str:
+    state = "converged" if servo.get("converged") else "did not converge"
+    return f"Positioning task: {state} after {_fmt(servo.get('iterations'))} iterations."
+
+
+_SUMMARY_LINES = (("navigation", _navigation_line), ("plan", _plan_line), ("domain", _domain_line),
+                  ("servo", _servo_line))
+
+
 def _summary(outputs: dict[str, dict]) -> str:
-    items = []
-    nav = outputs.get("navigation")
-    if nav:
-        err = nav.get("final_position_error_m")
-        state = '<span class="ok">reached the goal</span>' if nav.get("reached_goal") else \
-            '<span class="bad">did not reach the goal</span>'
-        items.append(f"Navigation {state} ({html.escape(str(nav.get('reason', '')))}): "
-                     f"{_fmt(nav.get('iterations'))} iterations, {_fmt(nav.get('memory_updates'))} memory "
-                     f"updates, final position error "
-                     f"{'–' if err is None else f'{err * 1e3:.3g} mm'}, {_fmt(nav.get('seconds'))} s.")
-    plan = outputs.get("plan")
-    if plan:
-        items.append(f"Plan: d_min = {_fmt((plan.get('d_min_m') or 0) * 1e3)} mm, "
-                     f"{_fmt(plan.get('nodes_initial'))} lattice nodes, {_fmt(plan.get('edges_evaluated'))} "
-                     f"edges evaluated ({_fmt(plan.get('edges_rejected'))} rejected), memory of "
-                     f"{_fmt(plan.get('memory_size'))} images, {_fmt(plan.get('seconds'))} s.")
-    dom = outputs.get("domain")
-    if dom:
-        items.append(f"Convergence domain: d_min = {_fmt((dom.get('d_min_m') or 0) * 1e3)} mm "
-                     f"({_fmt(dom.get('seconds'))} s).")
-    servo = outputs.get("servo")
-    if servo:
-        items.append(f"Positioning task: {'converged' if servo.get('converged') else 'did not converge'} "
-                     f"after {_fmt(servo.get('iterations'))} iterations.")
+    """One line per output of the folder that has one (navigation, plan, domain, positioning task)."""
+    items = [line(outputs[name]) for name, line in _SUMMARY_LINES if outputs.get(name)]
     return "<ul>" + "".join(f"<li>{i}</li>" for i in items) + "</ul>" if items else ""
 
 

@@ -114,8 +114,8 @@ class MujocoDrone:
         latency_s: simulated image latency (s).
         timestep: physics step (s); the controller runs at every step.
         max_speed: horizontal/vertical speed set-point bound (m/s); max_tilt: radians.
-        world: the :class:`~servonav.worlds.world.World` whose effects every frame gets (dropped
-            frames, occluders, light, blur, noise: the same as its own renderer's); None: none.
+        world: the world whose effects (:meth:`~servonav.worlds.world.World.drop`, ``occlude``,
+            ``sensor_effects``) each frame gets, as its own renderer's do; None: none.
     """
 
     def __init__(
