@@ -30,7 +30,7 @@ from servonav.geometry import nadir
 from servonav.planning import Planner, PlanParams, ServoNavigability
 from servonav.planning.stage import BLOCKS
 from servonav.scene import PlanarScene
-from servonav.sensors.camera import CameraSensor
+from servonav.sensors.plane_camera import CameraSensor
 from servonav.servo import ServoSettings
 from servonav.synth import aerial_texture
 

@@ -46,7 +46,7 @@ from servonav.geometry import nadir  # noqa: E402
 from servonav.planning import Planner, PlanParams, ServoNavigability  # noqa: E402
 from servonav.planning.stage import EARLY_EXIT_RATIO  # noqa: E402
 from servonav.scene import PlanarScene, read_texture  # noqa: E402
-from servonav.sensors.camera import CameraSensor  # noqa: E402
+from servonav.sensors.plane_camera import CameraSensor  # noqa: E402
 from servonav.servo import ServoSettings  # noqa: E402
 from servonav.synth import aerial_texture  # noqa: E402
 

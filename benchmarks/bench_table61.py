@@ -33,7 +33,7 @@ from servonav.control import dof_indices
 from servonav.geometry import nadir
 from servonav.planning import ServoNavigability, convergence_domain, lattice_directions
 from servonav.scene import PlanarScene
-from servonav.sensors.camera import CameraSensor
+from servonav.sensors.plane_camera import CameraSensor
 from servonav.servo import ServoSettings
 from servonav.synth import aerial_texture
 from servonav.worlds.kinematic import KinematicRobot

@@ -18,7 +18,7 @@ from servonav.planning import (
     tessellate,
 )
 from servonav.planning.convergence_domain import domain_min
-from servonav.planning.sensory_memory import concatenate
+from servonav.planning.virtual_memory import concatenate
 
 
 class PositionSensor:

@@ -20,7 +20,7 @@ from servonav.planning.kinggraph import CLIMB_WEIGHT, TIE
 from servonav.planning.tessellate import default_band
 from servonav.pns import navigate_mission, plan_mission
 from servonav.scene import PlanarScene
-from servonav.sensors.camera import CameraSensor
+from servonav.sensors.plane_camera import CameraSensor
 
 COSTS = ("distance", "memory", "energy")
 

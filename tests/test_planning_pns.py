@@ -16,7 +16,7 @@ from servonav.mission import load_mission
 from servonav.planning import Planner, PlanParams, ServoNavigability
 from servonav.render import render
 from servonav.scene import PlanarScene
-from servonav.sensors.camera import CameraSensor
+from servonav.sensors.plane_camera import CameraSensor
 from servonav.servo import ServoSettings
 
 CAM = Camera(80, 60, 100.0, 100.0)  # footprint 0.2 x 0.15 m at 0.25 m

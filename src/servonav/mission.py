@@ -189,7 +189,7 @@ class ServoTable(_Strict):
     eps_d: Positive = _SERVO.eps_d  # final position error [m]
     eps_o: Positive = _SERVO.eps_o  # each final rotation error [rad]
     eps_t: Annotated[int, Field(strict=True, gt=0)] = _SERVO.eps_t  # iterations per task
-    eps_v: Positive = _SERVO.eps_v  # ‖u‖ threshold [m/s and rad/s mixed, Eq. 4.5]
+    eps_v: Positive = _SERVO.eps_v  # ‖u‖ threshold, Eq. 4.5: unweighted norm of (v [m/s], ω [rad/s])
     dt: Positive = _SERVO.dt  # [s] per iteration
     depth: Literal["plane", "constant"] = _SERVO.depth
     constant_z: Positive | None = _SERVO.constant_z  # [m]
@@ -312,10 +312,11 @@ class PTRTable(_Strict):
     eps_slope: Positive | None = None
     eps_slope_px: Positive = 0.02
     eps_e: Positive = 0.1  # update: per-pixel GZN cost threshold [GZN units², e·e / n]
-    floor_patience: Annotated[int, Field(ge=0)] = 10  # update also on the element's cost floor
+    floor_patience: Annotated[int, Field(ge=0)] = 10  # update also on the element's cost floor [images]
     # positioning (3.6.1): hover while the per-pixel cost C <= eps_min, servo while eps_min < C < eps_max;
-    # C >= eps_max: failed [GZN²]. Not the thesis' ratio (ptr.HOVER_RATIO x eps_max): with it the
-    # simulated quadrotor drifts out of the view (benchmarks/bench_ptr.py shows both).
+    # C >= eps_max: failed [per-pixel GZN cost e·e / n, GZN units²]. Not the thesis' ratio
+    # (ptr.HOVER_RATIO x eps_max): with it the simulated quadrotor drifts out of the view
+    # (benchmarks/bench_ptr.py shows both).
     eps_min: Positive = 0.01
     eps_max: Positive = 1.5
     settle: Annotated[int, Field(strict=True, ge=0)] = 20  # null twists after each memory update [iterations]

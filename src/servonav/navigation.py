@@ -41,11 +41,11 @@ from .robots import FrameTap
 from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
-LOST_RATIO = 0.8  # the lost check without calibration: see hybrid_servo_navigation
-LOST_CONTRAST = 0.5  # the calibrated lost check: see hybrid_servo_navigation
-LOST_MIN_CORRELATION = 0.25  # ... and the least correlation with the element it needs (place_contrast)
-COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next)
-BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch there)
+LOST_RATIO = 0.8  # the lost check without calibration, cost(element) / cost(neighbour) [dimensionless]
+LOST_CONTRAST = 0.5  # the calibrated lost check: least seen / predicted place contrast [dimensionless]
+LOST_MIN_CORRELATION = 0.25  # ... and the least correlation with the element it needs [-1..1]
+COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next) [dimensionless]
+BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch); ρ: cost ratio [dimensionless]
 
 
 @dataclass
@@ -422,7 +422,7 @@ def hybrid_servo_navigation(
     return res
 
 
-FLOOR_RISE = 3.0  # "error" switching: a floor may be at most this many times the lowest one met
+FLOOR_RISE = 3.0  # "error" switching: a floor may be at most this many times the lowest one met [ratio]
 
 
 def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[float]):

@@ -2,7 +2,7 @@
 Servoing (thesis ch. 6-7), and the mission-level runs the command line offers.
 
 PNS is one set of plug-ins of the sensor-agnostic SNA stages: a camera over a planar textured scene
-(:class:`~servonav.sensors.camera.CameraSensor`), ZN/GZN luminance servoing (:mod:`servonav.servo`),
+(:class:`~servonav.sensors.plane_camera.CameraSensor`), ZN/GZN luminance servoing (:mod:`servonav.servo`),
 judged by :class:`~servonav.planning.navigability.ServoNavigability`; the robot and its world come
 from ``[world]`` (:mod:`servonav.worlds.factory`). This module is the only place that reads a
 :class:`~servonav.mission.Mission` to build them: the planner (:class:`~servonav.planning.Planner`),
@@ -45,9 +45,9 @@ from .planning.convergence_domain import DomainResult
 from .planning.edges import EdgeStore
 from .planning.navigability import ServoNavigability
 from .planning.routes import Route, RoutePlan, network_routes, plan_routes
-from .planning.sensory_memory import build_memory
 from .planning.stage import EARLY_EXIT_RATIO, Planner, PlanResult, pair_domain
-from .sensors.camera import CameraSensor
+from .planning.virtual_memory import build_memory
+from .sensors.plane_camera import CameraSensor
 from .worlds.factory import make_robot, make_world
 from .worlds.world import World
 

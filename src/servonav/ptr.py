@@ -248,7 +248,7 @@ def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
 # per-pixel cost (``hover_servo(eps_min=None)``). The ``[ptr] eps_min`` default is lower: with the ratio
 # the simulated quadrotor hovers until it has drifted most of a view (benchmarks/bench_ptr.py).
 SETTLE_ITERATIONS = 20
-HOVER_RATIO = 1.4e5 / 2e5  # ε_min / ε_max
+HOVER_RATIO = 1.4e5 / 2e5  # ε_min / ε_max [dimensionless]
 
 
 class _Settle(RobotWrapper):
@@ -353,7 +353,8 @@ def repeat(
     floor_patience: int | None = None,
 ) -> RepeatResult:
     """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion: the
-    robot servos to element ``l`` until its per-pixel GZN cost falls below ``eps_e``, then to ``l + 1``;
+    robot servos to element ``l`` until its per-pixel GZN cost (``e·e / n``, GZN units²) falls below
+    ``eps_e``, then to ``l + 1``;
     the leg ends when the last element meets it (``settings.eps_t`` bounds each element).
 
     ``round_trip`` adds the return leg through the reversed memory, from wherever the first leg ended.
@@ -489,7 +490,9 @@ def hover_servo(
 
     Runs the one positioning-task loop with the :class:`HoverSwitch` law; it ends early only when the
     cost reaches ``eps_max`` (failed) or the robot faults. ``truth`` is read by the logger only.
-    ``eps_min=None`` takes the thesis' ratio, :data:`HOVER_RATIO` × ``eps_max``.
+    ``eps_min=None`` takes the thesis' ratio, :data:`HOVER_RATIO` × ``eps_max``. Both thresholds
+    are per-pixel costs ``e·e / n`` [feature units²: GZN units² for PT&R's feature]; ``iterations``
+    [images].
     """
     eps_min = HOVER_RATIO * eps_max if eps_min is None else eps_min
     st = dataclasses.replace(settings, eps_t=int(iterations), eps_d=0.0, stall=0.0, patience=10**9,

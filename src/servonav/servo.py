@@ -78,11 +78,14 @@ class ServoSettings:
         dof: controlled DoF as sorted twist indices ``0..5`` = vx vy vz wx wy wz (camera frame).
             Given as a count (2, 4, 6, ...: :func:`~servonav.control.dof_indices` presets), a list of
             names (``["vx", "wz"]``) or indices, it is stored as the index tuple.
-        eps_d: evaluation criterion ε_d: final position error [m].
+        eps_d: evaluation criterion ε_d: final position error [m] (Euclidean, world frame).
         eps_o: evaluation criterion ε_o: each final rotation error |θu_i| [rad].
         eps_t: ε_t, iteration bound of one task [iterations].
-        eps_v: navigability criterion ε_v on ‖u‖, the 6-vector norm of the twist that mixes
-            [m/s] and [rad/s] (Eq. 4.5; with dt = 1 s, metres and radians per iteration).
+        eps_v: navigability criterion ε_v on ‖u‖ (Eq. 4.5): the plain Euclidean norm of the
+            camera-frame twist ``u = (v, ω)`` (6,), zero on the uncontrolled DoF, whose translation
+            ``v`` is in [m/s] and rotation ``ω`` in [rad/s] with no weighting between them (1 rad/s
+            counts as 1 m/s), so ε_v is in [m/s] for a translation-only task and mixed otherwise;
+            with dt = 1 s, metres and radians per iteration.
         dt: time the robot integrates each command for [s].
         depth: "plane" (exact per-pixel Z at the desired pose) | "constant" (``constant_z``).
         constant_z: the constant depth [m] (None: the camera height of the desired pose, or 1 m).

@@ -2,11 +2,11 @@
 
 The planner is sensor-agnostic (OMPL-like): it talks to a :class:`~.interfaces.SensorModel` (a
 measurement at a pose) and a :class:`~.interfaces.NavigabilityChecker` (is the edge a -> b navigable
-by a positioning task?). PNS is one set of plug-ins (:mod:`servonav.sensors.camera`), the range
+by a positioning task?). PNS is one set of plug-ins (:mod:`servonav.sensors.plane_camera`), the range
 profile over a height map another (:mod:`servonav.sensors.altimeter`).
 
 Blocks: :mod:`.convergence_domain`, :mod:`.tessellate`, :mod:`.kinggraph`, :mod:`.astar`,
-:mod:`.sensory_memory`, :mod:`.navigability`, :mod:`.graph_update`; :mod:`.stage` chains them.
+:mod:`.virtual_memory`, :mod:`.navigability`, :mod:`.graph_update`; :mod:`.stage` chains them.
 The PNS instantiation from a mission file is the composition root's, :mod:`servonav.pns`.
 """
 

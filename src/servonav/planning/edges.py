@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from .interfaces import NavigabilityChecker, Verdict
-from .sensory_memory import pose_key
+from .virtual_memory import pose_key
 
 TARGET_BUDGET = 768 * 2**20  # bytes of targets kept per process
 

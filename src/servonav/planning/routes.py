@@ -25,7 +25,7 @@ import numpy as np
 
 from ..memory import SensoryMemory
 from .edges import EdgeStore
-from .sensory_memory import build_memory, pose_key
+from .virtual_memory import build_memory, pose_key
 
 
 @dataclass(frozen=True)

@@ -46,10 +46,10 @@ from .graph_update import edge_positions, reinitialize, remove_rejected
 from .interfaces import NavigabilityChecker, SensorModel, Verdict
 from .kinggraph import CLIMB_WEIGHT, KingGraph
 from .parallel import DEADLINE_S, Workers, usable_cpus
-from .sensory_memory import MeasurementCache, concatenate, pose_key
 from .tessellate import lattice_nodes, tessellate
+from .virtual_memory import MeasurementCache, concatenate, pose_key
 
-EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails once its error doubled (servo.py)
+EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails past this multiple of its starting error [m/m]
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
 
 
@@ -239,7 +239,8 @@ class Planner:
 
     # -- helpers ------------------------------------------------------------------------------------
     @property
-    def workers(self) -> Workers:
+    def pool(self) -> Workers:
+        """The worker processes (or Ray tasks) of every stage, started on first use."""
         if self._pool is None and self.params.engine == "local":  # one pool for every stage, forked once
             domain = (self.domain_checker, self.checker, *(self.estimate_checkers or ()))
             self._pool = Workers(EdgeJudge(self.checker), self.params.workers, others=domain,
@@ -251,7 +252,7 @@ class Planner:
 
     def _domain_pool(self, checker: NavigabilityChecker):
         if self.params.engine == "local":
-            return self.workers
+            return self.pool
         pool = self._dpools.get(id(checker))
         if pool is None:
             pool = self._dpools[id(checker)] = make_workers(checker, self.params.workers, "ray",
@@ -291,7 +292,7 @@ class Planner:
                 continue
             seen.add(k)
             todo.append((k, e))
-        pool = self.workers
+        pool = self.pool
         batch = max(1, len(todo) if self.store is None else 2 * pool.n)
         for i in range(0, len(todo), batch):
             part = todo[i:i + batch]
@@ -480,12 +481,13 @@ class Planner:
         poses, gidx = concatenate([pp.path for pp in pairs]) if ok else ([], [])
         reason = "navigable path found" if ok else pairs[-1].reason
         return PlanResult(ok, reason, pairs, poses, gidx, [np.asarray(g) for g in goals],
-                          time.perf_counter() - self._t0, dict(self.times), self.workers_n,
+                          time.perf_counter() - self._t0, dict(self.times), self.worker_count,
                           extra={"domain_evaluations": len(self._centres),
                                  "domains_shared": self.domains_shared})
 
     @property
-    def workers_n(self) -> int:
+    def worker_count(self) -> int:
+        """How many workers judge edges: ``[planning] workers`` capped at the usable CPUs (0: all)."""
         return min(self.params.workers, usable_cpus()) if self.params.workers else usable_cpus()
 
 

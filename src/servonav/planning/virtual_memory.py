@@ -1,4 +1,5 @@
-"""Virtual sensory memory (fig. 4.2) and sensory memory generation.
+"""Virtual sensory memory (fig. 4.2) and sensory memory generation: the memory of a planned path
+(named "virtual" beside :mod:`servonav.memory`, the memory on disk it builds).
 
 * :class:`MeasurementCache`: the measurements of the model along a proposed path (rendered once per
   pose, whatever the number of proposals that visit it).

@@ -1,4 +1,8 @@
-"""PNS sensor model: a perspective camera over a planar textured scene (renders the model)."""
+"""PNS sensor model: a perspective camera over the planar textured scene model (renders the model).
+
+Named for what it is beside :mod:`servonav.camera` (the pinhole model it uses): the SNA sensor plug-in
+of PNS, as :mod:`.altimeter` is the range-beam one.
+"""
 
 from __future__ import annotations
 
