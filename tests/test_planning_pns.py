@@ -193,3 +193,28 @@ def test_domain_real_and_estimated(tmp_path, aerial_tex):
     assert est["r"] == pytest.approx(r)
     assert plan["pairs"][0]["d_min_m"] == pytest.approx(r * est["virtual_d_min_m"])
     assert plan["d_min_m"] > 0
+
+
+def test_an_edge_is_judged_by_one_positioning_task_from_its_start(aerial_tex):
+    """The verdict is that of one task started at a: the robot sees exactly the verdict's images, and a
+    task that fails does not get a second try from where the first one ended."""
+    from servonav.worlds.kinematic import KinematicRobot
+
+    scene = PlanarScene(aerial_tex, (0.8, 0.6))
+    sensor = CameraSensor(scene, CAM)
+    seen = []
+
+    def robot(wMc):
+        def view(M):
+            seen.append(1)
+            return sensor.measure(M)
+
+        return KinematicRobot(view, wMc)
+
+    st = ServoSettings.make(dof=2, eps_d=5e-4)
+    chk = ServoNavigability(sensor, st, robot)
+    b = nadir(0.0, 0.0, 0.25)
+    for a in (nadir(0.004, 0.0, 0.25), nadir(0.15, 0.0, 0.25)):  # one that converges, one that does not
+        seen.clear()
+        v = chk.judge_edge(a, b)
+        assert len(seen) == v.iterations, v.reason

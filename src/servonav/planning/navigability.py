@@ -67,15 +67,12 @@ class ServoNavigability:
             robot = KinematicRobot(self.sensor.measure, wMc_a)
         else:
             robot = self.robot_factory(wMc_a)
-        res = positioning_task(robot, target, self.settings, "evaluation", wMc_b, robot.true_pose,
-                               log=False)
-        unusable = res.iterations == 0 and res.outcome is Outcome.SINGULAR
         st = self.settings
         if st.bootstrap and st.bootstrap_max is None:  # the gate navigation will apply on this edge
             pos = np.stack([wMc_a[:3, 3], wMc_b[:3, 3]])
             st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(pos, 1, 0.0))
         res = positioning_task(robot, target, st, "evaluation", wMc_b, robot.true_pose, log=False)
-        unusable = (not res.converged and res.iterations == 0 and res.reason.startswith("singular"))
+        unusable = res.iterations == 0 and res.outcome is Outcome.SINGULAR
         return Verdict(bool(res.converged), res.reason, res.iterations, res.position_error,
                        res.seconds, unusable, res.outcome)
 
