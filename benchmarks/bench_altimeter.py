@@ -60,8 +60,7 @@ def navigate(sensor: RangeProfileSensor, st: ServoSettings, poses: list[np.ndarr
                            [sensor.measure(M)[0] for M in poses], sensor.description(), {})
     t0 = time.perf_counter()
     res = hybrid_servo_navigation(
-        robot, memory, None, st, truth=robot.true_pose, goal_wMc=poses[-1], start_index=1,
-        target_of=lambda meas, wMc: sensor.target(st, meas, np.isfinite(meas), wMc))
+        robot, memory, sensor, st, truth=robot.true_pose, goal_wMc=poses[-1], start_index=1)
     return res.final_position_error, res.iterations, time.perf_counter() - t0, res.completed
 
 

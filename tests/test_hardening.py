@@ -266,7 +266,7 @@ def test_first_task_failed_shows_the_first_directions_reason():
     from servonav.planning.stage import Planner, PlanningError
 
     class Failing:
-        settings = None
+        dof, false_convergence = (), None
 
         def target(self, wMc):
             return None

@@ -43,6 +43,9 @@ class PositionSensor:
 class ReachChecker:
     """Toy checker: a -> b is navigable when ‖b − a‖ <= reach(direction) and b is not in ``holes``."""
 
+    dof: tuple[int, ...] = ()
+    false_convergence = None
+
     def __init__(self, reach=1.0, holes=(), radius_of=None):
         self.reach, self.holes, self.radius_of = reach, holes, radius_of
         self.calls: list[tuple] = []

@@ -13,7 +13,7 @@ from servonav.planning import (
     lattice_directions,
 )
 from servonav.sensors.altimeter import RangeProfileSensor, synthetic_heightmap
-from servonav.servo import ServoSettings, current_error
+from servonav.servo import ServoSettings
 
 ST = ServoSettings.make(dof=2, eps_d=1e-3)
 
@@ -26,8 +26,8 @@ def test_range_interaction_matrix_matches_finite_differences():
     for j in (0, 1, 2, 5):
         tw = np.zeros(6)
         tw[j] = 0.25 if j < 3 else 2e-3
-        e1, _ = current_error(target, *sensor.measure(integrate(goal, tw)))
-        e0, _ = current_error(target, *sensor.measure(integrate(goal, -tw)))
+        e1, _ = target.error(*sensor.measure(integrate(goal, tw)))
+        e0, _ = target.error(*sensor.measure(integrate(goal, -tw)))
         fd = (e1 - e0) / (2 * tw[j])
         err = np.linalg.norm(fd - target.L[:, j]) / np.linalg.norm(target.L[:, j])
         assert err < 0.1, (j, err)  # bilinear heights vs central-difference slopes
@@ -101,3 +101,28 @@ def test_heightmap_from_geotiff_pixel_scale_and_nodata(tmp_path):
     tifffile.imwrite(str(tifffile_plain), h)
     with pytest.raises(ValueError, match="no georeference"):
         HeightMap.from_file(tifffile_plain)
+
+
+def test_range_memory_navigated_by_the_one_navigation_stage():
+    """The altimeter's planned memory drives a robot through the same navigation code as a camera's:
+    the sensor makes the targets (range differences, no image feature), the robot moves and arrives."""
+    from servonav.geometry import matrix_to_pose, pose_error
+    from servonav.memory import SensoryMemory
+    from servonav.navigation import hybrid_servo_navigation
+    from servonav.sensors.altimeter import RangeTarget
+    from servonav.worlds.kinematic import KinematicRobot
+
+    terrain = synthetic_heightmap((600.0, 400.0), 2.0, seed=1)
+    sensor = RangeProfileSensor(terrain, (10, 10), 4.0)
+    a, b = nadir(-60.0, 0.0, 80.0), nadir(60.0, 0.0, 80.0)
+    res = Planner(sensor, ServoNavigability(sensor, ST), PlanParams(domain=10.0, workers=1)).plan([a, b])
+    assert res.success, res.reason
+    poses = res.path_poses
+    memory = SensoryMemory([matrix_to_pose(M) for M in poses], [sensor.measure(M)[0] for M in poses],
+                           sensor.description(), sensor.feature_description(ST))
+    assert isinstance(sensor.target(ST, *sensor.measure(a), a), RangeTarget)
+    robot = KinematicRobot(sensor.measure, nadir(-57.0, 2.0, 80.0))
+    nav = hybrid_servo_navigation(robot, memory, sensor, ST, truth=robot.true_pose, goal_wMc=b)
+    assert nav.completed, nav.reason
+    assert pose_error(robot.true_pose(), b)[0] < 0.05  # metres, from 117 m away
+    assert nav.distance_travelled > 100.0

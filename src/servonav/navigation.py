@@ -16,8 +16,11 @@ memory, rendered from the model) and *memory access* decides when to move on to 
   rising from 0 at ``cost(current) = ρ_hi · cost(next)`` to 1 at ``ρ_lo · cost(next)`` where the switch
   happens, so the velocity has no jump at the switch.
 
-Only the memory, the camera model and the robot's images drive the robot: the true pose is read only
-through ``truth`` for the log (trajectory, distance travelled, final error).
+Only the memory, the sensor model and the robot's measurements drive the robot: the true pose is read
+only through ``truth`` for the log (trajectory, distance travelled, final error). The stage serves every
+SNA sensor through :class:`NavigationSensor` (the camera of PNS and PT&R, the range-beam array): the
+sensor makes each element's target (:class:`~servonav.servo.ServoTarget`: its error and interaction
+matrix from a measurement) and says whether it has a calibrated lost check.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import bootstrap_gate
 from .robots import FrameTap
-from .servo import Robot, ServoSettings, Target, current_error, make_target, positioning_task
+from .servo import Robot, ServoSettings, ServoTarget, Target, make_target, positioning_task
 
 SWITCHING = ("velocity", "error", "cost", "blend")
 LOST_RATIO = 0.8  # the lost check without calibration, cost(element) / cost(neighbour) [dimensionless]
@@ -141,7 +144,7 @@ class _LookAhead(LawWrapper):
         if self.next_law is None or self.tap.frame is None:
             return u
         c_cur = pixel_cost(e, int(valid.sum()) if valid is not None else self.n_support)
-        e_n, common = current_error(self.next, *self.tap.frame)
+        e_n, common = self.next.error(*self.tap.frame)
         n_next = int(common.sum())
         if n_next < 0.5 * self.next_law.n_support:
             return u
@@ -251,28 +254,48 @@ def memory_access(switching: str, eps_e: float | None = None,
     return LookAheadSwitch(blend=switching == "blend")
 
 
+class NavigationSensor(Protocol):
+    """What the navigation stage needs of the sensor a memory was made with (the SNA sensor models
+    implement it: :class:`~servonav.sensors.plane_camera.CameraSensor`,
+    :class:`~servonav.sensors.altimeter.RangeProfileSensor`).
+
+    ``target(settings, measurement, mask, wMc)``: the :class:`~servonav.servo.ServoTarget` of a
+    measurement taken at ``wMc`` (4x4, sensor in the world). ``lost_targets(memory, settings)``: the
+    ``k -> target`` of the calibrated lost check (:func:`lost_targets`), or None where the sensor has
+    none (then the uncalibrated neighbour-cost ratio applies)."""
+
+    def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
+               wMc: np.ndarray) -> ServoTarget: ...
+
+    def lost_targets(self, memory: SensoryMemory, settings: ServoSettings
+                     ) -> Callable[[int], Target] | None: ...
+
+
+def navigation_sensor(sensor: NavigationSensor | Camera) -> NavigationSensor:
+    """``sensor`` itself, or for a bare :class:`~servonav.camera.Camera` the PNS camera sensor of it
+    (targets of given images; no scene needed)."""
+    if isinstance(sensor, Camera):
+        from .sensors.plane_camera import CameraSensor
+
+        return CameraSensor(None, sensor)
+    return sensor
+
+
 def memory_targets(
     memory: SensoryMemory,
-    camera: Camera | None,
+    sensor: NavigationSensor | Camera,
     settings: ServoSettings,
-    target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
-) -> Callable[[int], Target]:
-    """Lazy, cached ``k -> Target`` of memory element ``k`` (feature + interaction matrix).
+) -> Callable[[int], ServoTarget]:
+    """Lazy, cached ``k -> target`` of memory element ``k`` (feature + interaction matrix), made by
+    ``sensor`` from the element's measurement and pose (for a camera: the image with the plane depth
+    at the memory pose, the pose it was rendered from)."""
+    cache: dict[int, ServoTarget] = {}
+    sensor = navigation_sensor(sensor)
 
-    ``target_of(measurement, wMc)`` builds it for any SNA sensor (e.g. ``sensor.target``); by default
-    a camera image with the plane depth at the memory pose, from the model (the pose the image was
-    rendered from)."""
-    cache: dict[int, Target] = {}
-
-    def camera_target(img: np.ndarray, wMc: np.ndarray) -> Target:
-        return make_target(settings, camera, img, np.isfinite(img), wMc)
-
-    build = target_of or camera_target
-
-    def get(k: int) -> Target:
+    def get(k: int) -> ServoTarget:
         if k not in cache:
             meas = np.asarray(memory.measurements[k], dtype=np.float32)
-            cache[k] = build(meas, pose_to_matrix(memory.poses[k]))
+            cache[k] = sensor.target(settings, meas, np.isfinite(meas), pose_to_matrix(memory.poses[k]))
             for old in [i for i in cache if i < k - 1]:  # keep memory use bounded on long missions
                 del cache[old]
         return cache[k]
@@ -283,7 +306,7 @@ def memory_targets(
 def hybrid_servo_navigation(
     robot: Robot,
     memory: SensoryMemory,
-    camera: Camera,
+    sensor: NavigationSensor | Camera,
     settings: ServoSettings,
     *,
     switching: str | MemoryAccess = "velocity",
@@ -293,7 +316,6 @@ def hybrid_servo_navigation(
     max_iterations: int | None = None,
     on_iteration: Callable[[int, int, float, np.ndarray], None] | None = None,
     start_index: int = 0,
-    target_of: Callable[[np.ndarray, np.ndarray], Target] | None = None,
     lost_ratio: float | None = LOST_RATIO,
     lost_contrast: float = LOST_CONTRAST,
     floor_patience: int | None = None,
@@ -303,7 +325,8 @@ def hybrid_servo_navigation(
     Args:
         robot: ``image() -> (img, mask) | None``, ``command(twist (6,), dt)``, optional ``fault``.
         memory: the sensory memory; element ``k`` = image rendered from the model at ``memory.poses[k]``.
-        camera: the camera model the memory was rendered with (interaction matrices).
+        sensor: the sensor model the memory was made with (:class:`NavigationSensor`; a
+            :class:`~servonav.camera.Camera` for a camera memory): it makes the elements' targets.
         settings: servo settings; ``eps_t`` bounds each element's task, ``eps_v`` is ε_v of Eq. 4.5.
         switching: memory-access criterion: a :class:`MemoryAccess`, or the name of one of
             :data:`SWITCHING` (see the module doc; :func:`memory_access`).
@@ -319,7 +342,6 @@ def hybrid_servo_navigation(
         max_iterations: bound on the iterations of the whole mission (default ``eps_t`` per element).
         on_iteration: ``(iteration, memory_index, cost, u)`` after every iteration.
         start_index: first memory element to servo to.
-        target_of: ``(measurement, wMc) -> Target`` for a non-camera sensor (see :func:`memory_targets`).
         lost_ratio: the *lost* check (beyond the thesis; None disables it): when an element's task
             converges, the cost of the last image to that element must be under ``lost_ratio`` times its
             cost to the next element (the previous one for the last element). A robot that stopped in a
@@ -352,9 +374,9 @@ def hybrid_servo_navigation(
                            memory_poses=[np.asarray(p, dtype=float) for p in memory.poses])
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
-    target = memory_targets(memory, camera, settings, target_of)
-    lost_target = (lost_targets(memory, camera, settings)
-                   if target_of is None and settings.feature.normalized and lost_ratio is not None else None)
+    sensor = navigation_sensor(sensor)
+    target = memory_targets(memory, sensor, settings)
+    lost_target = sensor.lost_targets(memory, settings) if lost_ratio is not None else None
     calibration = memory.lost_calibration
     if lost_target is not None and (calibration is None or len(calibration) != n):
         calibration = neighbour_costs(memory, lost_target)
@@ -487,10 +509,10 @@ def neighbour_index(index: int, n: int) -> int:
     return index + 1 if index + 1 < n else index - 1
 
 
-def frame_cost(target: Target, frame) -> float | None:
-    """Per-pixel feature cost of ``frame`` ``(image, mask)`` to ``target``; None without overlap."""
+def frame_cost(target: ServoTarget, frame) -> float | None:
+    """Per-pixel feature cost of ``frame`` ``(measurement, mask)`` to ``target``; None without overlap."""
     try:
-        e, common = current_error(target, *frame)
+        e, common = target.error(*frame)
     except SingularTask:
         return None
     n_common = int(common.sum())

@@ -37,7 +37,6 @@ from .navigation import (
     evaluate_arrival,
     goal_tolerance,
     hybrid_servo_navigation,
-    lost_targets,
     memory_access,
     neighbour_costs,
 )
@@ -177,8 +176,8 @@ def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, Se
     memory = build_memory(planner.sensor, mission.settings, res.path_poses, res.goal_indices,
                           planner.measurements, mission.digest(),
                           {"planner": PLANNER, "d_min_m": res.d_min})
-    lost_target = lost_targets(memory, mission.camera, mission.settings)
-    if lost_target is not None and mission.settings.feature.normalized:
+    lost_target = planner.sensor.lost_targets(memory, mission.settings)
+    if lost_target is not None:
         memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
     memory.mission_keys = mission.digest_parts()
     return res, memory

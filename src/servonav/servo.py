@@ -165,28 +165,34 @@ def _dof_tuple(dof) -> tuple[int, ...]:
 
 
 @dataclass
-class Target:
-    """A desired feature ``s*`` with its support mask and interaction matrix ``L`` (N x 6).
+class ServoTarget:
+    """What the one servo loop needs of a desired measurement, whatever the sensor: a target knows
+    its error and its interaction matrix from a measurement.
 
-    ``mapping`` (None: the image itself) maps a current image to the one this feature is taken on
-    (a pyramid level); ``coarse`` holds the targets of the coarser levels, coarsest first (module doc).
+    ``s`` (N,) the desired feature on its ``support`` (N,) bool, ``L`` (N, 6) its interaction matrix
+    (feature units per metre or radian of the camera-frame twist ``(vx, vy, vz, wx, wy, wz)``, zero
+    off the support); :meth:`error` the error ``e = s - s*`` of a current measurement and the support
+    common to both; :meth:`law` the control law. Sensors implement it: :class:`Target` (photometric
+    features of a camera image), :class:`servonav.sensors.altimeter.RangeTarget` (range beams).
+    ``image``, ``camera``, ``depth`` and ``pose`` are None where the sensor has no image (the start-of-
+    task registration needs them); ``levels`` the coarse-to-fine targets, coarsest first (just this
+    one where the sensor has no pyramid).
     """
 
     s: np.ndarray
     support: np.ndarray
     L: np.ndarray
-    spec: FeatureSpec
-    image: np.ndarray | None = None
-    pose: np.ndarray | None = None  # the pose the desired image was taken from, if known
-    mapping: ImageMapping | None = None
-    coarse: tuple[Target, ...] = ()
-    depth: float | None = None  # depth (m) of the scene at the image centre, when known
-    camera: Camera | None = None  # intrinsics of ``image`` (the bootstrap's registration needs them)
+
+    image = camera = depth = pose = None  # no image: no start-of-task registration
+
+    def error(self, measurement: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(e, common)``: the error (N,) float32, zero off ``common`` (N,) bool, the support common
+        to the target and the current ``measurement`` (valid where ``mask``)."""
+        raise NotImplementedError
 
     @property
-    def levels(self) -> tuple[Target, ...]:
-        """Coarse-to-fine targets: the coarse levels, then this one."""
-        return (*self.coarse, self)
+    def levels(self) -> tuple[ServoTarget, ...]:
+        return (self,)
 
     @property
     def weight(self) -> np.ndarray:
@@ -212,6 +218,34 @@ class Target:
     def _make_law(self, settings: ServoSettings) -> ControlLaw:
         return ControlLaw(self.L, self.support, settings.dof, settings.law, settings.gain, settings.mu,
                           robust=settings.robust, robust_c=settings.robust_c)
+
+
+@dataclass
+class Target(ServoTarget):
+    """The photometric target of a camera image: a desired feature ``s*`` (N,) of the ``spec`` kind,
+    its support mask and interaction matrix ``L`` (N x 6), from :func:`make_target`; its error is
+    :func:`current_error`.
+
+    ``mapping`` (None: the image itself) maps a current image to the one this feature is taken on
+    (a pyramid level); ``coarse`` holds the targets of the coarser levels, coarsest first (module doc).
+    """
+
+    spec: FeatureSpec
+    image: np.ndarray | None = None
+    pose: np.ndarray | None = None  # the pose the desired image was taken from, if known
+    mapping: ImageMapping | None = None
+    coarse: tuple[Target, ...] = ()
+    depth: float | None = None  # depth (m) of the scene at the image centre, when known
+    camera: Camera | None = None  # intrinsics of ``image`` (the bootstrap's registration needs them)
+
+    @property
+    def levels(self) -> tuple[Target, ...]:
+        """Coarse-to-fine targets: the coarse levels, then this one."""
+        return (*self.coarse, self)
+
+    def error(self, measurement: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`current_error` of the image ``measurement`` (H, W) with its valid ``mask``."""
+        return current_error(self, measurement, mask)
 
 
 def coarsest_side(dof: Sequence[int]) -> int:
@@ -350,7 +384,7 @@ class ServoResult:
 
 def positioning_task(
     robot: Robot,
-    target: Target,
+    target: ServoTarget,
     settings: ServoSettings,
     criterion: str = "evaluation",
     goal_wMc: np.ndarray | None = None,
@@ -468,7 +502,7 @@ class CoarseToFine:
     ``settings`` on ``target.coarse``, made when first needed; a singular coarse level is skipped.
     """
 
-    def __init__(self, target: Target, law, settings: ServoSettings) -> None:
+    def __init__(self, target: ServoTarget, law, settings: ServoSettings) -> None:
         self.settings = settings
         self.targets = target.levels if settings.levels > 1 else (target,)
         self.fine_law = law
@@ -480,7 +514,7 @@ class CoarseToFine:
         return self.index == len(self.targets) - 1
 
     @property
-    def target(self) -> Target:
+    def target(self) -> ServoTarget:
         return self.targets[self.index]
 
     def finer(self) -> bool:
@@ -518,7 +552,7 @@ class CoarseToFine:
         return False
 
 
-def _bootstrap(target: Target, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
+def _bootstrap(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
     """The bootstrap twist (None if refused) and its decision (a dict, for the log)."""
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
@@ -542,7 +576,7 @@ def _level_step(ladder: CoarseToFine, frame, min_overlap: float
     img, mask = frame
     while True:
         target, law = ladder.target, ladder.law
-        e, common = current_error(target, img, mask)
+        e, common = target.error(img, mask)
         n_common = int(common.sum())
         if n_common < min_overlap * law.n_support:
             if ladder.finer():

@@ -55,7 +55,14 @@ class Verdict:
 
 class NavigabilityChecker(Protocol):
     """Positioning-task factory: ``target(wMc_b)`` prepares the desired measurement at b,
-    ``judge(wMc_a, target, wMc_b)`` runs the task from a and applies the evaluation criteria."""
+    ``judge(wMc_a, target, wMc_b)`` runs the task from a and applies the evaluation criteria.
+
+    ``dof``: the twist indices its tasks control (part of a convergence domain's identity; () when
+    the checker has none); ``false_convergence``: whether its tasks also fail on a false convergence
+    (None: not a servo checker). Both are recorded with a domain."""
+
+    dof: tuple[int, ...]
+    false_convergence: bool | None
 
     def target(self, wMc_b: np.ndarray) -> Any: ...
 

@@ -49,6 +49,16 @@ class ServoNavigability:
                                        give_up_ratio=float(give_up_ratio))
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
+    @property
+    def dof(self) -> tuple[int, ...]:
+        """The twist indices its tasks control (``settings.dof``)."""
+        return tuple(self.settings.dof)
+
+    @property
+    def false_convergence(self) -> bool:
+        """Whether its tasks also fail on a false convergence (``[planning] false_convergence``)."""
+        return bool(self.settings.false_convergence)
+
     def target(self, wMc_b: np.ndarray):
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)

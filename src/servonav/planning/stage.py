@@ -334,7 +334,7 @@ class Planner:
         p = self.params
         ka, kb = pose_key(wMa), pose_key(wMb)
         ends = (ka, kb) if p.graph_dim == 1 else tuple(sorted((ka, kb)))
-        dof = getattr(getattr(checker, "settings", None), "dof", ())
+        dof = checker.dof
         setting = repr((config, tuple(dof), p.delta, p.max_extent_steps, p.graph_dim, p.domain_search))
         key = repr((ends, setting))
         if key in self.domains:
@@ -506,8 +506,7 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     ``pool``: the workers to use (default: a local pool of ``p.workers``, closed after); ``until_min``:
     stop at d_min (:func:`~.convergence_domain.domain_min`, the planner) instead of every extent.
     """
-    settings = getattr(checker, "settings", None)
-    dof = getattr(settings, "dof", ()) if dof is None else dof
+    dof = checker.dof if dof is None else dof
     dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
     mid = pose_to_matrix(interpolate_poses(matrix_to_pose(wMa), matrix_to_pose(wMb), 0.5))
     own = Workers(checker, p.workers, deadline_s=p.task_timeout_s) if pool is None else None
@@ -537,5 +536,5 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     best.note = note
     best.others = [{"t": t, "center_pose": matrix_to_pose(d.center_wMc).tolist(), "d_min_m": d.d_min,
                     "extents_m": [float(e) for e in d.extents]} for t, d in found if d is not best]
-    best.false_convergence = getattr(settings, "false_convergence", None)
+    best.false_convergence = checker.false_convergence
     return best

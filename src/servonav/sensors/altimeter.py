@@ -20,11 +20,25 @@ from typing import Any
 import cv2
 import numpy as np
 
-from ..features import FeatureSpec
 from ..geometry import matrix_to_pose
-from ..servo import ServoSettings, Target
+from ..servo import ServoSettings, ServoTarget
 
-RAW = FeatureSpec("luminance")  # the feature is the measurement itself (no normalization)
+
+@dataclass
+class RangeTarget(ServoTarget):
+    """The servo target of a range profile: the desired ranges ``s`` (N,) [m] on the beams that
+    measured (``support``), the exact interaction matrix ``L`` (N, 6) [m per m or rad of the sensor
+    twist] of the module doc, and the ``pose`` (6,) they were measured from. The feature is the
+    measurement itself: the error of current ranges is their difference [m]."""
+
+    pose: np.ndarray | None = None
+
+    def error(self, measurement: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(e, common)``: ``r - r*`` (N,) float32 [m] on the beams valid in both, 0 elsewhere."""
+        r = np.asarray(measurement, dtype=np.float32).reshape(-1)
+        common = self.support & np.asarray(mask, bool).reshape(-1)
+        e = np.where(common, r - self.s, np.float32(0.0)).astype(np.float32, copy=False)
+        return e, common
 
 
 @dataclass
@@ -146,7 +160,8 @@ class RangeProfileSensor:
         return bool(mask.mean() >= self.min_valid and np.all(r[mask] > 0))
 
     def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
-               wMc: np.ndarray) -> Target:
+               wMc: np.ndarray) -> RangeTarget:
+        """The :class:`RangeTarget` of ranges ``measurement`` (ny, nx) [m] taken at ``wMc`` (4x4)."""
         o = self._origins(wMc)
         hx = self.terrain.sample(self.terrain.dhdx, o[:, 0], o[:, 1])
         hy = self.terrain.sample(self.terrain.dhdy, o[:, 0], o[:, 1])
@@ -156,7 +171,11 @@ class RangeProfileSensor:
         L = np.concatenate([a, np.cross(self.q, a)], axis=1).astype(np.float32)
         L[~support] = 0.0
         s = np.where(support, measurement.reshape(-1), 0.0).astype(np.float32)
-        return Target(s, support, L, RAW, measurement, matrix_to_pose(wMc))
+        return RangeTarget(s, support, L, matrix_to_pose(wMc))
+
+    def lost_targets(self, memory, settings: ServoSettings) -> None:
+        """No calibrated lost check for ranges (navigation uses the neighbour-cost ratio)."""
+        return None
 
     def description(self) -> dict[str, Any]:
         return {"kind": "range-profile", "beams": list(self.beams), "spacing_m": self.spacing}

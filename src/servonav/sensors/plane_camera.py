@@ -22,10 +22,11 @@ class CameraSensor:
 
     ``valid(wMc)``: the four image corners see the texture (a lattice node that does not is left out).
     ``view(wMc)``, when given, replaces the renderer (e.g. :meth:`World.view`: desired images taken in
-    the world, the *real* configuration of thesis Table 6.1).
+    the world, the *real* configuration of thesis Table 6.1). ``scene`` None: a sensor that only makes
+    targets of given images (navigation, :class:`~servonav.navigation.NavigationSensor`).
     """
 
-    def __init__(self, scene: PlanarScene, camera: Camera, view=None) -> None:
+    def __init__(self, scene: PlanarScene | None, camera: Camera, view=None) -> None:
         self.scene, self.camera, self.view = scene, camera, view
 
     def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -39,7 +40,16 @@ class CameraSensor:
 
     def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
                wMc: np.ndarray) -> Target:
+        """The photometric :class:`~servonav.servo.Target` of the image ``measurement`` (H, W) taken
+        at ``wMc`` (4x4): feature of ``settings.feature``, interaction matrix with the plane depth."""
         return make_target(settings, self.camera, measurement, mask, wMc)
+
+    def lost_targets(self, memory, settings: ServoSettings):
+        """The calibrated lost check's targets (:func:`servonav.navigation.lost_targets`) for a
+        normalised feature (ZN, GZN, MIND); None otherwise."""
+        from ..navigation import lost_targets
+
+        return lost_targets(memory, self.camera, settings) if settings.feature.normalized else None
 
     def description(self) -> dict[str, Any]:
         return camera_sensor(self.camera)
