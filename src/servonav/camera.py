@@ -37,13 +37,14 @@ class Camera:
     def from_focal_mm(
         cls, focal_mm: float, pixel_pitch_um: float, width: int, height: int
     ) -> Camera:
-        """Camera from a lens focal length (mm) and a square pixel pitch (micrometres)."""
+        """Camera from a lens focal length [mm] and a square pixel pitch [µm]: ``fx = fy = focal / pitch``
+        [px]; a ``width`` x ``height`` [px] image with the principal point at its centre."""
         f = focal_mm * 1e-3 / (pixel_pitch_um * 1e-6)
         return cls(width, height, f, f)
 
     @property
     def K(self) -> np.ndarray:
-        """Intrinsic matrix (3x3)."""
+        """Intrinsic matrix ``K`` (3, 3) [px]: normalized camera-frame coordinates to pixels."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
     @property
@@ -53,21 +54,24 @@ class Camera:
 
     @cached_property
     def normalized_grid(self) -> tuple[np.ndarray, np.ndarray]:
-        """Normalized coordinates ``(x, y)`` of every pixel, each ``(height, width)`` float64."""
+        """Normalized coordinates ``(x, y) = ((u - cx) / fx, (v - cy) / fy)`` of every pixel, each
+        ``(height, width)`` float64: the camera-frame ray ``(x, y, 1)`` (x right, y down, z forward)."""
         u = (np.arange(self.width) - self.cx) / self.fx
         v = (np.arange(self.height) - self.cy) / self.fy
         x, y = np.meshgrid(u, v)
         return x, y
 
     def project(self, cP: np.ndarray) -> np.ndarray:
-        """Project camera-frame points ``(N, 3)`` to pixels ``(N, 2)``."""
+        """Project camera-frame points ``(N, 3)`` [m] (x right, y down, z forward; z > 0) to pixels
+        ``(N, 2)`` ``(u, v)`` [px]."""
         cP = np.atleast_2d(np.asarray(cP, dtype=float))
         x = cP[:, 0] / cP[:, 2]
         y = cP[:, 1] / cP[:, 2]
         return np.stack([self.fx * x + self.cx, self.fy * y + self.cy], axis=1)
 
     def scaled(self, factor: float) -> Camera:
-        """The same optics with the image resized by ``factor``."""
+        """The same optics with the image resized by ``factor`` (focal lengths and principal point [px]
+        scaled, pixel centres kept aligned): the camera of a pyramid level."""
         w, h = max(1, round(self.width * factor)), max(1, round(self.height * factor))
         return Camera(
             w, h, self.fx * factor, self.fy * factor,
@@ -75,5 +79,5 @@ class Camera:
         )
 
     def ground_footprint(self, altitude: float) -> tuple[float, float]:
-        """Width and height (metres) of the ground seen by a nadir camera at ``altitude``."""
+        """Width and height [m] of the ground seen by a nadir camera at ``altitude`` [m] above a plane."""
         return self.width * altitude / self.fx, self.height * altitude / self.fy

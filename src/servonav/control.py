@@ -42,7 +42,8 @@ class SingularTask(RuntimeError):
 
 
 def dof_indices(dof: int | str | Sequence[str]) -> tuple[int, ...]:
-    """Column indices of the controlled DoF: 2 = vx vy; 4 = vx vy vz wz; 6 = all; or names."""
+    """Sorted indices of the controlled DoF in the camera-frame twist ``(vx, vy, vz, wx, wy, wz)``
+    (0..5), from a count (2 = vx vy; 4 = vx vy vz wz; 6 = all; see ``_DOF_PRESETS``) or names."""
     if isinstance(dof, (int, np.integer)) and not isinstance(dof, bool):
         if int(dof) not in _DOF_PRESETS:
             raise ValueError(f"dof must be one of {sorted(_DOF_PRESETS)} or a list of names, got {dof}")
@@ -82,16 +83,20 @@ class LawWrapper:
         self.n_support = base.n_support
 
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
+        """The base law's camera-frame twist (6,) [m/s, rad/s] for the error ``e`` (N,)."""
         return self.base.velocity(e, valid)
 
     def set_mu(self, mu: float) -> None:
+        """The base law's Levenberg-Marquardt damping [dimensionless]."""
         self.base.set_mu(mu)
 
 
 class ControlLaw:
-    """A control law bound to one desired feature: its interaction matrix ``L`` (N x 6) and support.
+    """A control law bound to one desired feature: its interaction matrix ``L`` (N, 6) [feature units
+    per m or rad of the camera-frame twist] and support (N,) bool.
 
-    ``velocity(e, valid)`` returns the 6-vector twist (zeros on uncontrolled DoF).
+    ``velocity(e, valid)`` returns the camera-frame twist (6,) [m/s, rad/s; zeros on uncontrolled
+    DoF], ``u = -λ (Lᵀ L + damping)⁻¹ Lᵀ e`` restricted to ``dof`` (``gain`` λ [1/s]).
     """
 
     def __init__(
@@ -150,12 +155,14 @@ class ControlLaw:
         return np.eye(len(H)) / np.linalg.eigvalsh(H)[-1]
 
     def set_mu(self, mu: float) -> None:
-        """Change the Levenberg-Marquardt damping (e.g. towards Gauss-Newton once near the goal)."""
+        """Change the Levenberg-Marquardt damping ``mu`` [dimensionless, relative to diag(LᵀL)] (e.g.
+        towards Gauss-Newton once near the goal)."""
         self.mu = float(mu)
         self._solver = self._factor(self.H)
 
     def velocity(self, e: np.ndarray, valid: np.ndarray | None = None) -> np.ndarray:
-        """Twist ``u`` (6,) for the error ``e`` (N,), zero outside ``valid`` (default: the support)."""
+        """Camera-frame twist ``u`` (6,) [m/s, rad/s] for the error ``e`` (N,) [feature units], zero
+        outside ``valid`` (N,) bool (default: the support); the rows of lost pixels leave LᵀL."""
         if self.robust != "none":
             return self._robust_velocity(e, valid)
         g = (self.LsT @ e).astype(np.float64)

@@ -16,13 +16,15 @@ _EPS = 1e-12
 
 
 def skew(w: np.ndarray) -> np.ndarray:
-    """Skew-symmetric matrix ``[w]x`` of a 3-vector, so that ``skew(a) @ b == cross(a, b)``."""
+    """Skew-symmetric matrix ``[w]x`` (3, 3) of a 3-vector ``w`` (3,), so that
+    ``skew(a) @ b == cross(a, b)`` (in whatever frame and unit ``a`` is given)."""
     wx, wy, wz = np.asarray(w, dtype=float)
     return np.array([[0.0, -wz, wy], [wz, 0.0, -wx], [-wy, wx, 0.0]])
 
 
 def rotation_from_thetau(thetau: np.ndarray) -> np.ndarray:
-    """Rotation matrix (3x3) from a rotation vector θu (Rodrigues' formula)."""
+    """Rotation matrix (3, 3) from a rotation vector θu (3,) [rad] (Rodrigues' formula): the rotation
+    of angle θ = ‖θu‖ about the unit axis u, both expressed in the frame being rotated from."""
     tu = np.asarray(thetau, dtype=float)
     theta = float(np.linalg.norm(tu))
     if theta < _EPS:
@@ -32,7 +34,8 @@ def rotation_from_thetau(thetau: np.ndarray) -> np.ndarray:
 
 
 def thetau_from_rotation(R: np.ndarray) -> np.ndarray:
-    """Rotation vector θu (3,) of a rotation matrix, θ in [0, π]. Robust near 0 and π."""
+    """Rotation vector θu (3,) [rad] of a rotation matrix ``R`` (3, 3), θ in [0, π]; the inverse of
+    :func:`rotation_from_thetau`. Robust near 0 and π."""
     R = np.asarray(R, dtype=float)
     cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
     theta = float(np.arccos(cos_t))
@@ -53,7 +56,8 @@ def thetau_from_rotation(R: np.ndarray) -> np.ndarray:
 
 
 def homogeneous(R: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """4x4 homogeneous matrix from a rotation (3x3) and a translation (3,)."""
+    """Homogeneous matrix ``aMb`` (4, 4) from the rotation ``aRb`` (3, 3) and the translation ``atb``
+    (3,) [m] of frame b in frame a."""
     M = np.eye(4)
     M[:3, :3] = R
     M[:3, 3] = t
@@ -61,25 +65,29 @@ def homogeneous(R: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def pose_to_matrix(pose: np.ndarray) -> np.ndarray:
-    """Pose vector ``[X, Y, Z, rx, ry, rz]`` -> homogeneous matrix (4x4)."""
+    """Pose vector ``[X, Y, Z, θux, θuy, θuz]`` (6,) -> homogeneous matrix ``wMc`` (4, 4): position
+    [m] of the camera in the world frame and its orientation as a rotation vector [rad]."""
     p = np.asarray(pose, dtype=float).reshape(6)
     return homogeneous(rotation_from_thetau(p[3:]), p[:3])
 
 
 def matrix_to_pose(M: np.ndarray) -> np.ndarray:
-    """Homogeneous matrix (4x4) -> pose vector ``[X, Y, Z, rx, ry, rz]``."""
+    """Homogeneous matrix ``wMc`` (4, 4) -> pose vector ``[X, Y, Z, θux, θuy, θuz]`` (6,): position
+    [m] and rotation vector [rad], as :func:`pose_to_matrix` takes them."""
     M = np.asarray(M, dtype=float)
     return np.concatenate([M[:3, 3], thetau_from_rotation(M[:3, :3])])
 
 
 def inverse(M: np.ndarray) -> np.ndarray:
-    """Inverse of a rigid transform, ``bMa`` from ``aMb``, without a general matrix inverse."""
+    """Inverse of a rigid transform (4, 4), ``bMa`` from ``aMb``, without a general matrix inverse
+    (translation in the same unit, metres here)."""
     R = M[:3, :3]
     return homogeneous(R.T, -R.T @ M[:3, 3])
 
 
 def velocity_twist_matrix(aMb: np.ndarray) -> np.ndarray:
-    """Velocity twist transformation ``aVb`` (6x6, Eq. 2.6): maps a twist in *b* to one in *a*."""
+    """Velocity twist transformation ``aVb`` (6, 6, Eq. 2.6) of ``aMb`` (4, 4): maps a twist
+    ``(v [m/s], ω [rad/s])`` (6,) expressed in frame *b* to the same motion expressed in frame *a*."""
     R, t = aMb[:3, :3], aMb[:3, 3]
     V = np.zeros((6, 6))
     V[:3, :3] = R
@@ -89,9 +97,11 @@ def velocity_twist_matrix(aMb: np.ndarray) -> np.ndarray:
 
 
 def exponential_map(twist: np.ndarray, dt: float = 1.0) -> np.ndarray:
-    """Displacement ``c(t)Mc(t+dt)`` produced by a constant twist held for ``dt`` seconds.
+    """Displacement ``c(t)Mc(t+dt)`` (4, 4) produced by a constant camera-frame twist
+    ``(vx, vy, vz, wx, wy, wz)`` (6,) [m/s, rad/s] held for ``dt`` seconds.
 
-    The SE(3) exponential of ``twist * dt`` (as ViSP's ``vpExponentialMap::direct``).
+    The SE(3) exponential of ``twist * dt`` (as ViSP's ``vpExponentialMap::direct``); the
+    translation is in metres, in the camera frame at time t.
     """
     xi = np.asarray(twist, dtype=float).reshape(6) * dt
     v, w = xi[:3], xi[3:]
@@ -110,12 +120,14 @@ def exponential_map(twist: np.ndarray, dt: float = 1.0) -> np.ndarray:
 
 
 def integrate(wMc: np.ndarray, twist: np.ndarray, dt: float = 1.0) -> np.ndarray:
-    """New camera pose after applying a camera-frame twist for ``dt``: ``wMc @ exp(twist dt)``."""
+    """New camera pose ``wMc`` (4, 4) after the camera-frame twist ``twist`` (6,) [m/s, rad/s] is held
+    for ``dt`` seconds: ``wMc @ exp(twist dt)``."""
     return wMc @ exponential_map(twist, dt)
 
 
 def pose_error(wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, np.ndarray]:
-    """Position error (metres) and per-axis rotation error ``|θu|`` (radians) of *a* w.r.t. *b*.
+    """Position error [m] (Euclidean, world frame) and per-axis rotation error ``|θu|`` (3,) [rad] of
+    the pose ``wMa`` (4, 4) with respect to ``wMb`` (4, 4).
 
     The rotation error is the rotation vector of ``bRa`` (absolute value per component), which is what
     the evaluation criterion ε_o bounds "each angle error".
@@ -126,7 +138,8 @@ def pose_error(wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, np.ndarray]:
 
 
 def interpolate_poses(pa: np.ndarray, pb: np.ndarray, s: float) -> np.ndarray:
-    """Pose vector at fraction ``s`` from ``pa`` to ``pb``: linear in position, geodesic in rotation."""
+    """Pose vector (6,) at fraction ``s`` (0 at ``pa``, 1 at ``pb``; pose vectors (6,) of
+    :func:`pose_to_matrix`): linear in position [m], geodesic in rotation."""
     Ma, Mb = pose_to_matrix(pa), pose_to_matrix(pb)
     dR = Ma[:3, :3].T @ Mb[:3, :3]
     R = Ma[:3, :3] @ rotation_from_thetau(s * thetau_from_rotation(dR))
@@ -135,7 +148,8 @@ def interpolate_poses(pa: np.ndarray, pb: np.ndarray, s: float) -> np.ndarray:
 
 
 def nadir(x: float = 0.0, y: float = 0.0, z: float = 0.25, yaw: float = 0.0) -> np.ndarray:
-    """``wMc`` of a camera at ``(x, y, z)`` looking straight down, image top to the north when
-    ``yaw = 0``; ``yaw`` (radians) turns the camera counter-clockwise about the world Z axis."""
+    """``wMc`` (4, 4) of a camera at ``(x, y, z)`` [m] in the world frame (Z up) looking straight
+    down, image top to the north (+Y) when ``yaw = 0``; ``yaw`` [rad] turns the camera
+    counter-clockwise about the world Z axis."""
     R = rotation_from_thetau([np.pi, 0.0, 0.0]) @ rotation_from_thetau([0.0, 0.0, -yaw])
     return homogeneous(R, [x, y, z])

@@ -177,8 +177,9 @@ class MemoryAccess(Protocol):
     name: str
     lost_check: bool
 
-    def task(self, cur: Target, nxt: Target | None, settings: ServoSettings,
-             tap: FrameTap) -> tuple[VelocityLaw | None, Stop | None]: ...
+    def task(self, cur: ServoTarget, nxt: ServoTarget | None, settings: ServoSettings,
+             tap: FrameTap) -> tuple[VelocityLaw | None, Stop | None]:
+        """``(law, stop)`` of element ``l``'s task (see the class doc)."""
 
 
 @dataclass(frozen=True)
@@ -189,6 +190,7 @@ class VelocitySwitch:
     lost_check: ClassVar[bool] = True
 
     def task(self, cur, nxt, settings, tap):
+        """The target's own law, no early stop: the task ends on ‖u‖ < ε_v [m/s, rad/s]."""
         return None, None
 
 
@@ -206,9 +208,11 @@ class ErrorSwitch:
 
     @property
     def lost_check(self) -> bool:
+        """The lost check applies where an element ended on its cost floor (the robot settled)."""
         return bool(self.floor_patience)
 
     def task(self, cur, nxt, settings, tap):
+        """The target's own law; stop on cost < ``eps_e`` [feature units²] or the cost floor."""
         return None, _update_criterion(self.eps_e, self.floor_patience, self.floors)
 
 
@@ -222,9 +226,11 @@ class LookAheadSwitch:
 
     @property
     def name(self) -> str:
+        """``"blend"`` or ``"cost"``."""
         return "blend" if self.blend else "cost"
 
     def task(self, cur, nxt, settings, tap):
+        """The look-ahead law of ``cur`` against ``nxt``; stop on the cost ratio [dimensionless]."""
         if nxt is None:
             return None, None
         try:
@@ -265,10 +271,12 @@ class NavigationSensor(Protocol):
     none (then the uncalibrated neighbour-cost ratio applies)."""
 
     def target(self, settings: ServoSettings, measurement: np.ndarray, mask: np.ndarray,
-               wMc: np.ndarray) -> ServoTarget: ...
+               wMc: np.ndarray) -> ServoTarget:
+        """The target of ``measurement`` (with its valid ``mask``) taken at ``wMc`` (4, 4)."""
 
     def lost_targets(self, memory: SensoryMemory, settings: ServoSettings
-                     ) -> Callable[[int], Target] | None: ...
+                     ) -> Callable[[int], Target] | None:
+        """``k -> target`` of the calibrated lost check, or None."""
 
 
 def navigation_sensor(sensor: NavigationSensor | Camera) -> NavigationSensor:

@@ -17,10 +17,12 @@ from .scene import PlanarScene
 
 
 def plane_inverse_depth(camera: Camera, wMc: np.ndarray) -> tuple[np.ndarray, float]:
-    """Coefficients of the inverse depth of the plane Z = 0 seen from ``wMc``.
+    """Coefficients of the inverse depth of the world plane Z = 0 seen from ``wMc`` (4, 4, camera in
+    the world).
 
-    ``1/Z(x, y) = a[0] * x + a[1] * y + a[2]`` in normalized coordinates; returned as ``(a, h)`` where
-    ``h`` is the camera height above the plane. ``1/Z <= 0`` means the pixel looks above the horizon.
+    ``1/Z(x, y) = a[0] * x + a[1] * y + a[2]`` [1/m] in normalized camera coordinates (x, y of
+    :attr:`~servonav.camera.Camera.normalized_grid`); returned as ``(a, h)``, ``a`` (3,), where ``h``
+    is the camera height above the plane [m]. ``1/Z <= 0`` means the pixel looks above the horizon.
     """
     h = float(wMc[2, 3])
     n_c = wMc[2, :3]  # world Z axis expressed in the camera frame
@@ -30,7 +32,8 @@ def plane_inverse_depth(camera: Camera, wMc: np.ndarray) -> tuple[np.ndarray, fl
 
 
 def depth_map(camera: Camera, wMc: np.ndarray) -> np.ndarray:
-    """Depth Z (metres, ``(height, width)`` float64) of the plane at every pixel; ``inf`` where none."""
+    """Depth Z along the optical axis [m], ``(height, width)`` float64, of the plane Z = 0 at every
+    pixel of ``camera`` at ``wMc`` (4, 4, camera in the world); ``inf`` where the ray misses it."""
     a, _ = plane_inverse_depth(camera, wMc)
     x, y = camera.normalized_grid
     inv_z = a[0] * x + a[1] * y + a[2]
@@ -39,7 +42,8 @@ def depth_map(camera: Camera, wMc: np.ndarray) -> np.ndarray:
 
 
 def sees_plane_everywhere(camera: Camera, wMc: np.ndarray) -> bool:
-    """True when every pixel's ray hits the plane in front of the camera (1/Z is affine: check corners)."""
+    """True when every pixel's ray of ``camera`` at ``wMc`` (4, 4, camera in the world) hits the plane
+    Z = 0 in front of the camera (1/Z is affine in the image: the corners decide)."""
     a, h = plane_inverse_depth(camera, wMc)
     if h <= 0:
         return False
@@ -49,7 +53,9 @@ def sees_plane_everywhere(camera: Camera, wMc: np.ndarray) -> bool:
 
 
 def image_to_texel_homography(scene: PlanarScene, camera: Camera, wMc: np.ndarray, level: int = 0):
-    """3x3 homography from image pixels to texels of pyramid ``level`` of the scene texture."""
+    """Homography (3, 3) from image pixels ``(u, v, 1)`` of ``camera`` at ``wMc`` (4, 4, camera in the
+    world) to texels ``(column, row, 1)`` of pyramid ``level`` of the scene texture (level 0: full
+    resolution; each level halves it)."""
     cMw = inverse(wMc)
     H_img_plane = camera.K @ cMw[:3][:, [0, 1, 3]]
     A = scene.world_to_texel
@@ -118,7 +124,8 @@ def _render_partial(scene, camera, wMc, level):
 
 
 def ground_point(camera: Camera, wMc: np.ndarray, u: float, v: float) -> np.ndarray | None:
-    """World point ``(X, Y)`` on the plane seen by pixel ``(u, v)``, or None above the horizon."""
+    """World point ``(X, Y)`` (2,) [m] on the plane Z = 0 seen by pixel ``(u, v)`` [px] of ``camera`` at
+    ``wMc`` (4, 4, camera in the world), or None above the horizon."""
     ray_c = np.array([(u - camera.cx) / camera.fx, (v - camera.cy) / camera.fy, 1.0])
     ray_w = wMc[:3, :3] @ ray_c
     if ray_w[2] >= 0 or wMc[2, 3] <= 0:

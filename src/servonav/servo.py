@@ -60,9 +60,12 @@ from .render import plane_inverse_depth
 class Robot(Protocol):
     """What a positioning task drives: a camera that gives images and takes camera-frame twists."""
 
-    def image(self) -> tuple[np.ndarray, np.ndarray] | None: ...
+    def image(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The current measurement (an image (H, W) float32, NaN = no data) and its valid mask (H, W)
+        bool; None for a dropped frame."""
 
-    def command(self, twist: np.ndarray, dt: float) -> None: ...
+    def command(self, twist: np.ndarray, dt: float) -> None:
+        """Execute the camera-frame twist ``twist`` (6,) [m/s, rad/s] for ``dt`` seconds."""
 
 
 @dataclass(frozen=True)
@@ -192,6 +195,7 @@ class ServoTarget:
 
     @property
     def levels(self) -> tuple[ServoTarget, ...]:
+        """Coarse-to-fine targets, coarsest first: this one alone."""
         return (self,)
 
     @property

@@ -25,15 +25,20 @@ class SensorModel(Protocol):
     interaction matrix, a :class:`servonav.servo.Target`) of a measurement taken at ``wMc``.
     """
 
-    def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]: ...
+    def measure(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(measurement, mask)`` of the model from ``wMc`` (4, 4, sensor in the world)."""
 
-    def valid(self, wMc: np.ndarray) -> bool: ...
+    def valid(self, wMc: np.ndarray) -> bool:
+        """Whether the sensor at ``wMc`` (4, 4) sees the model at all."""
 
-    def target(self, settings: Any, measurement: np.ndarray, mask: np.ndarray, wMc: np.ndarray): ...
+    def target(self, settings: Any, measurement: np.ndarray, mask: np.ndarray, wMc: np.ndarray):
+        """The :class:`~servonav.servo.ServoTarget` of ``measurement`` taken at ``wMc`` (4, 4)."""
 
-    def description(self) -> dict[str, Any]: ...
+    def description(self) -> dict[str, Any]:
+        """The sensor as the memory manifest records it (JSON-ready)."""
 
-    def feature_description(self, settings: Any) -> dict[str, Any]: ...
+    def feature_description(self, settings: Any) -> dict[str, Any]:
+        """The feature of ``settings`` as the memory manifest records it (JSON-ready)."""
 
 
 @dataclass
@@ -64,6 +69,8 @@ class NavigabilityChecker(Protocol):
     dof: tuple[int, ...]
     false_convergence: bool | None
 
-    def target(self, wMc_b: np.ndarray) -> Any: ...
+    def target(self, wMc_b: np.ndarray) -> Any:
+        """The desired measurement's target at b (4, 4, camera in the world)."""
 
-    def judge(self, wMc_a: np.ndarray, target: Any, wMc_b: np.ndarray) -> Verdict: ...
+    def judge(self, wMc_a: np.ndarray, target: Any, wMc_b: np.ndarray) -> Verdict:
+        """The verdict of the positioning task from a (4, 4) to ``target`` (taken at b, 4, 4)."""

@@ -83,12 +83,13 @@ class KingGraph:
         return self.lattice.n_nodes + len(self.extra)
 
     def position(self, node: int) -> np.ndarray:
-        """World position (3,) of any node."""
+        """World position (3,) [m] of any node (lattice or split), in the world frame."""
         if node >= self.n_nodes:
             return self.extra[node - self.n_nodes]
         return self.lattice.position(self.index(node))
 
     def index(self, node: int) -> tuple[int, ...]:
+        """Lattice index (one integer per dimension m) of the lattice node ``node``."""
         out = []
         for st in self.strides:
             q, node = divmod(node, st)
@@ -96,18 +97,22 @@ class KingGraph:
         return tuple(out)
 
     def node(self, idx) -> int:
+        """Node id of the lattice index ``idx`` (m integers), flat C order."""
         return int(sum(int(i) * st for i, st in zip(idx, self.strides, strict=False)))
 
     @property
     def start(self) -> int:
+        """Node id of the start pose."""
         return self.node(self.lattice.start)
 
     @property
     def goal(self) -> int:
+        """Node id of the goal pose."""
         return self.node(self.lattice.goal)
 
     def pose(self, node: int) -> np.ndarray:
-        """``wMc`` of a node (a split node keeps the start's orientation, as the lattice nodes)."""
+        """``wMc`` (4, 4, camera in the world; position [m]) of a node (a split node keeps the start's
+        orientation, as the lattice nodes)."""
         if node >= self.n_nodes:
             M = self.lattice.start_wMc.copy()
             M[:3, 3] = self.extra[node - self.n_nodes]

@@ -60,6 +60,8 @@ class ServoNavigability:
         return bool(self.settings.false_convergence)
 
     def target(self, wMc_b: np.ndarray):
+        """The sensor's target (:class:`~servonav.servo.ServoTarget`) of its measurement at ``wMc_b``
+        (4, 4, camera in the world)."""
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)
 
@@ -73,6 +75,8 @@ class ServoNavigability:
         return True
 
     def judge(self, wMc_a: np.ndarray, target, wMc_b: np.ndarray) -> Verdict:
+        """One positioning task from ``wMc_a`` to ``target`` (taken at ``wMc_b``; 4, 4 each, camera in
+        the world) under the evaluation criteria (ε_d [m], ε_o [rad], ε_t [iterations])."""
         if self.robot_factory is None:
             robot = KinematicRobot(self.sensor.measure, wMc_a)
         else:

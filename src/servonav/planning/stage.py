@@ -155,6 +155,7 @@ class PlanResult:
 
     @property
     def d_min(self) -> float:
+        """The smallest d_min [m] over the goal pairs."""
         return min(p.d_min for p in self.pairs)
 
     def to_json(self, max_lattice_points: int = 4000) -> dict:
@@ -260,6 +261,7 @@ class Planner:
         return pool
 
     def close(self, kill: bool = False) -> None:
+        """Stop the workers (``kill``: at once, without waiting for running tasks) and close the store."""
         for pool in (self._pool, *self._dpools.values()):
             if isinstance(pool, Workers):
                 pool.close(kill)
@@ -306,6 +308,8 @@ class Planner:
         return [self.cache[k] for k in keys], len(todo)
 
     def d_min(self, wMa: np.ndarray, wMb: np.ndarray) -> tuple[float, DomainResult | None]:
+        """The lattice spacing d_min [m] of the goal pair a -> b (4, 4 each, camera in the world) and
+        the convergence domain it came from (None for a given d_min): ``[planning] domain``."""
         p = self.params
         if not isinstance(p.domain, str):
             return float(p.domain), None
@@ -370,6 +374,8 @@ class Planner:
 
     # -- the stage ------------------------------------------------------------------------------------
     def plan_pair(self, i: int, wMa: np.ndarray, wMb: np.ndarray) -> PairPlan:
+        """Plan goal pair ``i``, a -> b (4, 4 each, camera in the world), through the blocks of fig. 4.2
+        (module doc) until a proposed path is navigable or the re-initializations run out."""
         p, T = self.params, self.times
         t = time.perf_counter()
         d_min, dom = self.d_min(wMa, wMb)

@@ -73,13 +73,16 @@ class Lattice:
 
     @property
     def m(self) -> int:
+        """Lattice dimension (1, 2 or 3)."""
         return len(self.shape)
 
     @property
     def n_nodes(self) -> int:
+        """Number of lattice nodes."""
         return int(np.prod(self.shape))
 
     def position(self, idx) -> np.ndarray:
+        """World position (3,) [m] of lattice index ``idx`` (m integers): origin + spacing · idx · axes."""
         return self.origin + self.spacing * (np.asarray(idx, float) @ self.axes)
 
     def positions(self) -> np.ndarray:
