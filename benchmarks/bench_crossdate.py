@@ -16,7 +16,9 @@ pixels (2 x 3.3 m) of the goal.
     smaller side) along seeded polylines, navigated by the navigation stage (thesis ‖u‖ < ε_v
     switching, lost check on); reached, lost, false completion (completed but not at the end).
 (c) Missions (unless ``--no-missions``): bench_outdated's NAIP mission with goals ``--half`` x 2 apart,
-    planned on the model with each method's law (virtual domain), navigated in each world.
+    and ``--segments`` - 1 seeded goal pairs as far apart elsewhere on the scene, planned on the model
+    with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
+    pyramid MIND), navigated in each world.
 (e) What the data allows: where the ZN and MIND costs of the world against the model's goal image
     are least, within ±20 m of the goal (the years' content registration and changes put it there).
 
@@ -44,7 +46,7 @@ from servonav.features import FeatureSpec  # noqa: E402
 from servonav.geometry import matrix_to_pose, nadir  # noqa: E402
 from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
 from servonav.mission import load_mission  # noqa: E402
-from servonav.navigation import hybrid_servo_navigation  # noqa: E402
+from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors  # noqa: E402
 from servonav.pns import (
     navigate_mission,  # noqa: E402
     plan_mission,  # noqa: E402
@@ -63,6 +65,10 @@ METHODS = {
     "pyramid MIND (3 levels)": {"feature": FeatureSpec("mind", 1.0), "levels": 3},
 }
 NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost check off too
+# Missions are also planned with d_min = RATIO x the virtual one (planning.domain_ratio): the single
+# tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
+RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND")
+RATIO_LABEL = f"domain_ratio {RATIO}"
 
 
 def world_files(years: list[str]) -> tuple[Path | None, dict[str, Path]]:
@@ -167,6 +173,8 @@ def chains(m, settings, spacing: float, length: float, paths: int, seed: int,
         images = [render(m.scene, cam, M)[0] for M in poses]
         memory = SensoryMemory([matrix_to_pose(M) for M in poses], images, camera_sensor(cam),
                                feature_info(settings.feature))
+        lost_target = lost_targets(memory, cam, settings)  # the place test's floors, as planning does
+        memory.lost_floors = place_floors(memory, lost_target, lambda M: render(m.scene, cam, M), cam)
         robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), poses[0])
         res = hybrid_servo_navigation(robot, memory, cam, settings, truth=robot.true_pose,
                                       goal_wMc=poses[-1], max_iterations=settings.eps_t * len(poses),
@@ -179,39 +187,75 @@ def chains(m, settings, spacing: float, length: float, paths: int, seed: int,
     return rows
 
 
-def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, methods) -> list[dict]:
-    """Plan bench_outdated's NAIP mission on the model with each method's law; navigate every world."""
+def segments(n: int, half: float, seed: int = 7) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Goal pairs ``2 half`` apart: bench_outdated's (along x through the centre), then ``n - 1``
+    seeded ones anywhere on the NAIP scene (centre within ±1200 x ±900 m, any heading)."""
+    out = [((-half, 0.0), (half, 0.0))]
+    rng = np.random.default_rng(seed)
+    while len(out) < n:
+        c = rng.uniform((-1200, -900), (1200, 900))
+        a = rng.uniform(0, 2 * np.pi)
+        d = half * np.array([np.cos(a), np.sin(a)])
+        out.append((tuple(c - d), tuple(c + d)))
+    return out
+
+
+def segment_mission(base: Path, a: tuple[float, float], b: tuple[float, float], planning: dict) -> Path:
+    """bench_outdated's NAIP mission file with its goals at ``a`` -> ``b`` (start 3 m, 2 m off ``a``,
+    as there) and ``planning`` keys added."""
+    z = 0.25 * NAIP_SCALE
+    text = base.read_text()
+    head, _, _ = text.partition("[[goals]]")
+    extra = "".join(f"{k} = {v}\n" for k, v in planning.items())
+    head = head.replace("[planning]\n", "[planning]\n" + extra)
+    pose = "pose = [{:.3f}, {:.3f}, " + f"{z}, 3.141592653589793, 0.0, 0.0]\n"
+    body = ("[[goals]]\n" + pose.format(*a) + "[[goals]]\n" + pose.format(*b)
+            + "[start]\n" + pose.format(a[0] + 3.0, a[1] + 2.0))
+    tag = abs(hash((a, b, tuple(planning.items()))))
+    out = base.with_name(f"{base.stem}_{tag}.toml")
+    out.write_text(head + body)
+    return out
+
+
+def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, methods, n_segments: int
+             ) -> list[dict]:
+    """Plan each goal pair on the model with each method's law; navigate it in every world."""
     rows = []
     first = next(iter(worlds.values()))
     for name, kw in methods.items():
-        m = load_mission(naip_mission(tmp, model, first, half))
-        m.settings = dataclasses.replace(m.settings, **kw)
-        t0 = time.perf_counter()
-        plan, memory = plan_mission(m)
-        plan_s = time.perf_counter() - t0
-        print(f"  {name}: plan {plan_s:.0f} s, d_min {plan.d_min:.1f} m, "
-              f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
-              f"rejected", flush=True)
-        for year, world in worlds.items():
-            wm = load_mission(naip_mission(tmp, model, world, half))
-            wm.settings = m.settings
-            if memory is None:
-                rows.append({"method": name, "year": year, "planned": False, "reason": plan.reason})
-                continue
-            t1 = time.perf_counter()
-            res, _ = navigate_mission(wm, memory)
-            err = res.final_position_error
-            tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
-            rows.append({"method": name, "year": year, "planned": True, "d_min_m": plan.d_min,
-                         "images": len(memory), "edges_rejected": plan.to_json()["edges_rejected"],
-                         "plan_s": plan_s, "completed": res.completed, "reached_2px": bool(err < tol),
-                         "false_completion": bool(res.completed and err >= tol),
-                         "lost": "lost" in res.reason, "final_error_m": err,
-                         "ms": 1e3 * (time.perf_counter() - t1) / max(res.iterations, 1),
-                         "reason": res.reason})
-            r = rows[-1]
-            print(f"| {name} | {year} | {'yes' if r['reached_2px'] else 'no'} | {err:.1f} m | "
-                  f"{'lost' if r['lost'] else ''} | {r['ms']:.2f} | {res.reason[:60]} |", flush=True)
+        kw = dict(kw)
+        planning = kw.pop("planning", {})
+        for seg, (a, b) in enumerate(segments(n_segments, half)):
+            m = load_mission(segment_mission(naip_mission(tmp, model, first, half), a, b, planning))
+            m.settings = dataclasses.replace(m.settings, **kw)
+            t0 = time.perf_counter()
+            plan, memory = plan_mission(m)
+            plan_s = time.perf_counter() - t0
+            print(f"  {name}, goals {seg}: plan {plan_s:.0f} s, d_min {plan.d_min:.1f} m, "
+                  f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
+                  f"rejected", flush=True)
+            for year, world in worlds.items():
+                wm = load_mission(segment_mission(naip_mission(tmp, model, world, half), a, b, planning))
+                wm.settings = m.settings
+                if memory is None:
+                    rows.append({"method": name, "segment": seg, "year": year, "planned": False,
+                                 "reason": plan.reason})
+                    continue
+                t1 = time.perf_counter()
+                res, _ = navigate_mission(wm, memory)
+                err = res.final_position_error
+                tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
+                rows.append({"method": name, "segment": seg, "year": year, "planned": True,
+                             "d_min_m": plan.d_min, "images": len(memory),
+                             "edges_rejected": plan.to_json()["edges_rejected"],
+                             "plan_s": plan_s, "completed": res.completed, "reached_2px": bool(err < tol),
+                             "false_completion": bool(res.completed and err >= tol),
+                             "lost": "lost" in res.reason, "final_error_m": err,
+                             "ms": 1e3 * (time.perf_counter() - t1) / max(res.iterations, 1),
+                             "reason": res.reason})
+                r = rows[-1]
+                print(f"| {name} | {seg} | {year} | {'yes' if r['reached_2px'] else 'no'} | {err:.1f} m | "
+                      f"{'lost' if r['lost'] else ''} | {r['ms']:.2f} | {res.reason[:60]} |", flush=True)
     return rows
 
 
@@ -255,6 +299,8 @@ def main() -> None:
     ap.add_argument("--no-missions", action="store_true")
     ap.add_argument("--methods", default=",".join(METHODS), help="comma-separated subset of the methods")
     ap.add_argument("--no-visp", action="store_true")
+    ap.add_argument("--segments", type=int, default=3,
+                    help="missions: goal pairs (the first is bench_outdated's)")
     ap.add_argument("--no-save", action="store_true")
     args = ap.parse_args()
     years = [y.strip() for y in args.years.split(",") if y.strip()]
@@ -262,6 +308,8 @@ def main() -> None:
     if unknown:
         ap.error(f"unknown method(s) {', '.join(unknown)}; expected some of {', '.join(METHODS)}")
     methods = {k: METHODS[k] for k in args.methods.split(",")}
+    mission_methods = methods | {f"{k}, {RATIO_LABEL}": METHODS[k] | {"planning": {"domain_ratio": RATIO}}
+                                 for k in RATIO_METHODS if k in methods}
     model, worlds = world_files(years)
     if model is None or not worlds:
         print(f"skipped: no NAIP 2009 model and later GeoTIFFs in {NAIP}")
@@ -322,9 +370,9 @@ def main() -> None:
     if not args.no_missions:
         print(f"\n## (c) missions: goals {2 * args.half:.0f} m apart, planned on the model per method, "
               "navigated in each world\n")
-        print("| method | world | reached (2 px) | final error | lost | ms/iteration | why it ended |")
-        print("|---|---|---|---|---|---|---|")
-        for r in missions(model, worlds, tmp, args.half, methods):
+        print("| method | goals | world | reached (2 px) | final error | lost | ms/iteration | why it ended "
+              "|\n|---|---|---|---|---|---|---|---|")
+        for r in missions(model, worlds, tmp, args.half, mission_methods, args.segments):
             rows.append({"part": "mission"} | r)
 
     print("\n## (e) what the data allows: distance from the goal to the cost minimum over ±20 m "

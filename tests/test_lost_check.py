@@ -73,12 +73,58 @@ def test_calibration_in_the_manifest_and_old_memories_load(scene, camera, tmp_pa
     back = SensoryMemory.load(path)
     assert back.lost_calibration == pytest.approx(mem.lost_calibration)
     man = json.loads((path / "manifest.json").read_text())
-    assert man["version"] == 2
+    assert man["version"] == 3
     man["version"] = 1
-    del man["lost_calibration"]
+    del man["lost_calibration"], man["lost_floors"]
     (path / "manifest.json").write_text(json.dumps(man))
     assert SensoryMemory.load(path).lost_calibration is None  # a version 1 memory still loads
     man["version"], man["lost_calibration"] = 2, [0.1, -1.0, 0.2, 0.3]
     (path / "manifest.json").write_text(json.dumps(man))
     with pytest.raises(MissionError, match="lost_calibration"):
         SensoryMemory.load(path)
+
+
+@pytest.fixture(scope="module")
+def wide_scene():
+    """A 2.4 x 1.8 m print: room for unrelated places two views from a chain."""
+    return PlanarScene(aerial_texture(960, 720, seed=5), (2.4, 1.8))
+
+
+def _floored_chain(scene, camera, n=6, step=0.02):
+    from servonav.navigation import lost_targets, place_floors
+
+    mem, poses = _chain(scene, camera, step=step, n=n)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    mem.lost_floors = place_floors(mem, lost_targets(mem, camera, st), lambda M: render(scene, camera, M),
+                                   camera)
+    return mem, poses, st
+
+
+def test_place_floors_and_the_place_test(wide_scene, camera, tmp_path):
+    """Floors from model views two views away (one per element, a correlation); a robot following
+    the chain in a changed world passes the place test at every element, a robot servoing from
+    half a metre away (a false minimum) is lost, and the floors travel in the manifest."""
+    mem, poses, st = _floored_chain(wide_scene, camera)
+    assert len(mem.lost_floors) == len(mem) and all(f is not None and -1 <= f < 0.9 for f in mem.lost_floors)
+    rng = np.random.default_rng(1)  # another light: a smooth gain and offset field, and noise
+    tex = wide_scene.texture
+    v, u = np.mgrid[0:tex.shape[0], 0:tex.shape[1]] / 240.0
+    world = wide_scene.with_texture((tex * (1.0 + 0.3 * np.sin(u) * np.cos(0.7 * v)) + 40 * np.cos(v)
+                                     + rng.normal(0, 25, tex.shape)).astype(np.float32))
+    robot = KinematicRobot(lambda M: render(world, camera, M), poses[0])
+    res = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+    assert res.completed, res.reason
+    assert res.final_position_error < 5e-3
+    checked = [(a, f) for a, f in zip(res.place_correlations, res.place_floors, strict=True) if a is not None]
+    assert len(checked) >= len(mem) - 1 and all(a > f for a, f in checked)
+    judged = 0
+    for start in ((-0.1, 0.5), (0.3, -0.45)):  # the first converges far off, the second never does
+        robot = KinematicRobot(lambda M: render(wide_scene, camera, M), nadir(*start, 0.25))
+        r = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+        assert not r.completed and r.final_position_error > 0.3, r.reason
+        if r.place_correlations:  # an element task converged: the place test judged it
+            assert r.outcome.name == "LOST" and "unrelated place" in r.reason, r.reason
+            judged += 1
+    assert judged >= 1
+    back = SensoryMemory.load(mem.save(tmp_path / "memory"))
+    assert back.lost_floors == pytest.approx(mem.lost_floors)

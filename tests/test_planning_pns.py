@@ -218,3 +218,22 @@ def test_an_edge_is_judged_by_one_positioning_task_from_its_start(aerial_tex):
         seen.clear()
         v = chk.judge_edge(a, b)
         assert len(seen) == v.iterations, v.reason
+
+
+def test_domain_ratio_scales_the_evaluated_d_min(tmp_path, scene, aerial_tex, capsys):
+    """planning.domain_ratio (Eq. 6.2's r, given): d_min = ratio x the evaluated one, the evaluated
+    one kept in the plan; outside (0, 1] the mission is refused naming the key."""
+    st = ServoSettings.make(dof=2)
+    sensor = CameraSensor(scene, CAM)
+    a, b = nadir(-0.1, 0.0, 0.25), nadir(0.1, 0.0, 0.25)
+    kw = dict(domain="virtual", delta=0.01, max_extent_steps=6, workers=1)
+    full = Planner(sensor, ServoNavigability(sensor, st), PlanParams(**kw)).plan([a, b])
+    half = Planner(sensor, ServoNavigability(sensor, st), PlanParams(domain_ratio=0.5, **kw)).plan([a, b])
+    assert full.success and half.success and full.d_min > 0
+    assert half.d_min == pytest.approx(0.5 * full.d_min)
+    assert len(half.path_poses) > len(full.path_poses)
+    assert half.pairs[0].domain.estimate["evaluated_d_min_m"] == pytest.approx(full.d_min)
+    for bad in ("0", "1.5", "true"):
+        path = _mission(tmp_path, aerial_tex, f"domain_ratio = {bad}\nworkers = 1")
+        assert main(["plan", path, "--out", str(tmp_path / "o")]) == 2
+        assert "planning.domain_ratio" in capsys.readouterr().err

@@ -33,8 +33,8 @@ from .io import atomic_directory, write_bytes_atomic
 from .resources import available_bytes, human_bytes
 
 FORMAT = "servonav-sensory-memory"
-VERSION = 2  # 2: lost_calibration (per-element neighbour costs); version 1 memories still load
-READABLE = (1, 2)
+VERSION = 3  # 2: lost_calibration (per-element neighbour costs), 3: lost_floors; 1 and 2 still load
+READABLE = (1, 2, 3)
 MAX_ELEMENTS = 100_000  # elements in one memory
 MAX_ELEMENT_VALUES = 8192 * 8192  # values in one element (the largest camera image)
 MAX_MANIFEST_BYTES = 256 << 20
@@ -87,6 +87,7 @@ class _Manifest(BaseModel):
     elements: Annotated[list[_Element], Field(min_length=1, max_length=MAX_ELEMENTS)]
     info: dict[str, Any] = {}
     lost_calibration: list[Annotated[float, Field(ge=0, allow_inf_nan=False)] | None] | None = None
+    lost_floors: list[Annotated[float, Field(ge=-1, le=1, allow_inf_nan=False)] | None] | None = None
 
 
 def _read_confined(folder: Path, name: str, key: str, limit: int) -> bytes:
@@ -171,6 +172,9 @@ class SensoryMemory:
     # to the neighbouring element; None where not computed (version 1 memories, range sensors).
     lost_calibration: list[float | None] | None = None
     mission_keys: dict[str, str] = field(default_factory=dict)
+    # The place test's floors (navigation.place_floors): per element, the highest correlation it has
+    # with unrelated places of the model; None where not computed.
+    lost_floors: list[float | None] | None = None
 
     def __post_init__(self) -> None:
         if len(self.poses) != len(self.measurements):
@@ -201,6 +205,7 @@ class SensoryMemory:
                 "elements": files,
                 "info": self.info,
                 "lost_calibration": self.lost_calibration,
+                "lost_floors": self.lost_floors,
             }
             write_bytes_atomic(tmp / "manifest.json", json.dumps(manifest, indent=1).encode())
         return path
@@ -250,6 +255,9 @@ class SensoryMemory:
             raise MissionError(mpath, "goal_indices", f"an index beyond the {n} elements")
         if man.lost_calibration is not None and len(man.lost_calibration) != n:
             raise MissionError(mpath, "lost_calibration", "must be one cost >= 0 (or null) per element")
+        if man.lost_floors is not None and len(man.lost_floors) != n:
+            raise MissionError(mpath, "lost_floors",
+                               "must be one correlation in [-1, 1] (or null) per element")
         if mission_digest is not None and man.mission_digest != mission_digest:
             keys = _differing(man.mission_keys, mission_keys or {}) if man.mission_keys and mission_keys \
                 else []
@@ -279,8 +287,10 @@ class SensoryMemory:
         poses = [np.asarray(p, dtype=float) for p in man.poses]
         calib = None if man.lost_calibration is None else [None if c is None else float(c)
                                                             for c in man.lost_calibration]
+        floors = None if man.lost_floors is None else [None if c is None else float(c)
+                                                       for c in man.lost_floors]
         return cls(poses, measurements, man.sensor, man.feature, man.mission_digest,
-                   list(man.goal_indices), man.info, calib, dict(man.mission_keys))
+                   list(man.goal_indices), man.info, calib, dict(man.mission_keys), floors)
 
 
 def camera_sensor(camera) -> dict[str, Any]:

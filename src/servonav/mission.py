@@ -223,6 +223,8 @@ class PlanningTable(_Strict):
 
     graph_dim: Annotated[int, Field(strict=True, ge=1, le=3)] = _PLAN.graph_dim
     domain: Literal["virtual", "hybrid", "estimated"] | Positive = _PLAN.domain  # or d_min [m]
+    domain_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False), NotBool] = \
+        _PLAN.domain_ratio  # d_min = domain_ratio x the evaluated d_min
     delta: Positive = _PLAN.delta  # domain probe step δ [m]
     # lattice half-width across the segment [fraction of its length]
     margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False), NotBool] = _PLAN.margin

@@ -82,6 +82,8 @@ class NavigationResult:
     goal_poses: list[np.ndarray] = field(default_factory=list)
     neighbour_ratios: list[float | None] = field(default_factory=list)  # the lost check, per element
     place_contrasts: list[float | None] = field(default_factory=list)  # calibrated lost check, per element
+    place_correlations: list[float | None] = field(default_factory=list)  # the place test: α, per element
+    place_floors: list[float | None] = field(default_factory=list)  # ... and its unrelated-place floor
 
     @property
     def mean_speed(self) -> float | None:
@@ -118,6 +120,8 @@ class NavigationResult:
             "switching": self.switching,
             "neighbour_ratios": [None if r is None else float(r) for r in self.neighbour_ratios],
             "place_contrasts": [None if r is None else float(r) for r in self.place_contrasts],
+            "place_correlations": [None if r is None else float(r) for r in self.place_correlations],
+            "place_floors": [None if r is None else float(r) for r in self.place_floors],
         }
 
 
@@ -366,6 +370,14 @@ def hybrid_servo_navigation(
             world that changed since the model sees the neighbour as much more different than the
             element, as the model predicts (contrast near 1) even when both costs are high; in a false
             minimum it sees both alike (contrast near 0).
+            Where the memory holds the place test's floors (``lost_floors``, written at planning
+            time: :func:`place_floors`), the **place test** decides instead: the last image's
+            correlation ``α`` with element ``k`` on that level must exceed the highest correlation
+            element ``k`` has with unrelated places of the model, and the image must be nearer
+            element ``k`` than its neighbour. It needs no model of how the world
+            changed: a model from another date lowers the place contrast of a robot that is where it
+            should be (the change is shared by overlapping views), but leaves its correlation with
+            the element well above that of an unrelated place (bench_crossdate).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -388,6 +400,8 @@ def hybrid_servo_navigation(
     calibration = memory.lost_calibration
     if lost_target is not None and (calibration is None or len(calibration) != n):
         calibration = neighbour_costs(memory, lost_target)
+    floors = memory.lost_floors if memory.lost_floors is not None and len(memory.lost_floors) == n \
+        else None
     positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
     spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
     def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
@@ -427,8 +441,9 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
+        floor = floors[index] if floors is not None and lost_target is not None else None
         why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
-                    lost_ratio if access.lost_check else None, lost_contrast)
+                    lost_ratio if access.lost_check else None, lost_contrast, floor)
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break
@@ -479,26 +494,40 @@ def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[flo
 
 def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,
           spacing: float, calibration: list[float | None] | None, lost_ratio: float | None,
-          lost_contrast: float) -> str | None:
+          lost_contrast: float, floor: float | None = None) -> str | None:
     """The lost check on the last frame of element ``index`` (see :func:`hybrid_servo_navigation`):
-    logs the neighbour-cost ratio and the place contrast, returns why the robot is lost or None."""
+    logs the neighbour-cost ratio, the place contrast and the place test's correlation and floor,
+    returns why the robot is lost or None."""
     n = len(positions)
     other = neighbour_index(index, n)
-    ratio = contrast = None
+    ratio = contrast = alpha = None
+    c_k = c_o = None
     if (frame is not None and n > 1 and res.costs
             and np.linalg.norm(positions[other] - positions[index]) >= 0.5 * spacing):
         c_other = frame_cost(target(other), frame)
         if c_other is not None:
             cost = res.costs[-1]
             ratio = cost / max(c_other, 1e-12)
-            c_m = calibration[index] if calibration is not None and lost_target is not None else None
-            if c_m is not None:
+            if lost_target is not None:
                 c_k, c_o = frame_cost(lost_target(index), frame), frame_cost(lost_target(other), frame)
-                if c_k is not None and c_o is not None:
-                    contrast = place_contrast(c_k, c_o, c_m)
+            c_m = calibration[index] if calibration is not None and lost_target is not None else None
+            if c_m is not None and c_k is not None and c_o is not None:
+                contrast = place_contrast(c_k, c_o, c_m)
+    if floor is not None and c_k is not None and c_o is not None:
+        alpha = 1.0 - c_k / 2.0
     res.neighbour_ratios.append(ratio)
     res.place_contrasts.append(contrast)
+    res.place_correlations.append(alpha)
+    res.place_floors.append(floor if alpha is not None else None)
     if lost_ratio is None or ratio is None:
+        return None
+    if alpha is not None:
+        if alpha <= floor:
+            return (f"lost (the image correlates {alpha:.2f} with element {index}, no more than the "
+                    f"{floor:.2f} of an unrelated place of the model: a false minimum)")
+        if c_k >= c_o:
+            return (f"lost (the image is nearer the neighbouring element than element {index}: a "
+                    "false minimum)")
         return None
     if contrast is not None:
         if contrast < lost_contrast:
@@ -572,6 +601,39 @@ def neighbour_costs(memory: SensoryMemory, target: Callable[[int], Target]) -> l
             continue
         img = np.asarray(memory.measurements[k], dtype=np.float32)
         out.append(frame_cost(other, (img, np.isfinite(img))))
+    return out
+
+
+PLACE_SAMPLES = 16  # unrelated places a place floor is taken over
+
+
+def place_floors(memory: SensoryMemory, target: Callable[[int], Target],
+                 measure: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]], camera: Camera,
+                 coverage: float = 0.9) -> list[float | None]:
+    """The place test's floors (model only, at planning time): per element ``k``, the highest
+    correlation ``1 - cost / 2`` of its lost-level target (``target(k)``, :func:`lost_targets`) with
+    model views of unrelated places — :data:`PLACE_SAMPLES` poses at twice the view's larger ground
+    side from the element, in evenly spaced directions, at its orientation — that ``measure(wMc)``
+    ``-> (image, mask)`` sees on at least ``coverage`` of the image; None where none is.
+
+    The view's ground side is the camera's ``width / fx`` (or ``height / fy``) times the element's
+    height above the plane [m]; ``wMc`` is 4x4, camera in the world frame.
+    """
+    out: list[float | None] = []
+    for k, pose in enumerate(memory.poses):
+        wMc = pose_to_matrix(pose)
+        r = 2.0 * max(camera.width / camera.fx, camera.height / camera.fy) * abs(float(pose[2]))
+        best = None
+        for a in np.linspace(0.0, 2 * np.pi, PLACE_SAMPLES, endpoint=False):
+            M = wMc.copy()
+            M[:2, 3] += r * np.array([np.cos(a), np.sin(a)])
+            img, mask = measure(M)
+            if float(np.mean(mask)) < coverage:
+                continue
+            c = frame_cost(target(k), (img, mask))
+            if c is not None:
+                best = max(best if best is not None else -1.0, 1.0 - c / 2.0)
+        out.append(best)
     return out
 
 

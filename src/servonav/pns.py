@@ -31,15 +31,15 @@ import numpy as np
 from .control import dof_indices
 from .errors import InputError
 from .geometry import matrix_to_pose
-from .memory import SensoryMemory, camera_sensor, feature_info
+from .memory import SensoryMemory
 from .navigation import (
-    MemoryAccess,
     NavigationResult,
     evaluate_arrival,
     goal_tolerance,
     hybrid_servo_navigation,
     memory_access,
     neighbour_costs,
+    place_floors,
 )
 from .planning.convergence_domain import DomainResult
 from .planning.edges import EdgeStore
@@ -51,9 +51,9 @@ from .sensors.plane_camera import CameraSensor
 from .worlds.factory import make_robot, make_world
 from .worlds.world import World
 
-__all__ = ["in_file", "mission_world", "mission_robot", "mission_memory", "mission_access", "pns_plugins",
-           "estimate_plugins", "mission_domain", "verdict_digest", "mission_routes", "plan_mission",
-           "plan_mission_routes", "navigate_mission", "replay_mission"]
+__all__ = ["in_file", "mission_world", "mission_robot", "pns_plugins", "estimate_plugins",
+           "mission_domain", "verdict_digest", "mission_routes", "plan_mission", "plan_mission_routes",
+           "navigate_mission", "replay_mission"]
 
 PLANNER = "sna-kinggraph-astar"  # the memory's "planner" entry
 
@@ -78,22 +78,6 @@ def mission_robot(mission, world: World, wMc: np.ndarray) -> Any:
     """The robot of ``[world] robot`` with its camera at ``wMc`` (4x4, camera in the world) in ``world``."""
     with in_file(mission):
         return make_robot(mission.world, world, wMc, mission.goals)
-
-
-def mission_memory(mission, path, feature=None) -> SensoryMemory:
-    """The memory at ``path`` for ``mission``: refused (``MissionError``, naming the keys that differ)
-    unless it was made for this mission, its camera and ``feature`` (default ``[servo] feature``;
-    PT&R's GZN for a taught memory)."""
-    return SensoryMemory.load(path, mission_digest=mission.digest(), mission_keys=mission.digest_parts(),
-                              sensor=camera_sensor(mission.camera),
-                              feature=feature_info(feature or mission.settings.feature))
-
-
-def mission_access(mission, switching: str | None = None) -> MemoryAccess:
-    """The memory access named ``switching`` (default ``[servo] switching``); ``"error"`` takes its
-    threshold from ``[ptr] eps_e`` [per-pixel feature cost]."""
-    switching = switching or mission.raw.servo.switching
-    return memory_access(switching, mission.raw.ptr.eps_e if switching == "error" else None)
 
 
 def pns_plugins(mission, settings=None, config: str = "virtual",
@@ -196,6 +180,7 @@ def plan_mission(mission, progress=None, cache_dir=None) -> tuple[PlanResult, Se
     lost_target = planner.sensor.lost_targets(memory, mission.settings)
     if lost_target is not None:
         memory.lost_calibration = neighbour_costs(memory, lost_target)  # the lost check's
+        memory.lost_floors = place_floors(memory, lost_target, planner.sensor.measure, mission.camera)
     memory.mission_keys = mission.digest_parts()
     return res, memory
 
@@ -225,7 +210,8 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder).
     ``switching`` (default ``[servo] switching``) names the memory access; ``"error"`` takes its
     threshold from ``[ptr] eps_e``."""
-    access = mission_access(mission, switching)
+    switching = switching or mission.raw.servo.switching
+    access = memory_access(switching, mission.raw.ptr.eps_e if switching == "error" else None)
     world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
     start = mission.start if mission.start is not None and not route else mission.goals[
@@ -260,9 +246,10 @@ def replay_mission(mission, memory: SensoryMemory, frames, switching: str | None
     :func:`servonav.replay.replay_frames`): the ``replay.json`` dictionary."""
     from .replay import replay_frames
 
+    switching = switching or mission.raw.servo.switching
     with in_file(mission):
-        data = replay_frames(memory, frames, mission.camera, mission.settings,
-                             mission_access(mission, switching))
+        data = replay_frames(memory, frames, mission.camera, mission.settings, switching,
+                             mission.raw.ptr.eps_e if switching == "error" else None)
     frames_out = data.pop("frames")
     return data | {"frame": mission.frame.to_json(), "mission": str(mission.path.resolve()),
                    "frames": frames_out}

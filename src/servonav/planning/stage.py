@@ -68,6 +68,10 @@ class PlanParams:
         domain: how d_min is found: "virtual" | "hybrid" convergence domain, "estimated" (Eq. 6.2 /
             7.1: r × the virtual d_min of the mission's DoF, r = hybrid / virtual d_min at 2 DoF), or
             d_min itself [m].
+        domain_ratio: the evaluated d_min ("virtual", "hybrid", "estimated") is multiplied by it
+            [dimensionless, (0, 1]]: below 1 when the world will differ from the model more than the
+            evaluation sees it (a model from another date or sensor planned ex situ): Eq. 6.2's r
+            given instead of measured (beyond the thesis; 1 = the thesis).
         delta: δ, the step of the convergence-domain probes [m].
         margin: lattice half-width across the start→goal segment [fraction of its length].
         workers: processes that judge edges in parallel [count; 0 = all cores].
@@ -94,6 +98,7 @@ class PlanParams:
 
     graph_dim: int = 2
     domain: str | float = "virtual"
+    domain_ratio: float = 1.0  # d_min = domain_ratio x the evaluated d_min (Eq. 6.2's r, given)
     delta: float = 0.002
     margin: float = 0.5
     workers: int = 0
@@ -315,7 +320,7 @@ class Planner:
             return float(p.domain), None
         if p.domain != "estimated":
             dom = self._pair_domain(self.domain_checker, wMa, wMb, p.domain)
-            return dom.d_min, dom
+            return self._ratio(dom)
         if self.estimate_checkers is None:
             raise PlanningError("planning.domain", '"estimated" needs the hybrid and virtual 2-DoF '
                                 "checkers (a [world] to evaluate the hybrid domain in)")
@@ -328,6 +333,17 @@ class Planner:
                         "equation": "d_min = r x virtual d_min, r = hybrid / virtual d_min at 2 DoF "
                                     "(thesis Eq. 6.2, 7.1)"}
         dom.d_min, dom.config = r * dom.d_min, "estimated"
+        return self._ratio(dom)
+
+    def _ratio(self, dom: DomainResult) -> tuple[float, DomainResult]:
+        """``planning.domain_ratio`` applied to an evaluated domain (a copy when it is not 1; the
+        evaluated d_min is kept in ``dom.estimate``)."""
+        r = self.params.domain_ratio
+        if r == 1.0:
+            return dom.d_min, dom
+        dom = copy.copy(dom)
+        dom.estimate = (dom.estimate or {}) | {"domain_ratio": r, "evaluated_d_min_m": dom.d_min}
+        dom.d_min = r * dom.d_min
         return dom.d_min, dom
 
     def _pair_domain(self, checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray,
