@@ -31,8 +31,9 @@ import numpy as np
 from .control import dof_indices
 from .errors import InputError
 from .geometry import matrix_to_pose
-from .memory import SensoryMemory
+from .memory import SensoryMemory, camera_sensor, feature_info
 from .navigation import (
+    MemoryAccess,
     NavigationResult,
     evaluate_arrival,
     goal_tolerance,
@@ -51,9 +52,9 @@ from .sensors.plane_camera import CameraSensor
 from .worlds.factory import make_robot, make_world
 from .worlds.world import World
 
-__all__ = ["in_file", "mission_world", "mission_robot", "pns_plugins", "estimate_plugins",
-           "mission_domain", "verdict_digest", "mission_routes", "plan_mission", "plan_mission_routes",
-           "navigate_mission", "replay_mission"]
+__all__ = ["in_file", "mission_world", "mission_robot", "mission_memory", "mission_access", "pns_plugins",
+           "estimate_plugins", "mission_domain", "verdict_digest", "mission_routes", "plan_mission",
+           "plan_mission_routes", "navigate_mission", "replay_mission"]
 
 PLANNER = "sna-kinggraph-astar"  # the memory's "planner" entry
 
@@ -78,6 +79,22 @@ def mission_robot(mission, world: World, wMc: np.ndarray) -> Any:
     """The robot of ``[world] robot`` with its camera at ``wMc`` (4x4, camera in the world) in ``world``."""
     with in_file(mission):
         return make_robot(mission.world, world, wMc, mission.goals)
+
+
+def mission_memory(mission, path, feature=None) -> SensoryMemory:
+    """The memory at ``path`` for ``mission``: refused (``MissionError``, naming the keys that differ)
+    unless it was made for this mission, its camera and ``feature`` (default ``[servo] feature``;
+    PT&R's GZN for a taught memory)."""
+    return SensoryMemory.load(path, mission_digest=mission.digest(), mission_keys=mission.digest_parts(),
+                              sensor=camera_sensor(mission.camera),
+                              feature=feature_info(feature or mission.settings.feature))
+
+
+def mission_access(mission, switching: str | None = None) -> MemoryAccess:
+    """The memory access named ``switching`` (default ``[servo] switching``); ``"error"`` takes its
+    threshold from ``[ptr] eps_e`` [per-pixel feature cost]."""
+    switching = switching or mission.raw.servo.switching
+    return memory_access(switching, mission.raw.ptr.eps_e if switching == "error" else None)
 
 
 def pns_plugins(mission, settings=None, config: str = "virtual",
@@ -210,8 +227,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder).
     ``switching`` (default ``[servo] switching``) names the memory access; ``"error"`` takes its
     threshold from ``[ptr] eps_e``."""
-    switching = switching or mission.raw.servo.switching
-    access = memory_access(switching, mission.raw.ptr.eps_e if switching == "error" else None)
+    access = mission_access(mission, switching)
     world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
     start = mission.start if mission.start is not None and not route else mission.goals[
@@ -246,10 +262,9 @@ def replay_mission(mission, memory: SensoryMemory, frames, switching: str | None
     :func:`servonav.replay.replay_frames`): the ``replay.json`` dictionary."""
     from .replay import replay_frames
 
-    switching = switching or mission.raw.servo.switching
     with in_file(mission):
-        data = replay_frames(memory, frames, mission.camera, mission.settings, switching,
-                             mission.raw.ptr.eps_e if switching == "error" else None)
+        data = replay_frames(memory, frames, mission.camera, mission.settings,
+                             mission_access(mission, switching))
     frames_out = data.pop("frames")
     return data | {"frame": mission.frame.to_json(), "mission": str(mission.path.resolve()),
                    "frames": frames_out}

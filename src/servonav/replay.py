@@ -149,11 +149,10 @@ class ReplayRobot:
                              "command": np.asarray(twist, dtype=float).tolist()})
 
 
-def replay_frames(memory, frames: Iterator[Frame], camera, settings, switching: str,
-                  eps_e: float | None = None) -> dict:
+def replay_frames(memory, frames: Iterator[Frame], camera, settings, access) -> dict:
     """Run the navigation stage through ``memory`` on ``frames`` (open loop): the ``camera`` the
-    memory was made with, the servo ``settings``, the memory access ``switching`` (``eps_e``: the
-    per-pixel cost threshold of ``"error"``).
+    memory was made with, the servo ``settings``, the memory ``access``
+    (:class:`~servonav.navigation.MemoryAccess`).
 
     Returns the ``replay.json`` dictionary: per evaluated frame its time, command (camera-frame twist,
     m/s and rad/s), cost and memory element, and the navigation's outcome (``completed`` when memory
@@ -163,11 +162,11 @@ def replay_frames(memory, frames: Iterator[Frame], camera, settings, switching: 
     robot = ReplayRobot(frames, camera.shape)
     costs: list[tuple[float, int]] = []
     res = hybrid_servo_navigation(
-        robot, memory, camera, settings, switching=switching, eps_e=eps_e,
+        robot, memory, camera, settings, switching=access,
         max_iterations=None, lost_ratio=None,
         on_iteration=lambda k, index, c, u: costs.append((float(c), int(index))))
     rows = [r | {"cost": c, "memory_index": i} for r, (c, i) in zip(robot.log, costs, strict=False)]
     return {"frames_evaluated": len(rows), "completed": bool(res.completed), "reason": res.reason,
-            "memory_updates": int(res.memory_updates), "switching": switching,
+            "memory_updates": int(res.memory_updates), "switching": access.name,
             "memory_size": len(memory), "memory_poses": [np.asarray(p, float).tolist() for p in memory.poses],
             "frames": rows}

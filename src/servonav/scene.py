@@ -156,11 +156,12 @@ class PlanarScene:
     # -- coordinates --------------------------------------------------------------------------------
     @property
     def shape(self) -> tuple[int, int]:
+        """Texture shape ``(rows, cols)`` [texels]: rows along −Y, columns along +X."""
         return self.texture.shape  # type: ignore[return-value]
 
     @property
     def gsd(self) -> tuple[float, float]:
-        """Metres per texel along X and along Y."""
+        """Ground size of one texel ``(along X, along Y)`` [m]."""
         rows, cols = self.shape
         return self.size_m[0] / cols, self.size_m[1] / rows
 
@@ -177,7 +178,8 @@ class PlanarScene:
                          [0.0, 0.0, 1.0]])
 
     def rect_to_texels(self, rect: Rect) -> tuple[int, int, int, int]:
-        """Texel slice bounds ``(r0, r1, c0, c1)`` covering a metric rectangle ``(x0, y0, x1, y1)``."""
+        """Texel slice bounds ``(r0, r1, c0, c1)`` (clipped to the texture) covering the world rectangle
+        ``(x0, y0, x1, y1)`` [m] on the plane."""
         x0, x1 = (v - self.center_m[0] for v in sorted(rect[0::2]))
         y0, y1 = (v - self.center_m[1] for v in sorted(rect[1::2]))
         (w, h), (rows, cols) = self.size_m, self.shape
@@ -199,7 +201,8 @@ class PlanarScene:
         return cx - w / 2, cy - h / 2, cx + w / 2, cy + h / 2
 
     def level(self, k: int) -> np.ndarray:
-        """Texture pyramid level ``k`` (0 = full resolution), built on first use."""
+        """Texture pyramid level ``k`` (0 = full resolution, each level half the texels per side; grey
+        levels float32), built on first use."""
         while len(self._pyramid) <= k:
             prev = self._pyramid[-1]
             if min(prev.shape) < 4:

@@ -361,6 +361,7 @@ class ServoResult:
 
     @property
     def ms_per_iteration(self) -> float:
+        """Wall-clock time per iteration [ms]."""
         return 1e3 * self.seconds / max(self.iterations, 1)
 
     def end(self, outcome: Outcome, reason: str) -> None:
@@ -368,6 +369,8 @@ class ServoResult:
         self.outcome, self.reason, self.converged = outcome, reason, outcome.success
 
     def to_json(self) -> dict:
+        """The ``servo.json`` dictionary: poses as 6-vectors (m, rad), errors in m and rad, per-iteration
+        costs (per-pixel, feature units²) and camera-frame twists (m/s, rad/s)."""
         rot = None if self.rotation_error is None else float(np.max(self.rotation_error))
         return {
             "converged": bool(self.converged),

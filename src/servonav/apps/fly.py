@@ -12,9 +12,9 @@ from ..geometry import matrix_to_pose
 from ..gis import write_geojson
 from ..io import write_json
 from ..mcaplog import open_recorder
-from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import MissionError, load_mission
 from ..navigation import hybrid_servo_navigation
+from ..pns import in_file, mission_access, mission_memory
 
 
 def parse_address(text: str, key: str) -> tuple[str, int]:
@@ -29,8 +29,7 @@ def run(args) -> int:
     from ..link import LinkRobot
 
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
-                                feature=feature_info(m.settings.feature))
+    memory = mission_memory(m, args.memory)
     images = parse_address(args.images, "--images")
     rec = open_recorder(args.mcap)
     try:
@@ -38,11 +37,11 @@ def run(args) -> int:
     except (OSError, ValueError) as exc:
         raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
     robot = link if rec is None else rec.wrap(link)
-    switching = args.switching or m.raw.servo.switching
     try:
-        res = hybrid_servo_navigation(robot, memory, m.camera, m.settings, switching=switching,
-                                      eps_e=m.raw.ptr.eps_e if switching == "error" else None,
-                                      max_iterations=m.settings.eps_t * len(memory))
+        with in_file(m):
+            res = hybrid_servo_navigation(robot, memory, m.camera, m.settings,
+                                          switching=mission_access(m, args.switching),
+                                          max_iterations=m.settings.eps_t * len(memory))
     finally:
         link.close()
     rate = link.frames / res.seconds if res.seconds > 0 else None

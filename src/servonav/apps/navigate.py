@@ -13,9 +13,8 @@ from pathlib import Path
 from ..gis import write_geojson
 from ..io import write_json
 from ..mcaplog import open_recorder
-from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
-from ..pns import navigate_mission
+from ..pns import mission_memory, navigate_mission
 from ..progress import progress
 
 
@@ -35,9 +34,7 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), mission_keys=m.digest_parts(),
-                                sensor=camera_sensor(m.camera),
-                                feature=feature_info(m.settings.feature))
+    memory = mission_memory(m, args.memory)
     rec = open_recorder(getattr(args, "mcap", None))
     res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
                                        None if rec is None else rec.wrap)

@@ -13,17 +13,15 @@ from pathlib import Path
 
 from ..io import write_json
 from ..mcaplog import open_recorder
-from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import load_mission
+from ..pns import mission_memory
 from ..progress import progress
 from ..ptr_root import ptr_feature, repeat_mission
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), mission_keys=m.digest_parts(),
-                                sensor=camera_sensor(m.camera),
-                                feature=feature_info(ptr_feature(m)))
+    memory = mission_memory(m, args.memory, ptr_feature(m))
     rec = open_recorder(getattr(args, "mcap", None))
     n_legs, n = (2 if args.round_trip else 1), len(memory)
     with progress("repeating", total=n_legs * n) as update:

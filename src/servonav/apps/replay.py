@@ -7,16 +7,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
-from ..memory import SensoryMemory, camera_sensor, feature_info
 from ..mission import MissionError, load_mission
-from ..pns import replay_mission
+from ..pns import mission_memory, replay_mission
 from ..replay import FramesError, read_frames
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = SensoryMemory.load(args.memory, mission_digest=m.digest(), sensor=camera_sensor(m.camera),
-                                feature=feature_info(m.settings.feature))
+    memory = mission_memory(m, args.memory)
     try:
         data = replay_mission(m, memory, read_frames(args.frames, args.topic, m.settings.dt), args.switching)
     except FramesError as exc:

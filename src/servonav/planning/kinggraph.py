@@ -134,7 +134,8 @@ class KingGraph:
 
     # -- edges -------------------------------------------------------------------------------------
     def neighbours(self, node: int) -> Iterator[tuple[int, float]]:
-        """``(neighbour, weight)`` of every edge leaving ``node`` that is still in the graph."""
+        """``(neighbour, weight)`` of every edge leaving ``node`` that is still in the graph; the weight
+        is the edge's cost (module doc: [m] for "distance" and "energy", images for "memory")."""
         if node < self.n_nodes:
             yield from self._lattice_neighbours(node)
         for v, w in self.added.get(node, ()):
@@ -158,6 +159,7 @@ class KingGraph:
             yield v, w
 
     def remove_edge(self, u: int, v: int) -> None:
+        """Remove the directed edge ``u -> v`` (node ids) from the graph."""
         self.removed.add((u, v))
 
     def split_edge(self, u: int, v: int) -> int:
@@ -202,7 +204,8 @@ class KingGraph:
         return float(np.hypot(d[0], d[1])) + self.climb_weight * max(0.0, float(d[2]))
 
     def heuristic(self, u: int, v: int) -> float:
-        """Lower bound of the cost ``u -> v`` for the graph's cost (module doc; admissible, consistent)."""
+        """Lower bound of the cost ``u -> v`` (node ids) in the graph's cost unit ([m] or images; module
+        doc; admissible, consistent)."""
         if u >= self.n_nodes or v >= self.n_nodes:
             return self._position_heuristic(self.position(u), self.position(v))
         a, b = self.index(u), self.index(v)

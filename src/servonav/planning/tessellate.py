@@ -104,7 +104,8 @@ class Lattice:
 
 
 def default_band(za: float, zb: float) -> tuple[float, float]:
-    """Default altitude band of a kinggraph-3 (module doc): ``(min(za, zb) / 2, 2 max(za, zb))``."""
+    """Default altitude band [m] of a kinggraph-3 (module doc) for goals at heights ``za``, ``zb`` [m]:
+    ``(min(za, zb) / 2, 2 max(za, zb))``."""
     return 0.5 * min(za, zb), 2.0 * max(za, zb)
 
 
@@ -143,7 +144,8 @@ def _layout(wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int, margin: floa
 
 def lattice_nodes(wMa: np.ndarray, wMb: np.ndarray, d_min: float, m: int = 2, margin: float = 0.5,
                   extra: int = 0, z_band: tuple[float, float] | None = None) -> int:
-    """Number of nodes :func:`tessellate` would build (computed, not allocated: a work estimate)."""
+    """Number of nodes :func:`tessellate` would build for the goal pair ``wMa``, ``wMb`` (4, 4, camera
+    in the world) at spacing ``d_min`` [m] (computed, not allocated: a work estimate)."""
     return math.prod(_layout(wMa, wMb, d_min, m, margin, extra, z_band)[0])
 
 

@@ -22,7 +22,8 @@ from .interfaces import SensorModel
 
 
 def pose_key(wMc: np.ndarray) -> tuple[float, ...]:
-    """Hashable key of a pose (3x4 part rounded to 1e-9): equal for the same lattice pose."""
+    """Hashable key of a pose ``wMc`` (4, 4; its 3x4 part rounded to 1e-9, metres and rotation
+    entries): equal for the same lattice pose."""
     return tuple(np.round(np.asarray(wMc, float)[:3, :4].ravel(), 9).tolist())
 
 
@@ -39,6 +40,7 @@ class MeasurementCache:
         self._bytes = 0
 
     def get(self, wMc: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The sensor's ``(measurement, mask)`` at ``wMc`` (4, 4, sensor in the world)."""
         k = pose_key(wMc)
         hit = self._cache.get(k)
         if hit is not None:
@@ -52,7 +54,7 @@ class MeasurementCache:
         return meas
 
     def path(self, poses: list[np.ndarray]) -> list[np.ndarray]:
-        """The virtual sensory path: the measurement at every pose of a proposed path."""
+        """The virtual sensory path: the measurement at every pose (4, 4 each) of a proposed path."""
         return [self.get(p)[0] for p in poses]
 
     def __len__(self) -> int:
