@@ -41,7 +41,9 @@ def test_range_profile_domain_and_detour_around_a_flat_lake():
     dom = convergence_domain(chk, nadir(0.0, 80.0, 80.0), lattice_directions(2), 2.0, 15, workers=2)
     assert dom.d_min >= 2.0
     a, b = nadir(-80.0, 0.0, 80.0), nadir(80.0, 0.0, 80.0)
-    res = Planner(sensor, chk, PlanParams(domain=10.0, workers=2)).plan([a, b])
+    # the thesis' graph update: the local split of rejected edges judges 1778 edges around the lake
+    # (232 here) for the same detour, 30 s of the suite
+    res = Planner(sensor, chk, PlanParams(domain=10.0, workers=2, refine="reinit")).plan([a, b])
     assert res.success, res.reason
     assert res.pairs[0].edges_rejected > 0
     path = res.path_poses

@@ -114,7 +114,7 @@ class PlanParams:
     ray_address: str | None = None  # engine "ray": the cluster to join (None: start a local one)
     domain_reuse_m: float = 0.0  # > 0: a pair re-uses a domain evaluated within this distance (m)
     domain_search: str = "bisect"  # the planner's d_min search: "bisect" | "sweep" (thesis)
-    early_exit: bool = True  # planning tasks fail once they moved away (pns_plugins, servo.py)
+    early_exit: bool = True  # planning tasks fail once they moved away (servonav.pns.pns_plugins, servo.py)
     edge_cache: bool = True  # servonav plan keeps judged edges in OUT/edge_cache/ (edges.py)
     task_timeout_s: float = DEADLINE_S  # the longest wait for a worker's next result [s] (parallel.py)
     max_nodes: int = 1_000_000  # refuse a goal pair's lattice larger than this, before building it

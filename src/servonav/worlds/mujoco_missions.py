@@ -1,6 +1,6 @@
 """Mission files of the MuJoCo experiments: the thesis bench (arm over a 1 m print) and the drone at
 altitude over a large scene, written as ordinary TOML missions (plus their synthetic texture) so that
-``servonav plan`` / ``servonav navigate``, :func:`servonav.planning.plan_mission` and
+``servonav plan`` / ``servonav navigate``, :func:`servonav.pns.plan_mission` and
 :func:`servonav.pns.navigate_mission` run them exactly as a user's mission.
 
 The textures are :func:`servonav.synth.aerial_texture` (deterministic, seeded); every pose is a
