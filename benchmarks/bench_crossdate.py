@@ -19,8 +19,10 @@ pixels (2 x 3.3 m) of the goal.
     and ``--segments`` - 1 seeded goal pairs as far apart elsewhere on the scene, planned on the model
     with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
     pyramid MIND), navigated in each world.
-(e) What the data allows: where the ZN and MIND costs of the world against the model's goal image
+(d) What the data allows: where the ZN and MIND costs of the world against the model's goal image
     are least, within ±20 m of the goal (the years' content registration and changes put it there).
+(e) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
+    variants.
 
     python benchmarks/bench_crossdate.py [--years 2010,2015,2020] [--tasks 6] [--paths 2] [--no-missions]
 """
@@ -375,7 +377,7 @@ def main() -> None:
         for r in missions(model, worlds, tmp, args.half, mission_methods, args.segments):
             rows.append({"part": "mission"} | r)
 
-    print("\n## (e) what the data allows: distance from the goal to the cost minimum over ±20 m "
+    print("\n## (d) what the data allows: distance from the goal to the cost minimum over ±20 m "
           "(2 m grid), the single tasks' goals\n")
     print("| feature | minimum within 2 px | median distance |\n|---|---|---|")
     for kind in ("zn", "mind"):
@@ -388,7 +390,7 @@ def main() -> None:
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
 
-    print("\n## (d) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
+    print("\n## (e) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
     visp = [] if args.no_visp else visp_scenario()
     if not visp:
@@ -406,7 +408,11 @@ def main() -> None:
     late = [r["final_error_m"] for r in on if r.get("false_completion")]
     off = [r["final_error_m"] for r in chain if r["method"].endswith("no lost check")
            and r.get("false_completion")]
-    plans = {r["method"]: (r["d_min_m"], r["images"]) for r in mis if r.get("planned")}
+    plans: dict[str, dict[int, tuple[float, int]]] = {}
+    for r in mis:
+        if r.get("planned"):
+            plans.setdefault(r["method"], {})[r["segment"]] = (r["d_min_m"], r["images"])
+    mission_names = list(dict.fromkeys(r["method"] for r in mis))
     ceil = {k: np.mean([d < 2 * z / fx for r in rows if r.get("feature") == k for d in r["distances_m"]])
             for k in ("zn", "mind")}
 
@@ -422,10 +428,10 @@ def main() -> None:
     summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}" for k in methods)
                + f" (cost minimum within 2 px: ZN {100 * ceil['zn']:.0f} %, MIND {100 * ceil['mind']:.0f} %)"
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
-               + (("; missions within 2 px: " + ", ".join(f"{k} {reached(mis, k, 'reached_2px')}"
-                                                        for k in methods)) if mis else "")
-               + "; plans d_min / images: " + ", ".join(
-                   f"{k} {plans[k][0]:.0f} m / {plans[k][1]}" for k in methods if k in plans)
+               + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
+                   f"{k} {reached(mis, k, 'reached_2px')}" for k in mission_names)) if mis else "")
+               + "; plans d_min (goal pair 0): " + ", ".join(
+                   f"{k} {plans[k][0][0]:.0f} m" for k in mission_names if 0 in plans.get(k, {}))
                + f"; completions beyond 2 px with the lost check: {len(late)}"
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
