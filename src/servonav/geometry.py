@@ -153,3 +153,18 @@ def nadir(x: float = 0.0, y: float = 0.0, z: float = 0.25, yaw: float = 0.0) -> 
     counter-clockwise about the world Z axis."""
     R = rotation_from_thetau([np.pi, 0.0, 0.0]) @ rotation_from_thetau([0.0, 0.0, -yaw])
     return homogeneous(R, [x, y, z])
+
+
+def plane_inverse_depth(wMc: np.ndarray) -> tuple[np.ndarray, float]:
+    """Coefficients of the inverse depth of the world plane Z = 0 seen from ``wMc`` (4, 4, camera in
+    the world).
+
+    ``1/Z(x, y) = a[0] * x + a[1] * y + a[2]`` [1/m] in normalized camera coordinates (x, y of
+    :attr:`servonav.camera.Camera.normalized_grid`); returned as ``(a, h)``, ``a`` (3,), where ``h``
+    is the camera height above the plane [m]. ``1/Z <= 0`` means the pixel looks above the horizon.
+    """
+    h = float(wMc[2, 3])
+    n_c = wMc[2, :3]  # world Z axis expressed in the camera frame
+    if abs(h) < 1e-12:
+        return np.zeros(3), h
+    return -n_c / h, h

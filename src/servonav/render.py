@@ -12,29 +12,14 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .geometry import inverse
+from .geometry import inverse, plane_inverse_depth
 from .scene import PlanarScene
-
-
-def plane_inverse_depth(camera: Camera, wMc: np.ndarray) -> tuple[np.ndarray, float]:
-    """Coefficients of the inverse depth of the world plane Z = 0 seen from ``wMc`` (4, 4, camera in
-    the world).
-
-    ``1/Z(x, y) = a[0] * x + a[1] * y + a[2]`` [1/m] in normalized camera coordinates (x, y of
-    :attr:`~servonav.camera.Camera.normalized_grid`); returned as ``(a, h)``, ``a`` (3,), where ``h``
-    is the camera height above the plane [m]. ``1/Z <= 0`` means the pixel looks above the horizon.
-    """
-    h = float(wMc[2, 3])
-    n_c = wMc[2, :3]  # world Z axis expressed in the camera frame
-    if abs(h) < 1e-12:
-        return np.zeros(3), h
-    return -n_c / h, h
 
 
 def depth_map(camera: Camera, wMc: np.ndarray) -> np.ndarray:
     """Depth Z along the optical axis [m], ``(height, width)`` float64, of the plane Z = 0 at every
     pixel of ``camera`` at ``wMc`` (4, 4, camera in the world); ``inf`` where the ray misses it."""
-    a, _ = plane_inverse_depth(camera, wMc)
+    a, _ = plane_inverse_depth(wMc)
     x, y = camera.normalized_grid
     inv_z = a[0] * x + a[1] * y + a[2]
     with np.errstate(divide="ignore"):
@@ -44,7 +29,7 @@ def depth_map(camera: Camera, wMc: np.ndarray) -> np.ndarray:
 def sees_plane_everywhere(camera: Camera, wMc: np.ndarray) -> bool:
     """True when every pixel's ray of ``camera`` at ``wMc`` (4, 4, camera in the world) hits the plane
     Z = 0 in front of the camera (1/Z is affine in the image: the corners decide)."""
-    a, h = plane_inverse_depth(camera, wMc)
+    a, h = plane_inverse_depth(wMc)
     if h <= 0:
         return False
     xs = (np.array([0, camera.width - 1]) - camera.cx) / camera.fx
@@ -70,7 +55,7 @@ def choose_level(scene: PlanarScene, camera: Camera, wMc: np.ndarray) -> int:
 
     Prevents aliasing when the texture is much finer than the image (a high camera over a fine mesh).
     """
-    a, h = plane_inverse_depth(camera, wMc)
+    a, h = plane_inverse_depth(wMc)
     inv_z = a[2]
     if h <= 0 or inv_z <= 0:
         return 0
@@ -107,7 +92,7 @@ def _render_partial(scene, camera, wMc, level):
     M = image_to_texel_homography(scene, camera, wMc, level)
     x, y = np.meshgrid(np.arange(camera.width, dtype=float), np.arange(camera.height, dtype=float))
     d = M[2, 0] * x + M[2, 1] * y + M[2, 2]
-    a, h = plane_inverse_depth(camera, wMc)
+    a, h = plane_inverse_depth(wMc)
     xn, yn = camera.normalized_grid
     front = (a[0] * xn + a[1] * yn + a[2] > 0) & (h > 0)
     with np.errstate(divide="ignore", invalid="ignore"):

@@ -51,10 +51,9 @@ from .features import (
     pyramid_levels,
     zn_interaction,
 )
-from .geometry import matrix_to_pose, pose_error
+from .geometry import matrix_to_pose, plane_inverse_depth, pose_error
 from .outcome import Outcome
 from .registration import bootstrap
-from .render import plane_inverse_depth
 
 
 class Robot(Protocol):
@@ -282,7 +281,7 @@ def make_target(
         camera = mapping.camera(camera)
     pre, pmask = preprocess(spec, image, mask)
     if settings.depth == "plane" and wMc is not None:
-        a, h = plane_inverse_depth(camera, wMc)
+        a, h = plane_inverse_depth(wMc)
         x, y = camera.normalized_grid
         inv_z = a[0] * x + a[1] * y + a[2]
         depth = 1.0 / float(a[2]) if a[2] > 0 else None
