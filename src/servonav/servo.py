@@ -143,7 +143,10 @@ class ServoSettings:
     bootstrap_psr: float = 8.0
     bootstrap_max: float | None = None
     # Evaluation mode, planning's early exit ([planning] early_exit, beyond the thesis): fail as soon
-    # as the position error exceeds give_up_ratio times the starting error (0: off, the thesis' ε_t).
+    # as the position error exceeds give_up_ratio times the starting error while the cost has not
+    # fallen below its first value on the level (0: off, the thesis' ε_t). A task whose cost falls
+    # is converging in the image even where its position first moves away (6 DoF: the tilts and
+    # the translations trade off at the start).
     give_up_ratio: float = 0.0
 
     def __post_init__(self) -> None:
@@ -421,6 +424,7 @@ def positioning_task(
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
     d_start: float | None = None
+    cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
     u = np.zeros(6)
     for k in range(settings.eps_t):
@@ -450,8 +454,9 @@ def positioning_task(
             fine = ladder.finest  # u and c of this image are the finest level's
             if ladder.observe(c, u):  # moved one level finer: costs of two levels do not compare
                 res.level_switches.append(k + 1)
-                rising, prev_cost = 0, np.inf
+                rising, prev_cost, cost_ref = 0, np.inf, None
             else:
+                cost_ref = c if cost_ref is None else cost_ref
                 rising = rising + 1 if c > prev_cost else 0
                 prev_cost = c
             if rising >= settings.patience:
@@ -474,9 +479,10 @@ def positioning_task(
                 break
             if d_start is None:  # the first position the servo starts from (after a bootstrap)
                 d_start = dpos
-            if settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d:
+            if (settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d
+                    and cost_ref is not None and prev_cost >= cost_ref):
                 res.end(Outcome.DIVERGED, f"moved away: {dpos / max(d_start, 1e-12):.1f} times the "
-                        "starting error (planning.early_exit)")
+                        "starting error, the cost not below its start (planning.early_exit)")
                 break
             un = float(np.linalg.norm(u))
             if (settings.false_convergence and fine and frame is not None
