@@ -42,6 +42,11 @@ class Camera:
         f = focal_mm * 1e-3 / (pixel_pitch_um * 1e-6)
         return cls(width, height, f, f)
 
+    def description(self) -> dict:
+        """The camera as a memory manifest and a plan describe it (kind and intrinsics, pixels)."""
+        return {"kind": "perspective-camera", "width": self.width, "height": self.height,
+                "fx": self.fx, "fy": self.fy, "cx": self.cx, "cy": self.cy}
+
     @property
     def K(self) -> np.ndarray:
         """Intrinsic matrix ``K`` (3, 3) [px]: normalized camera-frame coordinates to pixels."""

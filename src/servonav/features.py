@@ -62,6 +62,10 @@ class FeatureSpec:
     def normalized(self) -> bool:
         return self.kind in ("zn", "gzn", "mind")
 
+    def description(self) -> dict:
+        """The feature as a memory manifest describes it (kind, and sigma [px] where it has one)."""
+        return {"kind": self.kind, "sigma": self.sigma if self.kind in ("gzn", "mind") else None}
+
 
 def smooth(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
     """Gaussian filter that ignores masked pixels (normalized convolution); keeps the mask."""

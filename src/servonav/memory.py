@@ -294,11 +294,12 @@ class SensoryMemory:
 
 
 def camera_sensor(camera) -> dict[str, Any]:
-    """Sensor description of a perspective camera, as stored in a memory manifest."""
-    return {"kind": "perspective-camera", "width": camera.width, "height": camera.height,
-            "fx": camera.fx, "fy": camera.fy, "cx": camera.cx, "cy": camera.cy}
+    """Sensor description of a perspective camera, as stored in a memory manifest
+    (:meth:`servonav.camera.Camera.description`)."""
+    return camera.description()
 
 
 def feature_info(spec) -> dict[str, Any]:
-    """Feature description stored in a memory manifest."""
-    return {"kind": spec.kind, "sigma": spec.sigma if spec.kind in ("gzn", "mind") else None}
+    """Feature description stored in a memory manifest
+    (:meth:`servonav.features.FeatureSpec.description`)."""
+    return spec.description()

@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
-from ..memory import camera_sensor, feature_info
 from ..render import render, view_outside
 from ..scene import PlanarScene
 from ..servo import ServoSettings, Target, make_target
@@ -52,7 +51,7 @@ class CameraSensor:
         return lost_targets(memory, self.camera, settings) if settings.feature.normalized else None
 
     def description(self) -> dict[str, Any]:
-        return camera_sensor(self.camera)
+        return self.camera.description()
 
     def feature_description(self, settings: ServoSettings) -> dict[str, Any]:
-        return feature_info(settings.feature)
+        return settings.feature.description()
