@@ -55,16 +55,21 @@ class FeatureSpec:
     def __post_init__(self) -> None:
         if self.kind not in FEATURES:
             raise ValueError(f"unknown feature {self.kind!r}; expected one of {', '.join(FEATURES)}")
-        if self.kind in ("gzn", "mind") and not self.sigma > 0:
+        if self.uses_sigma and not self.sigma > 0:
             raise ValueError(f"{self.kind} needs sigma > 0, got {self.sigma}")
 
     @property
     def normalized(self) -> bool:
         return self.kind in ("zn", "gzn", "mind")
 
+    @property
+    def uses_sigma(self) -> bool:
+        """Whether ``sigma`` shapes the feature (``gzn``, ``mind``)."""
+        return self.kind in ("gzn", "mind")
+
     def description(self) -> dict:
         """The feature as a memory manifest describes it (kind, and sigma [px] where it has one)."""
-        return {"kind": self.kind, "sigma": self.sigma if self.kind in ("gzn", "mind") else None}
+        return {"kind": self.kind, "sigma": self.sigma if self.uses_sigma else None}
 
 
 def smooth(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:

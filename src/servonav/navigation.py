@@ -514,7 +514,7 @@ def _lost(frame, target, lost_target, index: int, res: NavigationResult, positio
             if c_m is not None and c_k is not None and c_o is not None:
                 contrast = place_contrast(c_k, c_o, c_m)
     if floor is not None and c_k is not None and c_o is not None:
-        alpha = 1.0 - c_k / 2.0
+        alpha = correlation(c_k)
     res.neighbour_ratios.append(ratio)
     res.place_contrasts.append(contrast)
     res.place_correlations.append(alpha)
@@ -621,20 +621,24 @@ def place_floors(memory: SensoryMemory, target: Callable[[int], Target],
     """
     out: list[float | None] = []
     for k, pose in enumerate(memory.poses):
-        wMc = pose_to_matrix(pose)
+        wMc, element = pose_to_matrix(pose), target(k)
         r = 2.0 * max(camera.width / camera.fx, camera.height / camera.fy) * abs(float(pose[2]))
-        best = None
+        costs = []
         for a in np.linspace(0.0, 2 * np.pi, PLACE_SAMPLES, endpoint=False):
             M = wMc.copy()
             M[:2, 3] += r * np.array([np.cos(a), np.sin(a)])
-            img, mask = measure(M)
-            if float(np.mean(mask)) < coverage:
-                continue
-            c = frame_cost(target(k), (img, mask))
-            if c is not None:
-                best = max(best if best is not None else -1.0, 1.0 - c / 2.0)
-        out.append(best)
+            frame = measure(M)
+            if float(np.mean(frame[1])) >= coverage:
+                costs.append(frame_cost(element, frame))
+        costs = [c for c in costs if c is not None]
+        out.append(correlation(min(costs)) if costs else None)
     return out
+
+
+def correlation(cost: float) -> float:
+    """The correlation ``ρ`` of two images whose ZN cost (per pixel, normalised features) is ``cost
+    = 2 (1 - ρ)``."""
+    return 1.0 - cost / 2.0
 
 
 def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: float) -> float | None:
@@ -650,7 +654,7 @@ def place_contrast(cost: float, cost_neighbour: float, model_neighbour_cost: flo
     the uncalibrated neighbour-cost ratio. Near a place that changed wholesale since the model (a
     patch re-surfaced, a field re-sown) the coarse images correlate little, yet the full-resolution
     cost still tells the element from its neighbour."""
-    alpha = float(np.clip(1.0 - cost / 2.0, 0.0, 1.0))
+    alpha = float(np.clip(correlation(cost), 0.0, 1.0))
     if alpha < LOST_MIN_CORRELATION or model_neighbour_cost <= 1e-12:
         return None  # too little of the element is seen for a contrast to mean anything
     return (cost_neighbour - cost) / (alpha * model_neighbour_cost)
