@@ -26,3 +26,34 @@ def camera() -> Camera:
     """160 x 120 camera, 200 px focal: a 0.2 x 0.15 m footprint at 0.25 m."""
     return Camera(160, 120, 200.0, 200.0)
 
+
+@pytest.fixture(scope="session")
+def interaction_columns():
+    """``check(settings, camera) -> [(rel, scale)] * 6``: each column of the analytic interaction
+    matrix at a tilted pose over a smooth texture against the central difference of the error along
+    that twist (h = 2e-5 m or rad over dt = 1 s): the relative error and the least-squares scale."""
+    from servonav.geometry import pose_to_matrix
+    from servonav.render import render
+    from servonav.servo import current_error, make_target
+    from servonav.synth import smooth_texture
+    from servonav.worlds.kinematic import integrate
+
+    scene = PlanarScene(smooth_texture(640, 480, seed=2), (0.8, 0.6))
+
+    def check(settings, cam: Camera) -> list[tuple[float, float]]:
+        goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
+        view = lambda M: render(scene, cam, M)  # noqa: E731
+        target = make_target(settings, cam, *view(goal), goal)
+        h, out = 2e-5, []
+        for j in range(6):
+            tw = np.zeros(6)
+            tw[j] = h
+            e1, c1 = current_error(target, *view(integrate(goal, tw)))
+            e0, c0 = current_error(target, *view(integrate(goal, -tw)))
+            sup = target.support & c1 & c0
+            fd = ((e1 - e0) / (2 * h))[sup].astype(np.float64)
+            col = target.L[sup, j].astype(np.float64)
+            out.append((np.linalg.norm(fd - col) / np.linalg.norm(fd), np.dot(fd, col) / np.dot(col, col)))
+        return out
+
+    return check

@@ -5,12 +5,12 @@ import pytest
 
 from servonav.camera import Camera
 from servonav.features import MIND_CHANNELS, FeatureSpec, feature, image_cost, mind
-from servonav.geometry import nadir, pose_to_matrix
+from servonav.geometry import nadir
 from servonav.render import render
 from servonav.scene import PlanarScene
-from servonav.servo import ServoSettings, current_error, make_target, positioning_task
+from servonav.servo import ServoSettings, make_target, positioning_task
 from servonav.synth import smooth_texture
-from servonav.worlds.kinematic import KinematicRobot, integrate
+from servonav.worlds.kinematic import KinematicRobot
 
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
@@ -59,28 +59,13 @@ def test_mind_is_invariant_to_local_contrast_changes_and_inversion():
     assert not v2[60, 80] and not v2[60, 84] and v2[60, 100] and v2.sum() > 0.95 * v2.size
 
 
-def test_mind_interaction_matrix_against_finite_differences():
+def test_mind_interaction_matrix_against_finite_differences(interaction_columns):
     """Each channel is treated as an image attached to the scene (its own gradients, Eq. 2.24); the
     descriptor is not a smooth function of the grey levels, so the analytic columns agree with the
     central differences of the error to ~25 %, with the right sign and scale (a wrong focal, depth or
     normalisation factor fails)."""
-    scene = PlanarScene(smooth_texture(640, 480, seed=2), (0.8, 0.6))
-    cam = Camera(160, 120, 200.0, 200.0)
     st = ServoSettings.make(dof=6, feature=FeatureSpec("mind", 1.0))
-    goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
-    view = lambda M: render(scene, cam, M)  # noqa: E731
-    target = make_target(st, cam, *view(goal), goal)
-    h = 2e-5
-    for j in range(6):
-        tw = np.zeros(6)
-        tw[j] = h
-        e1, c1 = current_error(target, *view(integrate(goal, tw)))
-        e0, c0 = current_error(target, *view(integrate(goal, -tw)))
-        sup = target.support & c1 & c0
-        fd = ((e1 - e0) / (2 * h))[sup].astype(np.float64)
-        col = target.L[sup, j].astype(np.float64)
-        rel = np.linalg.norm(fd - col) / np.linalg.norm(fd)
-        scale = np.dot(fd, col) / np.dot(col, col)
+    for j, (rel, scale) in enumerate(interaction_columns(st, Camera(160, 120, 200.0, 200.0))):
         assert rel < 0.35, (j, rel)
         assert 0.85 < scale < 1.25, (j, scale)
 

@@ -62,6 +62,12 @@ class ReachChecker:
         return Verdict(bool(ok), "ok" if ok else "too far", 1, target_unusable=inside)
 
 
+
+def radial_checker(radii: np.ndarray, dirs: np.ndarray) -> ReachChecker:
+    """A checker whose extent in lattice direction ``dirs[i]`` is ``radii[i]`` (the direction the
+    probe came from: start - centre = -d)."""
+    return ReachChecker(radius_of=lambda d: radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))])
+
 def test_tessellation_matches_thesis_graph_sizes():
     a, b = nadir(0, 0, 0.5), nadir(0.495, 0, 0.5)
     assert nodes_per_side(0.495, 0.014) == 37
@@ -104,10 +110,7 @@ def test_convergence_domain_finds_the_extent_per_direction():
     radii = np.array([0.05, 0.03, 0.02, 0.07, 0.05, 0.03, 0.02, 0.07])
     dirs = lattice_directions(2)
 
-    def radius_of(d):  # the extent of the direction the probe came from (start - centre = -d)
-        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
-
-    chk = ReachChecker(radius_of=radius_of)
+    chk = radial_checker(radii, dirs)
     dom = convergence_domain(chk, nadir(0, 0, 1), dirs, 0.004, 100)
     np.testing.assert_allclose(dom.extents, np.floor(radii / 0.004 + 1e-9) * 0.004)
     assert dom.d_min == pytest.approx(0.02)
@@ -154,11 +157,8 @@ def test_domain_min_stops_at_the_first_failure_with_the_same_d_min():
     radii = np.array([0.05, 0.03, 0.02, 0.07, 0.05, 0.03, 0.02, 0.07])
     dirs = lattice_directions(2)
 
-    def radius_of(d):
-        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
-
-    full = convergence_domain(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
-    fast = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
+    full = convergence_domain(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100)
+    fast = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100)
     assert fast.d_min == full.d_min == pytest.approx(0.02)
     assert fast.tasks == 8 * 6 < full.tasks and fast.lower_bound
     assert all(f <= e + 1e-12 for f, e in zip(fast.extents, full.extents, strict=True))
@@ -211,11 +211,8 @@ def test_domain_min_bisection_finds_the_same_d_min_with_fewer_steps():
     radii = np.array([0.25, 0.13, 0.09, 0.3, 0.2, 0.11, 0.094, 0.27])
     dirs = lattice_directions(2)
 
-    def radius_of(d):
-        return radii[int(np.argmax(dirs @ (-d / np.linalg.norm(d))))]
-
-    sweep = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100)
-    fast = domain_min(ReachChecker(radius_of=radius_of), nadir(0, 0, 1), dirs, 0.004, 100, search="bisect")
+    sweep = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100)
+    fast = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100, search="bisect")
     assert fast.d_min == sweep.d_min == pytest.approx(0.088)
     assert fast.tasks < sweep.tasks / 2
     capped = domain_min(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5, search="bisect")

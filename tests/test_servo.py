@@ -2,10 +2,10 @@ import numpy as np
 import pytest
 
 from servonav.features import FeatureSpec, image_cost
-from servonav.geometry import integrate, nadir, pose_to_matrix
+from servonav.geometry import nadir, pose_to_matrix
 from servonav.outcome import Outcome
 from servonav.render import render
-from servonav.servo import ServoSettings, current_error, make_target, positioning_task
+from servonav.servo import ServoSettings, make_target, positioning_task
 from servonav.worlds.kinematic import KinematicRobot
 
 
@@ -18,29 +18,12 @@ def run(scene, camera, start, goal, dof=2, feature="zn", law="gauss-newton", **k
 
 
 @pytest.mark.parametrize("feature", ["luminance", "zn", "gzn"])
-def test_interaction_matrix_matches_finite_differences(camera, feature):
+def test_interaction_matrix_matches_finite_differences(camera, feature, interaction_columns):
     """On a smooth texture every column of the analytic L (exact ZN terms included) equals the
     central difference of the error along that twist: relative error under 10 % and a least-squares
     scale within 5 % of 1 (a wrong focal, depth or normalisation factor fails)."""
-    from servonav.scene import PlanarScene
-    from servonav.synth import smooth_texture
-
-    scene = PlanarScene(smooth_texture(640, 480, seed=2), (0.8, 0.6))
     st = ServoSettings.make(dof=6, feature=FeatureSpec(feature, 1.5))
-    goal = pose_to_matrix([0.02, -0.01, 0.25, np.pi - 0.1, 0.05, 0.1])
-    view = lambda M: render(scene, camera, M)  # noqa: E731
-    target = make_target(st, camera, *view(goal), goal)
-    h = 2e-5  # m or rad over dt = 1 s
-    for j in range(6):
-        tw = np.zeros(6)
-        tw[j] = h
-        e1, c1 = current_error(target, *view(integrate(goal, tw)))
-        e0, c0 = current_error(target, *view(integrate(goal, -tw)))
-        sup = target.support & c1 & c0
-        fd = ((e1 - e0) / (2 * h))[sup].astype(np.float64)
-        col = target.L[sup, j].astype(np.float64)
-        rel = np.linalg.norm(fd - col) / np.linalg.norm(fd)
-        scale = np.dot(fd, col) / np.dot(col, col)
+    for j, (rel, scale) in enumerate(interaction_columns(st, camera)):
         assert rel < 0.1, (j, rel)
         assert abs(scale - 1.0) < 0.05, (j, scale)
 
