@@ -1,4 +1,4 @@
-"""Global bootstrap: registration (phase correlation, log-polar yaw and scale), its twist and gate."""
+"""Global bootstrap: registration (feature search, log-polar yaw and scale), its twist and gate."""
 
 import numpy as np
 import pytest
@@ -8,6 +8,7 @@ from servonav.features import FeatureSpec
 from servonav.geometry import inverse, matrix_to_pose, nadir, pose_to_matrix
 from servonav.registration import (
     bootstrap,
+    feature_search,
     phase_correlation,
     similarity_displacement,
     similarity_registration,
@@ -40,6 +41,24 @@ def test_phase_correlation_finds_a_shift_and_rejects_noise():
     assert noise.psr < 8
     with pytest.raises(ValueError):
         phase_correlation(a, a[:, :100])
+
+
+def test_feature_search_finds_the_shift_through_a_contrast_inversion(shipped_scene):
+    """The search maximises the feature's own correlation: MIND's finds a view whose grey levels
+    were inverted and unevenly lit (a lake that turned from dark to bright), ZN's cannot."""
+    desired, _ = render(shipped_scene, CAM, GOAL)
+    current, _ = render(shipped_scene, CAM, GOAL @ pose_to_matrix([0.03, -0.02, 0, 0, 0, 0]))
+    gain = np.linspace(0.5, 1.5, current.shape[1], dtype=np.float32)[None]
+    changed = (1.0 - current) * gain
+    want = (-0.03 * CAM.fx / 0.25, 0.02 * CAM.fy / 0.25)  # image v points along -Y
+    same = feature_search(desired, current, FeatureSpec("zn"))
+    assert same.shift == pytest.approx(want, abs=0.5) and same.peak > 0.9
+    mind = feature_search(desired, changed, FeatureSpec("mind", 1.0))
+    assert mind.shift == pytest.approx(want, abs=0.5) and mind.psr > 4
+    zn = feature_search(desired, changed, FeatureSpec("zn"))
+    assert np.hypot(zn.shift[0] - want[0], zn.shift[1] - want[1]) > 2 or zn.peak < 0.2
+    with pytest.raises(ValueError):
+        feature_search(desired, desired[:, :100], FeatureSpec("zn"))
 
 
 @pytest.mark.parametrize("offset", [
@@ -101,6 +120,7 @@ def test_bootstrap_then_pyramid_from_a_quarter_of_the_view(shipped_scene, dof):
     assert res.converged and res.position_error < 5e-4
     assert res.bootstrap["applied"] and res.bootstrap["reason"].startswith("applied")
     assert res.to_json()["bootstrap"]["psr"] > 8
+    assert res.level_switches == []  # after the bootstrap, the finest level only
 
 
 def test_refused_bootstrap_leaves_the_robot_to_the_servo(shipped_scene):

@@ -2,11 +2,13 @@
 
 When a task starts far from its target (outside the photometric basin), one registration of the
 current image against the desired one gives the in-plane similarity between them — translation by
-phase correlation, yaw and scale by the log-polar (Fourier–Mellin) transform of the amplitude
-spectra — which, for a camera above a plane, is a camera displacement: one twist that brings the
-robot near the target, where the servo takes over. :func:`bootstrap` gates it: it is applied only
-when the correlation peak is significant, the registered images agree better than the unregistered
-ones, and the displacement is within what the plan expects; the decision is always returned.
+an exhaustive search of the servo's own feature correlation (:func:`feature_search`), yaw and scale
+by the log-polar (Fourier–Mellin) transform of the amplitude spectra — which, for a camera above a
+plane, is a camera displacement: one twist that brings the robot near the target, where the servo
+takes over. :func:`bootstrap` gates it: it is applied only when the correlation peak is
+significant, the registered images agree better than the unregistered ones, and the displacement
+is within what the plan expects; the decision is always returned. :func:`phase_correlation` is the
+log-polar step's shift estimator.
 
 Images are ``(height, width)`` float32 grey levels, NaN = no data. Pixel shifts ``(du, dv)`` are
 such that ``moving(p) ≈ reference(p - (du, dv))`` (the content moved by ``(du, dv)``).
@@ -20,7 +22,7 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .features import FeatureSpec, image_cost
+from .features import FeatureSpec, channels, image_cost, preprocess
 from .geometry import homogeneous, rotation_from_thetau, skew
 
 
@@ -103,14 +105,100 @@ def phase_correlation(
     side = centred[keep]
     psr = float((peak - side.mean()) / max(side.std(), 1e-12)) if side.size > 1 else 0.0
 
-    def vertex(a: float, b: float, c: float) -> float:
-        d = a - 2.0 * b + c
-        return float(np.clip(0.5 * (a - c) / d, -0.5, 0.5)) if abs(d) > 1e-12 else 0.0
-
-    sx = vertex(surface[iy, (ix - 1) % w], peak, surface[iy, (ix + 1) % w])
-    sy = vertex(surface[(iy - 1) % h, ix], peak, surface[(iy + 1) % h, ix])
+    sx = _vertex(surface[iy, (ix - 1) % w], peak, surface[iy, (ix + 1) % w])
+    sy = _vertex(surface[(iy - 1) % h, ix], peak, surface[(iy + 1) % h, ix])
     du = (ix if ix <= w // 2 else ix - w) + sx
     dv = (iy if iy <= h // 2 else iy - h) + sy
+    return PhaseCorrelation((float(du), float(dv)), psr, peak)
+
+
+def _vertex(a: float, b: float, c: float) -> float:
+    """Offset (-0.5..0.5) of the vertex of the parabola through three samples around a peak ``b``."""
+    d = a - 2.0 * b + c
+    return float(np.clip(0.5 * (a - c) / d, -0.5, 0.5)) if abs(d) > 1e-12 else 0.0
+
+
+def _feature_channels(spec: FeatureSpec, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    mask = np.isfinite(image)
+    img, m = preprocess(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
+    ch, cm = channels(spec, img, m)
+    return np.where(cm, ch, 0.0).astype(np.float64), cm.astype(np.float64)
+
+
+def feature_search(
+    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = 0.6
+) -> PhaseCorrelation:
+    """Translation that maximises the correlation of the servo's own feature, over every shift.
+
+    Parameters
+    ----------
+    reference, moving : (H, W) float arrays
+        Grey images of one shape (NaN = no data).
+    spec : FeatureSpec
+        The servo's feature: the correlation is that of its channels (the grey level for ``zn``,
+        the 8 channels of ``mind`` pooled), so the peak is the minimum of the servo's ZN cost
+        ``2 (1 - ρ)`` over integer shifts.
+    min_overlap : float, optional
+        Least fraction of the image the two views must share at a shift.
+
+    Returns
+    -------
+    PhaseCorrelation
+        ``shift = (du, dv)`` pixels (sub-pixel by a parabola) with ``moving(p) ≈ reference(p -
+        shift)``; ``peak`` the correlation ρ there; ``psr`` the peak-to-sidelobe ratio of the ρ
+        surface (outside ±4 pixels of the peak).
+
+    Notes
+    -----
+    Masked normalised cross-correlation by FFT (Padfield, "Masked object registration in the
+    Fourier domain", IEEE TIP 21(5), 2012): the sums over each shift's overlap of the channels,
+    their squares and their products are six zero-padded correlations, so every shift is exact
+    (no wrap-around) and normalised over its own overlap. Phase correlation weights every
+    frequency equally and reads grey levels; across dates a field changing crop or a lake
+    changing colour moves its peak, where the descriptor's correlation keeps it (on the NAIP
+    series, MIND: 92 % of ¼-view offsets found within 10 m against 43 % for phase correlation).
+    Requiring ``min_overlap`` keeps small overlaps, whose correlation is noisy, from winning.
+    """
+    reference = np.asarray(reference, dtype=np.float32)
+    moving = np.asarray(moving, dtype=np.float32)
+    if reference.shape != moving.shape or reference.ndim != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
+    a, ma = _feature_channels(spec, reference)
+    b, mb = _feature_channels(spec, moving)
+    n_ch, h, w = a.shape
+    shape = (2 * h, 2 * w)
+    f = lambda x: np.fft.rfft2(x, shape)  # noqa: E731
+    corr = lambda X, Y: np.fft.irfft2(np.conj(X) * Y, shape)  # noqa: E731  Σ_p x(p) y(p + s)
+    Fma, Fmb = f(ma), f(mb)
+    n = corr(Fma, Fmb) * n_ch
+    sa = corr(f(a.sum(0)), Fmb)
+    sb = corr(Fma, f(b.sum(0)))
+    saa = corr(f((a * a).sum(0)), Fmb)
+    sbb = corr(Fma, f((b * b).sum(0)))
+    sab = np.fft.irfft2(sum(np.conj(f(x)) * f(y) for x, y in zip(a, b, strict=True)), shape)
+    nn = np.maximum(n, 1.0)
+    va, vb = saa - sa * sa / nn, sbb - sb * sb / nn
+    rho = (sab - sa * sb / nn) / np.sqrt(np.maximum(va * vb, 1e-24))
+    valid = (n >= min_overlap * n_ch * h * w) & (va > 1e-12) & (vb > 1e-12)
+    if not valid.any():
+        return PhaseCorrelation((0.0, 0.0), 0.0, 0.0)
+    rho = np.where(valid, rho, -np.inf)
+    iy, ix = np.unravel_index(int(np.argmax(rho)), rho.shape)
+    peak = float(rho[iy, ix])
+    dy = np.minimum(np.abs(np.arange(2 * h) - iy), 2 * h - np.abs(np.arange(2 * h) - iy))
+    dx = np.minimum(np.abs(np.arange(2 * w) - ix), 2 * w - np.abs(np.arange(2 * w) - ix))
+    side = valid & ((dy[:, None] > 4) | (dx[None, :] > 4))
+    sv = rho[side]
+    psr = float((peak - sv.mean()) / max(sv.std(), 1e-12)) if sv.size > 1 else 0.0
+
+    def at(y: int, x: int) -> float:
+        v = rho[y % (2 * h), x % (2 * w)]
+        return float(v) if np.isfinite(v) else peak
+
+    sx = _vertex(at(iy, ix - 1), peak, at(iy, ix + 1))
+    sy = _vertex(at(iy - 1, ix), peak, at(iy + 1, ix))
+    du = (ix if ix < w else ix - 2 * w) + sx
+    dv = (iy if iy < h else iy - 2 * h) + sy
     return PhaseCorrelation((float(du), float(dv)), psr, peak)
 
 
@@ -192,15 +280,16 @@ def similarity_registration(
     moving: np.ndarray,
     center: tuple[float, float],
     rotation_and_scale: bool = False,
-    bandwidth: float = 0.5,
+    spec: FeatureSpec | None = None,
 ) -> Similarity:
     """Similarity (translation; with ``rotation_and_scale``, yaw and scale too) of ``moving`` w.r.t.
-    ``reference`` about ``center`` (pixels): :func:`rotation_scale`, then :func:`phase_correlation`
-    of ``moving`` against ``reference`` warped by that rotation and scale, for both angles modulo π;
-    the one with the stronger translation peak is returned.
-    """
+    ``reference`` about ``center`` (pixels): :func:`rotation_scale`, then the translation of
+    ``moving`` against ``reference`` warped by that rotation and scale, for both angles modulo π;
+    the one with the stronger translation peak is returned. The translation is
+    :func:`feature_search` of the feature ``spec`` (default ZN)."""
+    spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:
-        pc = phase_correlation(reference, moving, bandwidth)
+        pc = feature_search(reference, moving, spec)
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
     angle, scale = rotation_scale(reference, moving)
     h, w = reference.shape
@@ -209,7 +298,7 @@ def similarity_registration(
         M = Similarity((0.0, 0.0), a, scale).matrix(center)
         warped = cv2.warpAffine(np.asarray(reference, np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
                                 borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        pc = phase_correlation(warped, moving, bandwidth)
+        pc = feature_search(warped, moving, spec)
         if best is None or pc.psr > best.psr:
             a_wrapped = float((a + np.pi) % (2 * np.pi) - np.pi)
             best = Similarity(pc.shift, a_wrapped, scale, pc.psr)
@@ -315,7 +404,7 @@ def bootstrap(
     """
     h, w = desired.shape
     center = (float(camera.cx), float(camera.cy))
-    sim = similarity_registration(desired, current, center, rotation_and_scale)
+    sim = similarity_registration(desired, current, center, rotation_and_scale, spec)
     cMd = similarity_displacement(sim, camera, depth)
     dist = float(np.linalg.norm(cMd[:3, 3]))
     dec = BootstrapDecision(False, "", sim.shift, sim.angle, sim.scale, sim.psr, dist,

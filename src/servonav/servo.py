@@ -14,9 +14,14 @@ It iterates image -> feature -> error -> u -> robot until a success criterion ho
 (‖u‖ < ε_v), within ε_t iterations, or until it diverges (the reason is reported).
 
 **Bootstrap** (``bootstrap``, beyond the thesis): on the first image, one global registration of the
-current image against the desired one (:func:`servonav.registration.bootstrap`: phase correlation,
-and log-polar yaw and scale when vz and wz are controlled) becomes one twist, applied only when its
-gate accepts it; the decision is logged in :attr:`ServoResult.bootstrap` either way.
+current image against the desired one (:func:`servonav.registration.bootstrap`: the shift that
+maximises the correlation of the task's own feature, and log-polar yaw and scale when vz and wz are
+controlled) becomes one twist, applied only when its gate accepts it; the decision is logged in
+:attr:`ServoResult.bootstrap` either way. An applied bootstrap has put the robot within a pixel or
+two of the target, so the task then goes on on the finest level: the coarse levels of a
+coarse-to-fine task could only move it away (NAIP cross-date, pyramid MIND from a tenth of the view:
+82 % of single tasks within 2 pixels when the coarse levels follow the bootstrap, 90 % when they are
+left out).
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
@@ -139,8 +144,9 @@ class ServoSettings:
     # Bootstrap (registration.py): one registration when the task starts, applied as one twist when
     # its peak-to-sidelobe ratio is at least bootstrap_psr, it lowers the cost and its displacement is
     # within bootstrap_max metres (None: no bound; the navigation stage sets the memory spacing).
+    # 4: the 95th percentile of the ratio between unrelated views (NAIP, 155 pairs, MIND and ZN).
     bootstrap: bool = False
-    bootstrap_psr: float = 8.0
+    bootstrap_psr: float = 4.0
     bootstrap_max: float | None = None
     # Evaluation mode, planning's early exit ([planning] early_exit, beyond the thesis): fail as soon
     # as the position error exceeds give_up_ratio times the starting error while the cost has not
@@ -441,6 +447,7 @@ def positioning_task(
             if twist is not None:
                 res.iterations = k + 1
                 robot.command(twist, settings.dt)
+                ladder.finest_only()
                 continue
         if frame is not None:  # None: dropped frame, keep the last command
             step = _level_step(ladder, frame, settings.min_overlap)
@@ -543,6 +550,11 @@ class CoarseToFine:
             except SingularTask:
                 continue
         return False
+
+    def finest_only(self) -> None:
+        """Leave the coarse levels: the task goes on on the finest one."""
+        self.index = len(self.targets) - 1
+        self.law = self.fine_law
 
     def observe(self, cost: float, u: np.ndarray) -> bool:
         """Record the cost and command of the current level's last image; move finer when the rule
