@@ -3,7 +3,8 @@ summer as the world, for four positioning methods.
 
 Methods (all in the one servo loop, 2 DoF, Gauss-Newton): plain ZN; GZN (σ = 1 px); 4-level
 pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``);
-pyramid MIND (``feature = "mind"``, ``levels = 4``, and 3).
+pyramid MIND (``feature = "mind"``, ``levels = 4``, and 3); bootstrap + pyramid MIND (the bootstrap's
+search then on MIND's correlation).
 
 Scene as benchmarks/bench_outdated.py (b): 160 x 120 camera, f = 75 px, 250 m above the 5 m GSD
 NAIP tiles: a 533 x 400 m view at 3.3 m per image pixel. Success = final error within 2 ground
@@ -65,11 +66,12 @@ METHODS = {
     "bootstrap + pyramid": {"feature": FeatureSpec("zn"), "levels": 4, "bootstrap": True},
     "pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4},
     "pyramid MIND (3 levels)": {"feature": FeatureSpec("mind", 1.0), "levels": 3},
+    "bootstrap + pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4, "bootstrap": True},
 }
 NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost check off too
 # Missions are also planned with d_min = RATIO x the virtual one (planning.domain_ratio): the single
 # tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
-RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND")
+RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND")
 RATIO_LABEL = f"domain_ratio {RATIO}"
 
 
