@@ -31,6 +31,7 @@ pixels (2 x 3.3 m) of the goal.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import statistics
 import sys
@@ -55,7 +56,7 @@ from servonav.pns import (
     plan_mission,  # noqa: E402
 )
 from servonav.render import render  # noqa: E402
-from servonav.servo import current_error, make_target, positioning_task  # noqa: E402
+from servonav.servo import CoarseToFine, current_error, make_target, positioning_task  # noqa: E402
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
 
 YEARS = "2010,2012,2014,2015,2016,2017,2018,2019,2020"
@@ -73,6 +74,23 @@ NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost ch
 # tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
 RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND")
 RATIO_LABEL = f"domain_ratio {RATIO}"
+# Single tasks only: the effect of two rules of the bootstrap, one row each without it. "coarse levels
+# after it" lets the coarse levels run after an applied bootstrap (the rule: the finest level only);
+# "bootstrap_psr 3" lowers the gate below its default 4 (the 95th percentile between unrelated views).
+BOOT = "bootstrap + pyramid MIND"
+ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0}}
+
+
+@contextlib.contextmanager
+def coarse_levels_after_bootstrap(on: bool):
+    """Within: an applied bootstrap leaves the coarse-to-fine ladder where it is (ablation)."""
+    keep = CoarseToFine.finest_only
+    if on:
+        CoarseToFine.finest_only = lambda self: None
+    try:
+        yield
+    finally:
+        CoarseToFine.finest_only = keep
 
 
 def world_files(years: list[str]) -> tuple[Path | None, dict[str, Path]]:
@@ -332,13 +350,16 @@ def main() -> None:
           f"{args.tasks} seeded tasks per year and offset\n")
     print("| method | " + " | ".join(f"{f:.2f} view ({f * side:.0f} m)" for f in fractions)
           + " | ms/iteration |\n|---|" + "---|" * (len(fractions) + 1))
-    for name, kw in methods.items():
+    single_methods = methods | ({k: METHODS[BOOT] | kw for k, kw in ABLATIONS.items()} if BOOT in methods
+                                else {})
+    for name, kw in single_methods.items():
         per = {f: [] for f in fractions}
         ms = []
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
             st = dataclasses.replace(m.settings, **kw)
-            res = single_tasks(m, st, [f * side for f in fractions], args.tasks, seed=int(year))
+            with coarse_levels_after_bootstrap(name.endswith("coarse levels after it")):
+                res = single_tasks(m, st, [f * side for f in fractions], args.tasks, seed=int(year))
             for f in fractions:
                 r = res[f * side]
                 per[f].append(r["success"])
@@ -427,7 +448,8 @@ def main() -> None:
         return f"{sum(bool(r.get(key)) for r in v)}/{len(v)}"
 
     chain_names = list(dict.fromkeys(r["method"] for r in chain))
-    summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}" for k in methods)
+    summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}"
+                                                         for k in dict.fromkeys(r["method"] for r in single))
                + f" (cost minimum within 2 px: ZN {100 * ceil['zn']:.0f} %, MIND {100 * ceil['mind']:.0f} %)"
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
@@ -438,10 +460,11 @@ def main() -> None:
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
-                         if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap + levels 3")))
+                         if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,
          what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
-               "pyramid ZN, bootstrap + pyramid, pyramid MIND; single tasks, memory chains, planned "
+               "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND; single tasks, "
+               "memory chains, planned "
                "missions, and where each feature's cost minimum lies"),
          meta={"years": list(worlds), "tasks_per_offset": args.tasks, "paths": args.paths,
                "offset_fractions": list(fractions), "spacing_fraction": spacing_fraction,
