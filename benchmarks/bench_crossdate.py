@@ -22,7 +22,8 @@ pixels (2 x 3.3 m) of the goal.
     pyramid MIND), navigated in each world.
 (d) What the data allows: where the ZN and MIND costs of the world against the model's goal image
     are least, within ±20 m of the goal (the years' content registration and changes put it there).
-(e) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
+(e) 4 DoF (vx, vy, vz, wz): hybrid single tasks from 40 m away, 20 m higher and up to ±10° of yaw.
+(f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
     variants.
 
     python benchmarks/bench_crossdate.py [--years 2010,2015,2020] [--tasks 6] [--paths 2] [--no-missions]
@@ -47,7 +48,7 @@ from _results import save  # noqa: E402
 from bench_outdated import NAIP, NAIP_FX, NAIP_SCALE, naip_mission  # noqa: E402
 
 from servonav.features import FeatureSpec  # noqa: E402
-from servonav.geometry import matrix_to_pose, nadir  # noqa: E402
+from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix  # noqa: E402
 from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
 from servonav.mission import load_mission  # noqa: E402
 from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors  # noqa: E402
@@ -80,6 +81,7 @@ RATIO_LABEL = f"domain_ratio {RATIO}"
 # "bootstrap_psr 3" lowers the gate below its default 4 (the 95th percentile between unrelated views).
 BOOT = "bootstrap + pyramid MIND"
 CEILING = ("zn", "mind", "mind+ngf")  # (d): the features whose cost minimum is located
+FOUR_DOF = ("ZN", "pyramid MIND", BOOT, "bootstrap + pyramid MIND+NGF")  # (e)
 ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0}}
 
 
@@ -283,6 +285,26 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     return rows
 
 
+def four_dof_tasks(m, settings, n: int, seed: int, off: float = 40.0, climb: float = 20.0,
+                   yaw_deg: float = 10.0) -> list[float]:
+    """Final errors (m) of hybrid 4-DoF tasks (vx, vy, vz, wz) from ``off`` m away, ``climb`` m
+    higher and up to ±``yaw_deg`` of yaw."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    st = dataclasses.replace(settings, dof=(0, 1, 2, 5))
+    rng = np.random.default_rng(seed)
+    out = []
+    for goal in random_goals(m.scene, cam.ground_footprint(z), off + climb, n, rng):
+        a, yaw = rng.uniform(0, 2 * np.pi), np.deg2rad(rng.uniform(-yaw_deg, yaw_deg))
+        start = goal.copy()
+        start[:3, 3] += (off * np.cos(a), off * np.sin(a), climb)
+        start = start @ pose_to_matrix([0, 0, 0, 0, 0, yaw])
+        target = make_target(st, cam, *render(m.scene, cam, goal), goal)
+        robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
+        out.append(positioning_task(robot, target, st, "navigability", goal, robot.true_pose,
+                                    log=False).position_error)
+    return out
+
+
 def visp_scenario() -> list[dict]:
     """bench_servo's ViSP scenario (Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad):
     iterations of plain Gauss-Newton against the coarse-to-fine and bootstrap variants."""
@@ -415,7 +437,22 @@ def main() -> None:
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
 
-    print("\n## (e) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
+    four = [k for k in FOUR_DOF if k in methods]
+    print("\n## (e) 4 DoF (vx, vy, vz, wz): starts 40 m off, 20 m higher, up to ±10° of yaw, "
+          f"{args.tasks} tasks per year\n")
+    print("| method | within 2 px | within 11 m | median final error |\n|---|---|---|---|")
+    for name in four:
+        errs = []
+        for year, world in worlds.items():
+            m = load_mission(naip_mission(tmp, model, world, args.half))
+            errs += four_dof_tasks(m, dataclasses.replace(m.settings, **methods[name]), args.tasks,
+                                   seed=int(year) + 7)
+        rows.append({"part": "4dof", "method": name, "errors_m": errs})
+        e = np.asarray(errs)
+        print(f"| {name} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
+              f"{np.median(e):.1f} m |", flush=True)
+
+    print("\n## (f) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
     visp = [] if args.no_visp else visp_scenario()
     if not visp:
@@ -462,6 +499,8 @@ def main() -> None:
                + f"; completions beyond 2 px with the lost check: {len(late)}"
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
+               + "".join(f"; 4 DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
+                         f"{len(r['errors_m'])}" for r in rows if r["part"] == "4dof")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,

@@ -79,6 +79,32 @@ def test_registration_recovers_translation_yaw_scale(shipped_scene, offset):
     assert abs(got[5] - want[5]) < 0.01
 
 
+@pytest.mark.parametrize("offset", [[0.03, -0.02, 0.02, 0, 0, 0.2], [-0.02, 0.03, -0.02, 0, 0, -0.25]])
+def test_yaw_and_scale_hypotheses_register_a_changed_view(shipped_scene, monkeypatch, offset):
+    """Across a change of contrast (tiles re-contrasted, half inverted), the yaw-scale hypotheses
+    scored by MIND's correlation register the view even when the log-polar estimate is wrong (here
+    forced so); scored by ZN's, they do not."""
+    from test_mind import _changed
+
+    import servonav.registration as reg
+
+    world = shipped_scene.with_texture(_changed(shipped_scene.texture))
+    start = GOAL @ pose_to_matrix(offset)
+    desired, _ = render(shipped_scene, CAM, GOAL)
+    current, _ = render(world, CAM, start)
+    want = matrix_to_pose(inverse(start) @ GOAL)
+    monkeypatch.setattr(reg, "rotation_scale", lambda a, b: (1.0, 1.4))
+
+    def error(kind):
+        sim = similarity_registration(desired, current, (CAM.cx, CAM.cy), True, FeatureSpec(kind, 1.0))
+        got = matrix_to_pose(similarity_displacement(sim, CAM, 0.25))
+        return np.linalg.norm(got[:3] - want[:3]), abs(got[5] - want[5])
+
+    pos, yaw = error("mind")
+    assert pos < 0.006 and yaw < np.deg2rad(3)  # a 5° grid, 6 mm of a 4 cm offset
+    assert error("zn")[0] > 0.02
+
+
 def _bootstrap(scene, start, **kw):
     desired, _ = render(scene, CAM, GOAL)
     current, _ = render(scene, CAM, start)

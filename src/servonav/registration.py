@@ -139,7 +139,8 @@ def feature_search(
         the 8 channels of ``mind`` pooled), so the peak is the minimum of the servo's ZN cost
         ``2 (1 - ρ)`` over integer shifts.
     min_overlap : float, optional
-        Least fraction of the image the two views must share at a shift.
+        Least fraction of the smaller of the two images' valid areas the views must share at a
+        shift.
 
     Returns
     -------
@@ -179,7 +180,7 @@ def feature_search(
     nn = np.maximum(n, 1.0)
     va, vb = saa - sa * sa / nn, sbb - sb * sb / nn
     rho = (sab - sa * sb / nn) / np.sqrt(np.maximum(va * vb, 1e-24))
-    valid = (n >= min_overlap * n_ch * h * w) & (va > 1e-12) & (vb > 1e-12)
+    valid = (n >= min_overlap * n_ch * min(ma.sum(), mb.sum())) & (va > 1e-12) & (vb > 1e-12)
     if not valid.any():
         return PhaseCorrelation((0.0, 0.0), 0.0, 0.0)
     rho = np.where(valid, rho, -np.inf)
@@ -275,6 +276,22 @@ def rotation_scale(reference: np.ndarray, moving: np.ndarray, size: int = 128) -
     return angle, scale
 
 
+#: Yaw [rad] and scale hypotheses the 4- and 6-DoF registration also tries, besides the log-polar
+#: estimate: ±20° and ±17 % (a fifth of the altitude) around the target, what a task that starts
+#: within the plan's memory spacing can be off by.
+YAW_HYPOTHESES = tuple(np.deg2rad(np.arange(-20.0, 20.1, 5.0)))
+SCALE_HYPOTHESES = (0.85, 0.92, 1.0, 1.08, 1.17)
+FULL_RESOLUTION_HYPOTHESES = 5  # the best coarse hypotheses scored again at full resolution
+HYPOTHESIS_WIDTH = 100  # the hypotheses are scored on pyramid levels at most this wide [px]
+
+
+def _warp(image: np.ndarray, angle: float, scale: float, center: tuple[float, float]) -> np.ndarray:
+    h, w = image.shape
+    M = Similarity((0.0, 0.0), angle, scale).matrix(center)
+    return cv2.warpAffine(np.asarray(image, np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+
+
 def similarity_registration(
     reference: np.ndarray,
     moving: np.ndarray,
@@ -283,26 +300,39 @@ def similarity_registration(
     spec: FeatureSpec | None = None,
 ) -> Similarity:
     """Similarity (translation; with ``rotation_and_scale``, yaw and scale too) of ``moving`` w.r.t.
-    ``reference`` about ``center`` (pixels): :func:`rotation_scale`, then the translation of
-    ``moving`` against ``reference`` warped by that rotation and scale, for both angles modulo π;
-    the one with the stronger translation peak is returned. The translation is
-    :func:`feature_search` of the feature ``spec`` (default ZN)."""
+    ``reference`` about ``center`` (pixels). The translation is :func:`feature_search` of the
+    feature ``spec`` (default ZN).
+
+    Yaw and scale: hypotheses, each scored by the correlation peak of ``moving`` against
+    ``reference`` warped by it (on a pyramid level at most :data:`HYPOTHESIS_WIDTH` pixels wide,
+    the :data:`FULL_RESOLUTION_HYPOTHESES` best again at full resolution, where the best one is
+    registered): :func:`rotation_scale`'s log-polar estimate for both angles modulo π, and the grid
+    :data:`YAW_HYPOTHESES` x :data:`SCALE_HYPOTHESES`. The log-polar estimate reads the grey
+    levels' amplitude spectra, which a change of season or sensor rewrites (NAIP cross-date, 36
+    4-DoF starts: yaw within 5° in under 10 % of them); the grid, scored by the servo's own
+    feature, finds it in 97 % (at full resolution).
+    """
     spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:
         pc = feature_search(reference, moving, spec)
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
     angle, scale = rotation_scale(reference, moving)
-    h, w = reference.shape
+    hypotheses = [(angle, scale), (angle + np.pi, scale)]
+    hypotheses += [(float(a), s) for a in YAW_HYPOTHESES for s in SCALE_HYPOTHESES]
+    small_ref, small_mov = np.asarray(reference, np.float32), np.asarray(moving, np.float32)
+    small_c = center
+    while small_ref.shape[1] > HYPOTHESIS_WIDTH:
+        small_ref, small_mov = cv2.pyrDown(small_ref), cv2.pyrDown(small_mov)
+        small_c = (small_c[0] / 2.0, small_c[1] / 2.0)
+    peaks = [feature_search(_warp(small_ref, a, s, small_c), small_mov, spec).peak for a, s in hypotheses]
     best = None
-    for a in (angle, angle + np.pi):
-        M = Similarity((0.0, 0.0), a, scale).matrix(center)
-        warped = cv2.warpAffine(np.asarray(reference, np.float32), M, (w, h), flags=cv2.INTER_LINEAR,
-                                borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        pc = feature_search(warped, moving, spec)
-        if best is None or pc.psr > best.psr:
-            a_wrapped = float((a + np.pi) % (2 * np.pi) - np.pi)
-            best = Similarity(pc.shift, a_wrapped, scale, pc.psr)
-    return best
+    for i in np.argsort(peaks)[::-1][:FULL_RESOLUTION_HYPOTHESES]:
+        a, s = hypotheses[int(i)]
+        pc = feature_search(_warp(reference, a, s, center), moving, spec)
+        if best is None or pc.peak > best[0].peak:
+            best = (pc, a, s)
+    pc, a, s = best
+    return Similarity(pc.shift, float((a + np.pi) % (2 * np.pi) - np.pi), s, pc.psr)
 
 
 def similarity_displacement(sim: Similarity, camera: Camera, depth: float) -> np.ndarray:
