@@ -4,7 +4,7 @@ summer as the world, for four positioning methods.
 Methods (all in the one servo loop, 2 DoF, Gauss-Newton): plain ZN; GZN (σ = 1 px); 4-level
 pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``);
 pyramid MIND (``feature = "mind"``, ``levels = 4``, and 3); bootstrap + pyramid MIND (the bootstrap's
-search then on MIND's correlation); the same with ``feature = "mind+ngf"``.
+search then on MIND's correlation).
 
 Scene as benchmarks/bench_outdated.py (b): 160 x 120 camera, f = 75 px, 250 m above the 5 m GSD
 NAIP tiles: a 533 x 400 m view at 3.3 m per image pixel. Success = final error within 2 ground
@@ -69,19 +69,18 @@ METHODS = {
     "pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4},
     "pyramid MIND (3 levels)": {"feature": FeatureSpec("mind", 1.0), "levels": 3},
     "bootstrap + pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4, "bootstrap": True},
-    "bootstrap + pyramid MIND+NGF": {"feature": FeatureSpec("mind+ngf", 1.0), "levels": 4, "bootstrap": True},
 }
 NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost check off too
 # Missions are also planned with d_min = RATIO x the virtual one (planning.domain_ratio): the single
 # tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
-RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND", "bootstrap + pyramid MIND+NGF")
+RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND")
 RATIO_LABEL = f"domain_ratio {RATIO}"
 # Single tasks only: the effect of two rules of the bootstrap, one row each without it. "coarse levels
 # after it" lets the coarse levels run after an applied bootstrap (the rule: the finest level only);
 # "bootstrap_psr 3" lowers the gate below its default 4 (the 95th percentile between unrelated views).
 BOOT = "bootstrap + pyramid MIND"
-CEILING = ("zn", "mind", "mind+ngf")  # (d): the features whose cost minimum is located
-FOUR_DOF = ("ZN", "pyramid MIND", BOOT, "bootstrap + pyramid MIND+NGF")  # (e)
+CEILING = ("zn", "mind")  # (d): the features whose cost minimum is located
+FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e)
 ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0}}
 
 
@@ -505,7 +504,7 @@ def main() -> None:
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,
          what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
-               "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND (+NGF); single "
+               "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND; single "
                "tasks, memory chains, planned missions, and where each feature's cost minimum lies"),
          meta={"years": list(worlds), "tasks_per_offset": args.tasks, "paths": args.paths,
                "offset_fractions": list(fractions), "spacing_fraction": spacing_fraction,

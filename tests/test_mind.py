@@ -1,11 +1,10 @@
-"""MIND and mind+ngf, the appearance-invariant features: invariance, interaction matrix, servo on changed
-imagery."""
+"""MIND, the appearance-invariant feature: invariance, interaction matrix, servo on changed imagery."""
 
 import numpy as np
 import pytest
 
 from servonav.camera import Camera
-from servonav.features import MIND_CHANNELS, FeatureSpec, channels, feature, image_cost, mind, ngf
+from servonav.features import MIND_CHANNELS, FeatureSpec, feature, image_cost, mind
 from servonav.geometry import nadir
 from servonav.render import render
 from servonav.scene import PlanarScene
@@ -60,33 +59,12 @@ def test_mind_is_invariant_to_local_contrast_changes_and_inversion():
     assert not v2[60, 80] and not v2[60, 84] and v2[60, 100] and v2.sum() > 0.95 * v2.size
 
 
-def test_ngf_and_mind_ngf_are_invariant_to_contrast_changes_and_inversion():
-    """NGF reads where edges run, not their contrast or its sign; mind+ngf stacks both descriptors,
-    each with the same total variance."""
-    img = smooth_texture(160, 120, seed=4).astype(np.float32)
-    mask = np.ones(img.shape, bool)
-    g, valid = ngf(img, mask, 1.0)
-    assert g.shape == (2, 120, 160) and valid.all()
-    assert float(np.abs(g).max()) <= 1.0 + 1e-6
-    for changed in (255 - img, 0.4 * img + 60):
-        g2, _ = ngf(changed, mask, 1.0)
-        assert float(np.abs(g2 - g).max()) < 1e-3
-    spec = FeatureSpec("mind+ngf", 1.0)
-    assert image_cost(spec, 255 - img, img) < 1e-4
-    ch, both = channels(spec, img, mask)
-    assert ch.shape == (MIND_CHANNELS + 2, 120, 160) and both.all()
-    var = [float((ch[:MIND_CHANNELS] ** 2).sum() - MIND_CHANNELS * img.size * ch[:MIND_CHANNELS].mean() ** 2),
-           float((ch[MIND_CHANNELS:] ** 2).sum() - 2 * img.size * ch[MIND_CHANNELS:].mean() ** 2)]
-    assert var[1] == pytest.approx(var[0], rel=1e-3)
-
-
-@pytest.mark.parametrize("kind", ["mind", "mind+ngf"])
-def test_mind_interaction_matrix_against_finite_differences(interaction_columns, kind):
+def test_mind_interaction_matrix_against_finite_differences(interaction_columns):
     """Each channel is treated as an image attached to the scene (its own gradients, Eq. 2.24); the
     descriptor is not a smooth function of the grey levels, so the analytic columns agree with the
     central differences of the error to ~25 %, with the right sign and scale (a wrong focal, depth or
     normalisation factor fails)."""
-    st = ServoSettings.make(dof=6, feature=FeatureSpec(kind, 1.0))
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("mind", 1.0))
     for j, (rel, scale) in enumerate(interaction_columns(st, Camera(160, 120, 200.0, 200.0))):
         assert rel < 0.35, (j, rel)
         assert 0.85 < scale < 1.25, (j, scale)
@@ -118,7 +96,6 @@ def test_pyramid_mind_reaches_the_goal_on_changed_imagery(shipped_scene):
 
     assert hits(FeatureSpec("zn"), 4) <= 2
     assert hits(FeatureSpec("mind", 1.0), 4) >= 5
-    assert hits(FeatureSpec("mind+ngf", 1.0), 4) >= 5
 
 
 def test_the_finest_level_runs_before_a_task_ends(shipped_scene):

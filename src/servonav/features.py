@@ -1,6 +1,6 @@
 """Photometric features, costs and interaction matrices (thesis Eq. 2.21-2.24, 3.2-3.4, 5.1-5.2).
 
-Features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
+Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
 
 * ``luminance``: ``I`` itself (Eq. 2.21);
 * ``zn``: zero-mean, **unit standard deviation** luminance ``Ĩ = (I - mean) / std`` over the valid
@@ -15,15 +15,6 @@ Features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
   the *shape* of the local structure, not its grey levels: invariant to a local affine change
   ``a(x) I + b(x)`` and to a contrast inversion, which a field changing crop or a lake changing colour
   is, so the cost of two images of one place taken years apart keeps its minimum at the place.
-* ``mind+ngf`` (beyond the thesis): MIND's channels and the two of the *double-angle normalised
-  gradient field* (NGF, Haber and Modersitzki 2006, with the orientation doubled as for structure
-  tensors): ``(g_u² - g_v², 2 g_u g_v) / (|g|² + ε²)`` of the ``sigma``-smoothed image, ``ε²`` the
-  median of ``|g|²``, each descriptor scaled to the same total variance, then normalised as ZN.
-  NGF is where the edges are and which way they run, whatever their contrast or its sign; it pins
-  the minimum that MIND's patches leave a few metres wide (NAIP cross-date, goal views: the cost
-  minimum within 2 pixels of the goal in 94 % of 180 views against 88 % for MIND alone), while
-  MIND's patches keep the wider basin (NGF alone is sharp but narrow: 22 % of single tasks from
-  a tenth of the view).
 
 Features are flattened row-major to ``(N,)`` float32 (``(C N,)``, channel-major, for a feature of ``C``
 channels), with a boolean mask of the same length; masked entries hold 0 and never take part in a
@@ -48,7 +39,7 @@ import numpy as np
 
 from .camera import Camera
 
-FEATURES = ("luminance", "zn", "gzn", "mind", "mind+ngf")
+FEATURES = ("luminance", "zn", "gzn", "mind")
 MIND_OFFSETS = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))  # (du, dv) px
 MIND_CHANNELS = len(MIND_OFFSETS)
 
@@ -69,12 +60,12 @@ class FeatureSpec:
 
     @property
     def normalized(self) -> bool:
-        return self.kind in ("zn", "gzn", "mind", "mind+ngf")
+        return self.kind in ("zn", "gzn", "mind")
 
     @property
     def uses_sigma(self) -> bool:
-        """Whether ``sigma`` shapes the feature (``gzn``, ``mind``, ``mind+ngf``)."""
-        return self.kind in ("gzn", "mind", "mind+ngf")
+        """Whether ``sigma`` shapes the feature (``gzn``, ``mind``)."""
+        return self.kind in ("gzn", "mind")
 
     def description(self) -> dict:
         """The feature as a memory manifest describes it (kind, and sigma [px] where it has one)."""
@@ -148,38 +139,11 @@ def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     return out.astype(np.float32), valid
 
 
-def ngf(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
-    """Double-angle normalised gradient field (module doc) of a ``(H, W)`` image: ``(2, H, W)``
-    float32 channels in [-1, 1], zero where the image is flat, and the ``(H, W)`` mask where they are
-    defined (the 3 x 3 Sobel support valid)."""
-    img, _ = smooth(image, mask, sigma)
-    filled = np.where(mask, img, 0.0).astype(np.float32)
-    gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3) / 8.0
-    gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3) / 8.0
-    valid = mask if mask.all() else cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    m2 = gu * gu + gv * gv
-    eps2 = float(np.median(m2[valid])) if valid.any() else 0.0
-    n2 = m2 + eps2 + 1e-12
-    out = np.stack([(gu * gu - gv * gv) / n2, 2.0 * gu * gv / n2])
-    out[:, ~valid] = 0.0
-    return out.astype(np.float32), valid
-
-
 def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``(C, H, W)`` channels a feature is taken on, from the preprocessed ``(H, W)`` image and its
-    mask, and their common ``(H, W)`` mask: the image itself (``C = 1``) but for ``mind`` and
-    ``mind+ngf``."""
+    mask, and their common ``(H, W)`` mask: the image itself (``C = 1``) but for ``mind``."""
     if spec.kind == "mind":
         return mind(image, mask, spec.sigma)
-    if spec.kind == "mind+ngf":
-        a, ma = mind(image, mask, spec.sigma)
-        b, mb = ngf(image, mask, spec.sigma)
-        both = ma & mb
-        # Each descriptor the same total variance: C_a var(a) = C_b var(b).
-        sa = float(a[:, both].std()) if both.any() else 1.0
-        sb = float(b[:, both].std()) if both.any() else 1.0
-        k = np.sqrt(len(a) / len(b)) * sa / max(sb, 1e-12)
-        return np.concatenate([a, k * b]).astype(np.float32), both
     return image[None], mask
 
 

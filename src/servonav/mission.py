@@ -177,7 +177,7 @@ class ServoTable(_Strict):
     """The ``[servo]`` table; :meth:`to_settings` builds the :class:`~servonav.servo.ServoSettings`
     (units and meanings there; its defaults are these)."""
 
-    feature: Literal["luminance", "zn", "gzn", "mind", "mind+ngf"] = _SERVO.feature.kind
+    feature: Literal["luminance", "zn", "gzn", "mind"] = _SERVO.feature.kind
     sigma: Annotated[float, Field(gt=0, le=8192, allow_inf_nan=False), NotBool] = \
         _SERVO.feature.sigma  # GZN Gaussian σ, MIND patch σ [px]
     law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = _SERVO.law
