@@ -172,3 +172,32 @@ def test_bootstrap_in_an_evaluation_task_with_early_exit(shipped_scene):
     robot = KinematicRobot(view, GOAL @ pose_to_matrix([0.047, 0.047, 0, 0, 0, 0]))
     res = positioning_task(robot, target, st, "evaluation", GOAL, robot.true_pose)
     assert res.bootstrap["applied"] and res.converged
+
+
+def test_bootstrap_carries_a_memory_chain_across_changed_appearance(shipped_scene):
+    """Memory images every 8 cm (40 % of the view's short side) from the model, navigated in a world
+    whose tiles were re-contrasted and half inverted, pyramid MIND: each element's bootstrap (gated
+    by the hop) registers the view and the robot arrives; without it the pyramid alone loses the
+    chain and ends far from the last element."""
+    from test_mind import _changed
+
+    from servonav.memory import SensoryMemory, camera_sensor, feature_info
+    from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors
+
+    world = shipped_scene.with_texture(_changed(shipped_scene.texture))
+    poses = [nadir(x, -0.05 + 0.1 * np.sin(4 * x), 0.25) for x in np.arange(-0.3, 0.3 + 1e-9, 0.08)]
+    out = {}
+    for boot in (False, True):
+        st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4, bootstrap=boot)
+        memory = SensoryMemory([matrix_to_pose(M) for M in poses],
+                               [render(shipped_scene, CAM, M)[0] for M in poses],
+                               camera_sensor(CAM), feature_info(st.feature))
+        memory.lost_floors = place_floors(memory, lost_targets(memory, CAM, st),
+                                          lambda M: render(shipped_scene, CAM, M), CAM)
+        start = poses[0].copy()
+        start[:2, 3] += (0.02, 0.015)
+        robot = KinematicRobot(lambda M: render(world, CAM, M), start)
+        out[boot] = hybrid_servo_navigation(robot, memory, CAM, st, truth=robot.true_pose,
+                                            goal_wMc=poses[-1], max_iterations=st.eps_t * len(poses))
+    assert out[True].completed and out[True].final_position_error < 2 * 0.25 / CAM.fx
+    assert out[False].final_position_error > 0.05
