@@ -75,13 +75,17 @@ NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost ch
 # tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
 RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND")
 RATIO_LABEL = f"domain_ratio {RATIO}"
-# Single tasks only: the effect of two rules of the bootstrap, one row each without it. "coarse levels
-# after it" lets the coarse levels run after an applied bootstrap (the rule: the finest level only);
-# "bootstrap_psr 3" lowers the gate below its default 4 (the 95th percentile between unrelated views).
+# Single tasks only, variants of bootstrap + pyramid MIND: without each of the bootstrap's two rules
+# ("coarse levels after it" lets the coarse levels run after an applied bootstrap, where the rule is
+# the finest level only; "bootstrap_psr 3" lowers the gate below its default 4, the 95th percentile
+# between unrelated views), and with a quarter of bench_outdated's ε_v (the task stops later).
 BOOT = "bootstrap + pyramid MIND"
+EPS_V_TIGHT = 0.0002 * NAIP_SCALE / 4  # m/s
+TIGHT = f"eps_v {EPS_V_TIGHT:g} m/s"
+ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0},
+             f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT}}
 CEILING = ("zn", "mind")  # (d): the features whose cost minimum is located
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e)
-ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0}}
 
 
 @contextlib.contextmanager
@@ -355,6 +359,9 @@ def main() -> None:
     methods = {k: METHODS[k] for k in args.methods.split(",")}
     mission_methods = methods | {f"{k}, {RATIO_LABEL}": METHODS[k] | {"planning": {"domain_ratio": RATIO}}
                                  for k in RATIO_METHODS if k in methods}
+    if BOOT in methods:  # and with the tighter ε_v
+        mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
+                                                             | {"planning": {"domain_ratio": RATIO}})
     model, worlds = world_files(years)
     if model is None or not worlds:
         print(f"skipped: no NAIP 2009 model and later GeoTIFFs in {NAIP}")
