@@ -22,7 +22,8 @@ pixels (2 x 3.3 m) of the goal.
     pyramid MIND), navigated in each world.
 (d) What the data allows: where the ZN and MIND costs of the world against the model's goal image
     are least, within ±20 m of the goal (the years' content registration and changes put it there).
-(e) 4 DoF (vx, vy, vz, wz): hybrid single tasks from 40 m away, 20 m higher and up to ±10° of yaw.
+(e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
+    of yaw (and ±3° of roll and pitch).
 (f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
     variants.
 
@@ -85,7 +86,7 @@ TIGHT = f"eps_v {EPS_V_TIGHT:g} m/s"
 ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0},
              f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT}}
 CEILING = ("zn", "mind")  # (d): the features whose cost minimum is located
-FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e)
+FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e), in 4 and 6 DoF
 
 
 @contextlib.contextmanager
@@ -288,19 +289,20 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     return rows
 
 
-def four_dof_tasks(m, settings, n: int, seed: int, off: float = 40.0, climb: float = 20.0,
-                   yaw_deg: float = 10.0) -> list[float]:
-    """Final errors (m) of hybrid 4-DoF tasks (vx, vy, vz, wz) from ``off`` m away, ``climb`` m
-    higher and up to ±``yaw_deg`` of yaw."""
+def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float = 40.0,
+              climb: float = 20.0, yaw_deg: float = 10.0, tilt_deg: float = 3.0) -> list[float]:
+    """Final errors (m) of hybrid tasks in ``dof`` (4: vx, vy, vz, wz; 6: all) from ``off`` m away,
+    ``climb`` m higher, up to ±``yaw_deg`` of yaw and, in 6 DoF, ±``tilt_deg`` of roll and pitch."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
-    st = dataclasses.replace(settings, dof=(0, 1, 2, 5))
+    st = dataclasses.replace(settings, dof=dof)
     rng = np.random.default_rng(seed)
     out = []
     for goal in random_goals(m.scene, cam.ground_footprint(z), off + climb, n, rng):
         a, yaw = rng.uniform(0, 2 * np.pi), np.deg2rad(rng.uniform(-yaw_deg, yaw_deg))
+        tilt = np.deg2rad(rng.uniform(-tilt_deg, tilt_deg, 2)) if len(dof) == 6 else np.zeros(2)
         start = goal.copy()
         start[:3, 3] += (off * np.cos(a), off * np.sin(a), climb)
-        start = start @ pose_to_matrix([0, 0, 0, 0, 0, yaw])
+        start = start @ pose_to_matrix([0, 0, 0, tilt[0], tilt[1], yaw])
         target = make_target(st, cam, *render(m.scene, cam, goal), goal)
         robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
         out.append(positioning_task(robot, target, st, "navigability", goal, robot.true_pose,
@@ -444,19 +446,20 @@ def main() -> None:
               f"{np.median(dists):.1f} m |", flush=True)
 
     four = [k for k in FOUR_DOF if k in methods]
-    print("\n## (e) 4 DoF (vx, vy, vz, wz): starts 40 m off, 20 m higher, up to ±10° of yaw, "
-          f"{args.tasks} tasks per year\n")
-    print("| method | within 2 px | within 11 m | median final error |\n|---|---|---|---|")
-    for name in four:
-        errs = []
-        for year, world in worlds.items():
-            m = load_mission(naip_mission(tmp, model, world, args.half))
-            errs += four_dof_tasks(m, dataclasses.replace(m.settings, **methods[name]), args.tasks,
-                                   seed=int(year) + 7)
-        rows.append({"part": "4dof", "method": name, "errors_m": errs})
-        e = np.asarray(errs)
-        print(f"| {name} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
-              f"{np.median(e):.1f} m |", flush=True)
+    print("\n## (e) 4 and 6 DoF: starts 40 m off, 20 m higher, up to ±10° of yaw (and ±3° of roll and "
+          f"pitch in 6 DoF), {args.tasks} tasks per year\n")
+    print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
+    for dof in ((0, 1, 2, 5), tuple(range(6))):
+        for name in four:
+            errs = []
+            for year, world in worlds.items():
+                m = load_mission(naip_mission(tmp, model, world, args.half))
+                errs += dof_tasks(m, dataclasses.replace(m.settings, **methods[name]), args.tasks,
+                                  seed=int(year) + 7, dof=dof)
+            rows.append({"part": "dof", "method": name, "dof": len(dof), "errors_m": errs})
+            e = np.asarray(errs)
+            print(f"| {name} | {len(dof)} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
+                  f"{np.median(e):.1f} m |", flush=True)
 
     print("\n## (f) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")
@@ -505,8 +508,8 @@ def main() -> None:
                + f"; completions beyond 2 px with the lost check: {len(late)}"
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
-               + "".join(f"; 4 DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
-                         f"{len(r['errors_m'])}" for r in rows if r["part"] == "4dof")
+               + "".join(f"; {r['dof']} DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
+                         f"{len(r['errors_m'])}" for r in rows if r["part"] == "dof")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,
