@@ -3,12 +3,12 @@
 When a task starts far from its target (outside the photometric basin), one registration of the
 current image against the desired one gives the in-plane similarity between them — translation by
 an exhaustive search of the servo's own feature correlation (:func:`feature_search`), yaw and scale
-by the log-polar (Fourier–Mellin) transform of the amplitude spectra — which, for a camera above a
-plane, is a camera displacement: one twist that brings the robot near the target, where the servo
-takes over. :func:`bootstrap` gates it: it is applied only when the correlation peak is
-significant, the registered images agree better than the unregistered ones, and the displacement
-is within what the plan expects; the decision is always returned. :func:`phase_correlation` is the
-log-polar step's shift estimator.
+among hypotheses scored the same way (the log-polar, Fourier–Mellin, estimate from the amplitude
+spectra, and a grid) — which, for a camera above a plane, is a camera displacement: one twist that
+brings the robot near the target, where the servo takes over. :func:`bootstrap` gates it: it is
+applied only when the correlation peak is significant, the registered images agree better than the
+unregistered ones, and the displacement is within what the plan expects; the decision is always
+returned. :func:`phase_correlation` is the log-polar step's shift estimator.
 
 Images are ``(height, width)`` float32 grey levels, NaN = no data. Pixel shifts ``(du, dv)`` are
 such that ``moving(p) ≈ reference(p - (du, dv))`` (the content moved by ``(du, dv)``).
@@ -277,8 +277,8 @@ def rotation_scale(reference: np.ndarray, moving: np.ndarray, size: int = 128) -
 
 
 #: Yaw [rad] and scale hypotheses the 4- and 6-DoF registration also tries, besides the log-polar
-#: estimate: ±20° and ±17 % (a fifth of the altitude) around the target, what a task that starts
-#: within the plan's memory spacing can be off by.
+#: estimate: ±20° of yaw and ±17 % of altitude around the target, what a task that starts within the
+#: plan's memory spacing can be off by.
 YAW_HYPOTHESES = tuple(np.deg2rad(np.arange(-20.0, 20.1, 5.0)))
 SCALE_HYPOTHESES = (0.85, 0.92, 1.0, 1.08, 1.17)
 FULL_RESOLUTION_HYPOTHESES = 5  # the best coarse hypotheses scored again at full resolution

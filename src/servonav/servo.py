@@ -15,13 +15,13 @@ It iterates image -> feature -> error -> u -> robot until a success criterion ho
 
 **Bootstrap** (``bootstrap``, beyond the thesis): on the first image, one global registration of the
 current image against the desired one (:func:`servonav.registration.bootstrap`: the shift that
-maximises the correlation of the task's own feature, and log-polar yaw and scale when vz and wz are
-controlled) becomes one twist, applied only when its gate accepts it; the decision is logged in
-:attr:`ServoResult.bootstrap` either way. An applied bootstrap has put the robot within a pixel or
-two of the target, so the task then goes on on the finest level: the coarse levels of a
-coarse-to-fine task could only move it away (NAIP cross-date, pyramid MIND from a tenth of the view:
-82 % of single tasks within 2 pixels when the coarse levels follow the bootstrap, 90 % when they are
-left out).
+maximises the correlation of the task's own feature, and when vz and wz are controlled the yaw and
+scale among hypotheses scored the same way) becomes one twist, applied only when its gate accepts
+it; the decision is logged in :attr:`ServoResult.bootstrap` either way. An applied bootstrap has put
+the robot within a pixel or two of the target, so the task then goes on on the finest level: the
+coarse levels of a coarse-to-fine task could only move it away (NAIP cross-date, pyramid MIND from a
+quarter of the view, bench_crossdate: 81 % of single tasks within 2 pixels when the coarse levels
+follow the bootstrap, 86 % when they are left out).
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
