@@ -138,7 +138,8 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
             secs += r.seconds
             refused += bool(r.bootstrap is not None and not r.bootstrap.get("applied"))
         errs = np.asarray(errs)
-        out[off] = {"success": float(np.mean(errs < tol)), "median_error_m": float(np.median(errs)),
+        out[off] = {"success": float(np.mean(errs < tol)), "success_3px": float(np.mean(errs < 1.5 * tol)),
+                    "median_error_m": float(np.median(errs)),
                     "ms": 1e3 * secs / max(iters, 1), "bootstrap_refused": refused, "tasks": n}
     return out
 
@@ -381,7 +382,8 @@ def main() -> None:
     print("## (a) single tasks: success rate against the offset (fraction of the 400 m side), "
           f"{args.tasks} seeded tasks per year and offset\n")
     print("| method | " + " | ".join(f"{f:.2f} view ({f * side:.0f} m)" for f in fractions)
-          + " | ms/iteration |\n|---|" + "---|" * (len(fractions) + 1))
+          + f" | {fractions[-1]:.2f} view, within 3 px | ms/iteration |\n|---|"
+          + "---|" * (len(fractions) + 2))
     single_methods = methods | ({k: METHODS[BOOT] | kw for k, kw in ABLATIONS.items()} if BOOT in methods
                                 else {})
     for name, kw in single_methods.items():
@@ -398,8 +400,10 @@ def main() -> None:
                 ms.append(r["ms"])
                 rows.append({"part": "single", "method": name, "year": year, "offset_fraction": f,
                              "offset_m": f * side} | r)
+        wide = [r["success_3px"] for r in rows if r["part"] == "single" and r["method"] == name
+                and r["offset_fraction"] == fractions[-1]]
         print(f"| {name} | " + " | ".join(f"{100 * np.mean(per[f]):.0f} %" for f in fractions)
-              + f" | {statistics.median(ms):.2f} |", flush=True)
+              + f" | {100 * np.mean(wide):.0f} % | {statistics.median(ms):.2f} |", flush=True)
 
     print(f"\n## (b) chains: memory every {spacing_fraction:.2f} view ({spacing_fraction * side:.0f} m) "
           f"along {args.paths} seeded {length:.0f} m paths per year\n")
@@ -487,8 +491,8 @@ def main() -> None:
     ceil = {k: np.mean([d < 2 * z / fx for r in rows if r.get("feature") == k for d in r["distances_m"]])
             for k in CEILING}
 
-    def rate(rs, name):
-        v = [r["success"] for r in rs if r["method"] == name]
+    def rate(rs, name, key="success"):
+        v = [r[key] for r in rs if r["method"] == name]
         return f"{100 * np.mean(v):.0f} %" if v else "—"
 
     def reached(rs, name, key):
@@ -498,7 +502,7 @@ def main() -> None:
     chain_names = list(dict.fromkeys(r["method"] for r in chain))
     summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}"
                                                          for k in dict.fromkeys(r["method"] for r in single))
-               + " (cost minimum within 2 px: "
+               + f" (within 3 px: {BOOT} {rate(single, BOOT, 'success_3px')}; cost minimum within 2 px: "
                + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ceil.items()) + ")"
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
