@@ -28,8 +28,9 @@ from .geometry import homogeneous, rotation_from_thetau, skew
 
 @dataclass(frozen=True)
 class PhaseCorrelation:
-    """Result of :func:`phase_correlation`: ``shift`` (du, dv) pixels, the peak-to-sidelobe ratio
-    ``psr`` (a z-score of the peak over the rest of the correlation surface) and the ``peak`` value."""
+    """Result of :func:`phase_correlation` or :func:`feature_search`: ``shift`` (du, dv) pixels, the
+    peak-to-sidelobe ratio ``psr`` (a z-score of the peak over the rest of the correlation surface)
+    and the ``peak`` value."""
 
     shift: tuple[float, float]
     psr: float
@@ -118,15 +119,38 @@ def _vertex(a: float, b: float, c: float) -> float:
     return float(np.clip(0.5 * (a - c) / d, -0.5, 0.5)) if abs(d) > 1e-12 else 0.0
 
 
-def _feature_channels(spec: FeatureSpec, image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class _Spectra:
+    """What :func:`feature_search` needs of one image, computed once: the zero-padded spectra of its
+    feature's valid mask, of the channels' sum, of their squares' sum and of each channel."""
+
+    shape: tuple[int, int]  # the image's (H, W)
+    valid: float  # valid pixels
+    mask: np.ndarray
+    total: np.ndarray
+    squares: np.ndarray
+    channels: list[np.ndarray]
+
+
+def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
+    image = np.asarray(image, dtype=np.float32)
+    if image.ndim != 2:
+        raise ValueError(f"need a 2-D image, got shape {image.shape}")
     mask = np.isfinite(image)
     img, m = preprocess(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
     ch, cm = channels(spec, img, m)
-    return np.where(cm, ch, 0.0).astype(np.float64), cm.astype(np.float64)
+    a = np.where(cm, ch, 0.0).astype(np.float64)
+    h, w = image.shape
+    f = lambda x: np.fft.rfft2(x, (2 * h, 2 * w))  # noqa: E731
+    return _Spectra((h, w), float(cm.sum()), f(cm.astype(np.float64)), f(a.sum(0)), f((a * a).sum(0)),
+                    [f(c) for c in a])
+
+
+MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
 
 
 def feature_search(
-    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = 0.6
+    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP
 ) -> PhaseCorrelation:
     """Translation that maximises the correlation of the servo's own feature, over every shift.
 
@@ -160,27 +184,27 @@ def feature_search(
     series, MIND: 92 % of ¼-view offsets found within 10 m against 43 % for phase correlation).
     Requiring ``min_overlap`` keeps small overlaps, whose correlation is noisy, from winning.
     """
-    reference = np.asarray(reference, dtype=np.float32)
-    moving = np.asarray(moving, dtype=np.float32)
+    reference, moving = np.asarray(reference), np.asarray(moving)
     if reference.shape != moving.shape or reference.ndim != 2:
         raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    a, ma = _feature_channels(spec, reference)
-    b, mb = _feature_channels(spec, moving)
-    n_ch, h, w = a.shape
-    shape = (2 * h, 2 * w)
-    f = lambda x: np.fft.rfft2(x, shape)  # noqa: E731
-    corr = lambda X, Y: np.fft.irfft2(np.conj(X) * Y, shape)  # noqa: E731  Σ_p x(p) y(p + s)
-    Fma, Fmb = f(ma), f(mb)
-    n = corr(Fma, Fmb) * n_ch
-    sa = corr(f(a.sum(0)), Fmb)
-    sb = corr(Fma, f(b.sum(0)))
-    saa = corr(f((a * a).sum(0)), Fmb)
-    sbb = corr(Fma, f((b * b).sum(0)))
-    sab = np.fft.irfft2(sum(np.conj(f(x)) * f(y) for x, y in zip(a, b, strict=True)), shape)
+    return _search(_spectra(spec, reference), _spectra(spec, moving), min_overlap)
+
+
+def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
+    """:func:`feature_search` on the two images' spectra (reference ``A``, moving ``B``)."""
+    h, w = A.shape
+    n_ch, padded = len(A.channels), (2 * h, 2 * w)
+    corr = lambda X, Y: np.fft.irfft2(np.conj(X) * Y, padded)  # noqa: E731  Σ_p x(p) y(p + s)
+    n = corr(A.mask, B.mask) * n_ch
+    sa = corr(A.total, B.mask)
+    sb = corr(A.mask, B.total)
+    saa = corr(A.squares, B.mask)
+    sbb = corr(A.mask, B.squares)
+    sab = np.fft.irfft2(sum(np.conj(x) * y for x, y in zip(A.channels, B.channels, strict=True)), padded)
     nn = np.maximum(n, 1.0)
     va, vb = saa - sa * sa / nn, sbb - sb * sb / nn
     rho = (sab - sa * sb / nn) / np.sqrt(np.maximum(va * vb, 1e-24))
-    valid = (n >= min_overlap * n_ch * min(ma.sum(), mb.sum())) & (va > 1e-12) & (vb > 1e-12)
+    valid = (n >= min_overlap * n_ch * min(A.valid, B.valid)) & (va > 1e-12) & (vb > 1e-12)
     if not valid.any():
         return PhaseCorrelation((0.0, 0.0), 0.0, 0.0)
     rho = np.where(valid, rho, -np.inf)
@@ -324,11 +348,14 @@ def similarity_registration(
     while small_ref.shape[1] > HYPOTHESIS_WIDTH:
         small_ref, small_mov = cv2.pyrDown(small_ref), cv2.pyrDown(small_mov)
         small_c = (small_c[0] / 2.0, small_c[1] / 2.0)
-    peaks = [feature_search(_warp(small_ref, a, s, small_c), small_mov, spec).peak for a, s in hypotheses]
+    small = _spectra(spec, small_mov)  # the moving image's spectra, once per level
+    peaks = [_search(_spectra(spec, _warp(small_ref, a, s, small_c)), small, MIN_OVERLAP).peak
+             for a, s in hypotheses]
+    full = _spectra(spec, moving)
     best = None
     for i in np.argsort(peaks)[::-1][:FULL_RESOLUTION_HYPOTHESES]:
         a, s = hypotheses[int(i)]
-        pc = feature_search(_warp(reference, a, s, center), moving, spec)
+        pc = _search(_spectra(spec, _warp(reference, a, s, center)), full, MIN_OVERLAP)
         if best is None or pc.peak > best[0].peak:
             best = (pc, a, s)
     pc, a, s = best
