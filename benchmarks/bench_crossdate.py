@@ -116,6 +116,15 @@ def random_goals(scene, view: tuple[float, float], margin: float, n: int, rng) -
             for _ in range(n)]
 
 
+def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray):
+    """One hybrid task: the target rendered from the model at ``goal``, the robot in the world from
+    ``start``, to the navigability criterion."""
+    cam = m.camera
+    target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
+    robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
+    return positioning_task(robot, target, settings, "navigability", goal, robot.true_pose, log=False)
+
+
 def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[float, dict]:
     """Success rate (final error < 2 ground pixels) of hybrid tasks from each offset (metres)."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
@@ -129,10 +138,7 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
             a = rng.uniform(0, 2 * np.pi)
             start = goal.copy()
             start[:2, 3] += off * np.array([np.cos(a), np.sin(a)])
-            target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
-            robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
-            r = positioning_task(robot, target, settings, "navigability", goal, robot.true_pose,
-                                 log=False)
+            r = hybrid_task(m, settings, goal, start)
             errs.append(r.position_error)
             iters += r.iterations
             secs += r.seconds
@@ -304,10 +310,7 @@ def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float =
         start = goal.copy()
         start[:3, 3] += (off * np.cos(a), off * np.sin(a), climb)
         start = start @ pose_to_matrix([0, 0, 0, tilt[0], tilt[1], yaw])
-        target = make_target(st, cam, *render(m.scene, cam, goal), goal)
-        robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
-        out.append(positioning_task(robot, target, st, "navigability", goal, robot.true_pose,
-                                    log=False).position_error)
+        out.append(hybrid_task(m, st, goal, start).position_error)
     return out
 
 
