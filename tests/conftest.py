@@ -57,3 +57,33 @@ def interaction_columns():
         return out
 
     return check
+
+
+@pytest.fixture(scope="session")
+def shipped_scene() -> PlanarScene:
+    """The demo print the package ships (servonav/data/demo.png, 1.0 x 0.75 m)."""
+    from importlib.resources import files
+
+    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
+
+
+def _changed(texture: np.ndarray, blocks: int = 6, seed: int = 0) -> np.ndarray:
+    """The texture with each of blocks x blocks tiles under its own affine grey change, half of them
+    inverted: fields that changed crop, a lake that changed colour."""
+    rng = np.random.default_rng(seed)
+    out = texture.astype(np.float32).copy()
+    h, w = out.shape
+    for i in range(blocks):
+        for j in range(blocks):
+            sl = (slice(i * h // blocks, (i + 1) * h // blocks),
+                  slice(j * w // blocks, (j + 1) * w // blocks))
+            a = rng.uniform(0.5, 1.2) * (-1 if rng.random() < 0.5 else 1)
+            out[sl] = np.clip(a * (out[sl] - 128) + 128 + rng.uniform(-30, 30), 0, 255)
+    return out
+
+
+@pytest.fixture(scope="session")
+def changed_shipped_world(shipped_scene) -> PlanarScene:
+    """The shipped scene seen years later: each of 6 x 6 tiles under its own affine grey change,
+    half of them inverted (fields that changed crop, a lake that changed colour)."""
+    return shipped_scene.with_texture(_changed(shipped_scene.texture))

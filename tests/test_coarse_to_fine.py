@@ -13,14 +13,6 @@ from servonav.worlds.kinematic import KinematicRobot
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
 
-@pytest.fixture(scope="module")
-def shipped_scene():
-    from importlib.resources import files
-
-    from servonav.scene import PlanarScene
-
-    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
-
 
 def _task(scene, start, goal, dof, levels, criterion="navigability"):
     st = ServoSettings.make(dof=dof, feature=FeatureSpec("zn"), eps_o=1e-3, levels=levels)

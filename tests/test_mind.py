@@ -7,34 +7,12 @@ from servonav.camera import Camera
 from servonav.features import MIND_CHANNELS, FeatureSpec, feature, image_cost, mind
 from servonav.geometry import nadir
 from servonav.render import render
-from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, make_target, positioning_task
 from servonav.synth import smooth_texture
 from servonav.worlds.kinematic import KinematicRobot
 
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
-
-@pytest.fixture(scope="module")
-def shipped_scene():
-    from importlib.resources import files
-
-    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
-
-
-def _changed(texture: np.ndarray, blocks: int = 6, seed: int = 0) -> np.ndarray:
-    """The texture with each of blocks x blocks tiles under its own affine grey change, half of them
-    inverted: fields that changed crop, a lake that changed colour."""
-    rng = np.random.default_rng(seed)
-    out = texture.astype(np.float32).copy()
-    h, w = out.shape
-    for i in range(blocks):
-        for j in range(blocks):
-            sl = (slice(i * h // blocks, (i + 1) * h // blocks),
-                  slice(j * w // blocks, (j + 1) * w // blocks))
-            a = rng.uniform(0.5, 1.2) * (-1 if rng.random() < 0.5 else 1)
-            out[sl] = np.clip(a * (out[sl] - 128) + 128 + rng.uniform(-30, 30), 0, 255)
-    return out
 
 
 def test_mind_is_invariant_to_local_contrast_changes_and_inversion():
@@ -77,11 +55,11 @@ def _task(model, world, start, goal, spec, levels):
     return positioning_task(robot, target, st, "navigability", goal, robot.true_pose, log=False)
 
 
-def test_pyramid_mind_reaches_the_goal_on_changed_imagery(shipped_scene):
+def test_pyramid_mind_reaches_the_goal_on_changed_imagery(shipped_scene, changed_shipped_world):
     """World = the model with its tiles re-contrasted and half of them inverted. From 2.5 cm (12 % of
     the view) in 6 directions, 2 DoF: ZN and pyramid ZN end far from the goal, pyramid MIND within
     2 ground pixels (3.3 mm) from most."""
-    world = shipped_scene.with_texture(_changed(shipped_scene.texture))
+    world = changed_shipped_world
     goal = nadir(-0.15, -0.1, 0.25)
     tol = 2 * 0.25 / CAM.fx
     starts = []

@@ -21,14 +21,6 @@ CAM = Camera(160, 120, 150.0, 150.0)
 GOAL = nadir(-0.2, -0.1, 0.25)
 
 
-@pytest.fixture(scope="module")
-def shipped_scene():
-    from importlib.resources import files
-
-    from servonav.scene import PlanarScene
-
-    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
-
 
 def test_phase_correlation_finds_a_shift_and_rejects_noise():
     rng = np.random.default_rng(0)
@@ -80,15 +72,14 @@ def test_registration_recovers_translation_yaw_scale(shipped_scene, offset):
 
 
 @pytest.mark.parametrize("offset", [[0.03, -0.02, 0.02, 0, 0, 0.2], [-0.02, 0.03, -0.02, 0, 0, -0.25]])
-def test_yaw_and_scale_hypotheses_register_a_changed_view(shipped_scene, monkeypatch, offset):
+def test_yaw_and_scale_hypotheses_register_a_changed_view(shipped_scene, changed_shipped_world, monkeypatch,
+                                                        offset):
     """Across a change of contrast (tiles re-contrasted, half inverted), the yaw-scale hypotheses
     scored by MIND's correlation register the view even when the log-polar estimate is wrong (here
     forced so); scored by ZN's, they do not."""
-    from test_mind import _changed
-
     import servonav.registration as reg
 
-    world = shipped_scene.with_texture(_changed(shipped_scene.texture))
+    world = changed_shipped_world
     start = GOAL @ pose_to_matrix(offset)
     desired, _ = render(shipped_scene, CAM, GOAL)
     current, _ = render(world, CAM, start)
@@ -174,17 +165,15 @@ def test_bootstrap_in_an_evaluation_task_with_early_exit(shipped_scene):
     assert res.bootstrap["applied"] and res.converged
 
 
-def test_bootstrap_carries_a_memory_chain_across_changed_appearance(shipped_scene):
+def test_bootstrap_carries_a_memory_chain_across_changed_appearance(shipped_scene, changed_shipped_world):
     """Memory images every 8 cm (40 % of the view's short side) from the model, navigated in a world
     whose tiles were re-contrasted and half inverted, pyramid MIND: each element's bootstrap (gated
     by the hop) registers the view and the robot arrives; without it the pyramid alone loses the
     chain and ends far from the last element."""
-    from test_mind import _changed
-
     from servonav.memory import SensoryMemory, camera_sensor, feature_info
     from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors
 
-    world = shipped_scene.with_texture(_changed(shipped_scene.texture))
+    world = changed_shipped_world
     poses = [nadir(x, -0.05 + 0.1 * np.sin(4 * x), 0.25) for x in np.arange(-0.3, 0.3 + 1e-9, 0.08)]
     out = {}
     for boot in (False, True):

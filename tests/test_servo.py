@@ -28,15 +28,6 @@ def test_interaction_matrix_matches_finite_differences(camera, feature, interact
         assert abs(scale - 1.0) < 0.05, (j, scale)
 
 
-@pytest.fixture(scope="module")
-def shipped_scene():
-    """The demo print the package ships (servonav/data/demo.png, 1.0 x 0.75 m)."""
-    from importlib.resources import files
-
-    from servonav.scene import PlanarScene
-
-    return PlanarScene.from_file(files("servonav") / "data" / "demo.png", (1.0, 0.75))
-
 
 @pytest.mark.parametrize("texture", ["synthetic", "shipped"])
 @pytest.mark.parametrize("dof,offset", [

@@ -147,10 +147,17 @@ def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np
     return image[None], mask
 
 
+def feature_channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None
+                     ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``(C, H, W)`` channels of an ``(H, W)`` image, preprocessed, not normalised, and their
+    common ``(H, W)`` mask."""
+    img, m = preprocess(spec, image, mask)
+    return channels(spec, img, m)
+
+
 def _flat(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = None):
     """The ``(C N,)`` channels of an image, not normalised, and their ``(C N,)`` mask."""
-    img, m = preprocess(spec, image, mask)
-    ch, cm = channels(spec, img, m)
+    ch, cm = feature_channels(spec, image, mask)
     return ch.reshape(-1), np.tile(cm.reshape(-1), len(ch))
 
 

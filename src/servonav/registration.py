@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from .camera import Camera
-from .features import FeatureSpec, channels, image_cost, preprocess
+from .features import FeatureSpec, feature_channels, image_cost
 from .geometry import homogeneous, rotation_from_thetau, skew
 
 
@@ -137,8 +137,7 @@ def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
     if image.ndim != 2:
         raise ValueError(f"need a 2-D image, got shape {image.shape}")
     mask = np.isfinite(image)
-    img, m = preprocess(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
-    ch, cm = channels(spec, img, m)
+    ch, cm = feature_channels(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
     a = np.where(cm, ch, 0.0).astype(np.float64)
     h, w = image.shape
     f = lambda x: np.fft.rfft2(x, (2 * h, 2 * w))  # noqa: E731
