@@ -128,3 +128,28 @@ def test_place_floors_and_the_place_test(wide_scene, camera, tmp_path):
     assert judged >= 1
     back = SensoryMemory.load(mem.save(tmp_path / "memory"))
     assert back.lost_floors == pytest.approx(mem.lost_floors)
+
+
+@pytest.mark.parametrize("feature", [FeatureSpec("zn"), FeatureSpec("mind", 1.0)])
+def test_arrival_check_refuses_a_completion_off_the_goal(scene, camera, feature):
+    """A robot that stops a quarter of the view from the goal (a task ended at once by a huge ε_v,
+    as in a false minimum) is not reported as arrived: the goal image aligns better elsewhere in its
+    last image. At the goal it completes (gap 0); with the lost check off the check is off too."""
+    goal = nadir(0.05, 0.02, 0.25)
+    memory = SensoryMemory([matrix_to_pose(goal)], [render(scene, camera, goal)[0]], {}, {})
+    st = ServoSettings.make(dof=2, feature=feature, eps_v=1e3)  # every task ends on its first image
+    off = goal.copy()
+    off[:2, 3] += (0.05, -0.03)  # 0.25 and 0.2 of the 0.2 x 0.15 m view
+
+    def run(start, **kw):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), start)
+        return hybrid_servo_navigation(robot, memory, camera, st, truth=robot.true_pose, goal_wMc=goal,
+                                       **kw)
+
+    there = run(goal)
+    assert there.completed and there.arrival_gap == pytest.approx(0.0, abs=0.1)
+    away = run(off)
+    assert not away.completed and away.outcome.value == "lost" and "goal image aligns" in away.reason
+    assert away.arrival_gap > 1.0 and away.to_json()["arrival_gap"] == away.arrival_gap
+    unchecked = run(off, lost_ratio=None)
+    assert unchecked.completed and unchecked.arrival_gap is None

@@ -35,11 +35,11 @@ import numpy as np
 
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
-from .features import PyramidLevel, pixel_cost, pyramid_levels
+from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
-from .registration import bootstrap_gate
+from .registration import bootstrap_gate, feature_search
 from .robots import FrameTap
 from .servo import Robot, ServoSettings, ServoTarget, Target, make_target, positioning_task
 
@@ -84,6 +84,7 @@ class NavigationResult:
     place_contrasts: list[float | None] = field(default_factory=list)  # calibrated lost check, per element
     place_correlations: list[float | None] = field(default_factory=list)  # the place test: α, per element
     place_floors: list[float | None] = field(default_factory=list)  # ... and its unrelated-place floor
+    arrival_gap: float | None = None  # the arrival check at the last element (None: not made)
 
     @property
     def mean_speed(self) -> float | None:
@@ -122,6 +123,7 @@ class NavigationResult:
             "place_contrasts": [None if r is None else float(r) for r in self.place_contrasts],
             "place_correlations": [None if r is None else float(r) for r in self.place_correlations],
             "place_floors": [None if r is None else float(r) for r in self.place_floors],
+            "arrival_gap": self.arrival_gap,
         }
 
 
@@ -378,6 +380,13 @@ def hybrid_servo_navigation(
             changed: a model from another date lowers the place contrast of a robot that is where it
             should be (the change is shared by overlapping views), but leaves its correlation with
             the element well above that of an unrelated place (bench_crossdate).
+            With the lost check on, the last element also gets the **arrival check** (image
+            sensors): the goal image searched over every shift of the last image
+            (:func:`~servonav.registration.feature_search`, the servo's feature) must not align
+            :data:`ARRIVAL_GAP` standard deviations of the correlation surface better elsewhere
+            than where the robot stands. The place test compares coarse images at zero shift, so a
+            robot a quarter of the view off the goal can still pass it; a robot at the goal is the
+            surface's peak (gap 0).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -444,6 +453,8 @@ def hybrid_servo_navigation(
         floor = floors[index] if floors is not None and lost_target is not None else None
         why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
                     lost_ratio if access.lost_check else None, lost_contrast, floor)
+        if not why and last and access.lost_check and lost_ratio is not None:
+            why = _arrival(tap.frame, target(index), st.feature, res)
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break
@@ -537,6 +548,25 @@ def _lost(frame, target, lost_target, index: int, res: NavigationResult, positio
     if ratio > lost_ratio:
         return (f"lost (converged on a cost {ratio:.2f} x the cost to the neighbouring element, above "
                 f"{lost_ratio}: a false minimum, not element {index})")
+    return None
+
+
+ARRIVAL_GAP = 1.0  # the arrival check: least gap that says "not here" [std of the correlation surface]
+
+
+def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
+    """The arrival check on the last frame (see :func:`hybrid_servo_navigation`): logs the gap in
+    ``res.arrival_gap``, returns why the robot is not at the goal or None."""
+    if frame is None or goal.image is None:
+        return None
+    img, mask = frame
+    pc = feature_search(goal.image, np.where(mask, img, np.nan).astype(np.float32), spec)
+    if not np.isfinite(pc.gap):
+        return None
+    res.arrival_gap = float(pc.gap)
+    if pc.gap >= ARRIVAL_GAP:
+        return (f"lost (the goal image aligns {pc.gap:.1f} standard deviations better "
+                f"{float(np.hypot(*pc.shift)):.0f} px away than here: a false minimum, not the goal)")
     return None
 
 

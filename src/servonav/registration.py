@@ -35,6 +35,14 @@ class PhaseCorrelation:
     shift: tuple[float, float]
     psr: float
     peak: float
+    here: float = float("nan")  # feature_search: the correlation at zero shift (NaN: not measured)
+    spread: float = float("nan")  # feature_search: the standard deviation of the correlation surface
+
+    @property
+    def gap(self) -> float:
+        """How much higher the peak is than the correlation at zero shift, in standard deviations of
+        the surface (:func:`feature_search`; NaN where either was not measured)."""
+        return (self.peak - self.here) / self.spread if self.spread > 0 else float("nan")
 
 
 def _prepare(image: np.ndarray, window: np.ndarray) -> np.ndarray:
@@ -170,7 +178,9 @@ def feature_search(
     PhaseCorrelation
         ``shift = (du, dv)`` pixels (sub-pixel by a parabola) with ``moving(p) ≈ reference(p -
         shift)``; ``peak`` the correlation ρ there; ``psr`` the peak-to-sidelobe ratio of the ρ
-        surface (outside ±4 pixels of the peak).
+        surface (outside ±4 pixels of the peak); ``here`` ρ at zero shift and ``spread`` the
+        standard deviation of the surface (their ``gap``: how much better the views align
+        elsewhere than as they are).
 
     Notes
     -----
@@ -206,6 +216,8 @@ def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
     valid = (n >= min_overlap * n_ch * min(A.valid, B.valid)) & (va > 1e-12) & (vb > 1e-12)
     if not valid.any():
         return PhaseCorrelation((0.0, 0.0), 0.0, 0.0)
+    here = float(rho[0, 0]) if valid[0, 0] else float("nan")
+    spread = float(rho[valid].std())
     rho = np.where(valid, rho, -np.inf)
     iy, ix = np.unravel_index(int(np.argmax(rho)), rho.shape)
     peak = float(rho[iy, ix])
@@ -223,7 +235,7 @@ def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
     sy = _vertex(at(iy - 1, ix), peak, at(iy + 1, ix))
     du = (ix if ix < w else ix - 2 * w) + sx
     dv = (iy if iy < h else iy - 2 * h) + sy
-    return PhaseCorrelation((float(du), float(dv)), psr, peak)
+    return PhaseCorrelation((float(du), float(dv)), psr, peak, here, spread)
 
 
 @dataclass(frozen=True)
