@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from servonav.camera import Camera
 from servonav.features import FeatureSpec
 from servonav.geometry import matrix_to_pose, nadir
 from servonav.memory import SensoryMemory
@@ -153,3 +154,29 @@ def test_arrival_check_refuses_a_completion_off_the_goal(scene, camera, feature)
     assert away.arrival_gap > 1.0 and away.to_json()["arrival_gap"] == away.arrival_gap
     unchecked = run(off, lost_ratio=None)
     assert unchecked.completed and unchecked.arrival_gap is None
+
+
+def test_arrival_check_reads_the_more_significant_registration(shipped_scene, changed_shipped_world,
+                                                                monkeypatch):
+    """A ZN servo in a world whose tiles changed contrast and half inverted converges 37 mm (a sixth
+    of the view) from the goal: ZN's own correlation surface peaks there too (it would report an
+    arrival), MIND's places the goal image elsewhere with the more significant peak, and its
+    verdict (not here) is the one read."""
+    import servonav.navigation as nav
+
+    cam = Camera(160, 120, 150.0, 150.0)
+    goal = nadir(0.1, 0.05, 0.25)
+    memory = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, cam, goal)[0]], {}, {})
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    off = goal.copy()
+    off[1, 3] += 0.04
+
+    def run():
+        robot = KinematicRobot(lambda M: render(changed_shipped_world, cam, M), off)
+        return hybrid_servo_navigation(robot, memory, cam, st, truth=robot.true_pose, goal_wMc=goal)
+
+    res = run()
+    assert not res.completed and "goal image aligns" in res.reason and res.final_position_error > 0.02
+    monkeypatch.setattr(nav, "ARRIVAL_FEATURE", FeatureSpec("zn"))  # the servo's feature alone
+    alone = run()
+    assert alone.completed and alone.arrival_gap < 1.0 and alone.final_position_error > 0.02

@@ -382,7 +382,8 @@ def hybrid_servo_navigation(
             the element well above that of an unrelated place (bench_crossdate).
             With the lost check on, the last element also gets the **arrival check** (image
             sensors): the goal image searched over every shift of the last image
-            (:func:`~servonav.registration.feature_search`, the servo's feature) must not align
+            (:func:`~servonav.registration.feature_search` with the servo's feature and with
+            :data:`ARRIVAL_FEATURE`, MIND; the one whose peak is the more significant) must not align
             :data:`ARRIVAL_GAP` standard deviations of the correlation surface better elsewhere
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
@@ -552,6 +553,11 @@ def _lost(frame, target, lost_target, index: int, res: NavigationResult, positio
 
 
 ARRIVAL_GAP = 1.0  # the arrival check: least gap that says "not here" [std of the correlation surface]
+# ... and the descriptor it also registers with, besides the servo's feature: across dates the grey
+# levels' correlation surface is too flat to say where the goal image is, under heavy sensor noise
+# MIND's patches are; the more significant registration (higher psr) decides (NAIP missions, ZN
+# servo: completions beyond 2 px 4 -> 1, the largest 42 -> 8 m, no arrival refused).
+ARRIVAL_FEATURE = FeatureSpec("mind", 1.0)
 
 
 def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
@@ -560,9 +566,12 @@ def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult)
     if frame is None or goal.image is None:
         return None
     img, mask = frame
-    pc = feature_search(goal.image, np.where(mask, img, np.nan).astype(np.float32), spec)
-    if not np.isfinite(pc.gap):
+    current = np.where(mask, img, np.nan).astype(np.float32)
+    found = [feature_search(goal.image, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
+    found = [pc for pc in found if np.isfinite(pc.gap)]
+    if not found:
         return None
+    pc = max(found, key=lambda pc: pc.psr)
     res.arrival_gap = float(pc.gap)
     if pc.gap >= ARRIVAL_GAP:
         return (f"lost (the goal image aligns {pc.gap:.1f} standard deviations better "
