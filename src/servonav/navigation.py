@@ -39,7 +39,7 @@ from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
-from .registration import bootstrap_gate, feature_search
+from .registration import bootstrap_gate, feature_search, reduced
 from .robots import FrameTap
 from .servo import Robot, ServoSettings, ServoTarget, Target, make_target, positioning_task
 
@@ -383,7 +383,8 @@ def hybrid_servo_navigation(
             With the lost check on, the last element also gets the **arrival check** (image
             sensors): the goal image searched over every shift of the last image
             (:func:`~servonav.registration.feature_search` with the servo's feature and with
-            :data:`ARRIVAL_FEATURE`, MIND; the one whose peak is the more significant) must not align
+            :data:`ARRIVAL_FEATURE`, MIND; the one whose peak is the more significant; on pyramid
+            levels at most :data:`ARRIVAL_WIDTH` pixels wide) must not align
             :data:`ARRIVAL_GAP` standard deviations of the correlation surface better elsewhere
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
@@ -558,6 +559,7 @@ ARRIVAL_GAP = 1.0  # the arrival check: least gap that says "not here" [std of t
 # MIND's patches are; the more significant registration (higher psr) decides (NAIP missions, ZN
 # servo: completions beyond 2 px 4 -> 1, the largest 42 -> 8 m, no arrival refused).
 ARRIVAL_FEATURE = FeatureSpec("mind", 1.0)
+ARRIVAL_WIDTH = 160  # ... on pyramid levels at most this wide [px] (640 x 512: 1.2 s -> 0.1 s)
 
 
 def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
@@ -566,8 +568,9 @@ def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult)
     if frame is None or goal.image is None:
         return None
     img, mask = frame
-    current = np.where(mask, img, np.nan).astype(np.float32)
-    found = [feature_search(goal.image, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
+    current = reduced(np.where(mask, img, np.nan), ARRIVAL_WIDTH)
+    desired = reduced(goal.image, ARRIVAL_WIDTH)
+    found = [feature_search(desired, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
     found = [pc for pc in found if np.isfinite(pc.gap)]
     if not found:
         return None

@@ -320,6 +320,15 @@ FULL_RESOLUTION_HYPOTHESES = 5  # the best coarse hypotheses scored again at ful
 HYPOTHESIS_WIDTH = 100  # the hypotheses are scored on pyramid levels at most this wide [px]
 
 
+def reduced(image: np.ndarray, width: int) -> np.ndarray:
+    """``image`` (float32) halved by Gaussian-pyramid steps until it is at most ``width`` pixels wide
+    (NaN spreads to the pixels whose kernel reaches it)."""
+    out = np.asarray(image, np.float32)
+    while out.shape[1] > width:
+        out = cv2.pyrDown(out)
+    return out
+
+
 def _warp(image: np.ndarray, angle: float, scale: float, center: tuple[float, float]) -> np.ndarray:
     h, w = image.shape
     M = Similarity((0.0, 0.0), angle, scale).matrix(center)
@@ -354,11 +363,9 @@ def similarity_registration(
     angle, scale = rotation_scale(reference, moving)
     hypotheses = [(angle, scale), (angle + np.pi, scale)]
     hypotheses += [(float(a), s) for a in YAW_HYPOTHESES for s in SCALE_HYPOTHESES]
-    small_ref, small_mov = np.asarray(reference, np.float32), np.asarray(moving, np.float32)
-    small_c = center
-    while small_ref.shape[1] > HYPOTHESIS_WIDTH:
-        small_ref, small_mov = cv2.pyrDown(small_ref), cv2.pyrDown(small_mov)
-        small_c = (small_c[0] / 2.0, small_c[1] / 2.0)
+    small_ref, small_mov = reduced(reference, HYPOTHESIS_WIDTH), reduced(moving, HYPOTHESIS_WIDTH)
+    k = small_ref.shape[1] / np.shape(reference)[1]
+    small_c = (center[0] * k, center[1] * k)
     small = _spectra(spec, small_mov)  # the moving image's spectra, once per level
     peaks = [_search(_spectra(spec, _warp(small_ref, a, s, small_c)), small, MIN_OVERLAP).peak
              for a, s in hypotheses]
