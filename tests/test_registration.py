@@ -190,3 +190,33 @@ def test_bootstrap_carries_a_memory_chain_across_changed_appearance(shipped_scen
                                             goal_wMc=poses[-1], max_iterations=st.eps_t * len(poses))
     assert out[True].completed and out[True].final_position_error < 2 * 0.25 / CAM.fx
     assert out[False].final_position_error > 0.05
+
+
+def test_a_lost_alarm_gets_one_recovery_by_the_bootstrap(shipped_scene):
+    """Memory every 2 cm; the robot starts 6.6 cm from element 0, so the start-of-task bootstrap is
+    refused by the hop gate (3 cm) and plain ZN converges in a false minimum: without the bootstrap
+    the lost check ends the mission there; with it, the lost alarm's recovery (the registration
+    without the hop bound) moves the robot and the mission completes. From an unrelated place the
+    recovery's gate refuses and the robot stays lost."""
+    from servonav.memory import SensoryMemory
+    from servonav.navigation import hybrid_servo_navigation
+
+    poses = [nadir(x, -0.1, 0.25) for x in (-0.2, -0.18, -0.16)]
+    memory = SensoryMemory([matrix_to_pose(M) for M in poses],
+                           [render(shipped_scene, CAM, M)[0] for M in poses], {}, {})
+
+    def run(start, boot):
+        st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), bootstrap=boot)
+        robot = KinematicRobot(lambda M: render(shipped_scene, CAM, M), start)
+        return hybrid_servo_navigation(robot, memory, CAM, st, truth=robot.true_pose, goal_wMc=poses[-1])
+
+    start = poses[0].copy()
+    start[:2, 3] += (0.047, 0.047)
+    plain = run(start, False)
+    assert not plain.completed and "element 0/2: lost" in plain.reason and not plain.recoveries
+    res = run(start, True)
+    assert res.completed and res.final_position_error < 1e-3
+    assert len(res.recoveries) == 1 and res.recoveries[0].startswith("element 0: lost")
+    assert "applied" in res.to_json()["recoveries"][0]
+    far = run(nadir(0.35, 0.25, 0.25), True)
+    assert not far.completed and "lost" in far.reason and not far.recoveries

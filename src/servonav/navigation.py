@@ -41,7 +41,15 @@ from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import bootstrap_gate, feature_search, reduced
 from .robots import FrameTap
-from .servo import Robot, ServoSettings, ServoTarget, Target, make_target, positioning_task
+from .servo import (
+    Robot,
+    ServoSettings,
+    ServoTarget,
+    Target,
+    bootstrap_twist,
+    make_target,
+    positioning_task,
+)
 
 SWITCHING = ("velocity", "error", "cost", "blend")
 LOST_RATIO = 0.8  # the lost check without calibration, cost(element) / cost(neighbour) [dimensionless]
@@ -85,6 +93,7 @@ class NavigationResult:
     place_correlations: list[float | None] = field(default_factory=list)  # the place test: α, per element
     place_floors: list[float | None] = field(default_factory=list)  # ... and its unrelated-place floor
     arrival_gap: float | None = None  # the arrival check at the last element (None: not made)
+    recoveries: list[str] = field(default_factory=list)  # lost alarms the bootstrap recovered from
 
     @property
     def mean_speed(self) -> float | None:
@@ -124,6 +133,7 @@ class NavigationResult:
             "place_correlations": [None if r is None else float(r) for r in self.place_correlations],
             "place_floors": [None if r is None else float(r) for r in self.place_floors],
             "arrival_gap": self.arrival_gap,
+            "recoveries": list(self.recoveries),
         }
 
 
@@ -389,6 +399,11 @@ def hybrid_servo_navigation(
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
             surface's peak (gap 0).
+            With ``settings.bootstrap``, a lost alarm first gets one **recovery** per element: the
+            bootstrap's registration of the element's image from the last image, under its gate
+            but without the hop bound (the robot may have wandered off during the task), moves the
+            robot and the element's task runs again; the lost check then decides again (logged in
+            ``recoveries``).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -421,6 +436,7 @@ def hybrid_servo_navigation(
     tap = FrameTap(robot)
     budget = max_iterations
     index = start_index
+    recovered: set[int] = set()  # elements whose lost alarm has had its recovery
     while True:
         last = index == n - 1
         st = settings
@@ -457,6 +473,14 @@ def hybrid_servo_navigation(
                     lost_ratio if access.lost_check else None, lost_contrast, floor)
         if not why and last and access.lost_check and lost_ratio is not None:
             why = _arrival(tap.frame, target(index), st.feature, res)
+        if why and settings.bootstrap and index not in recovered and tap.frame is not None:
+            twist, decision = bootstrap_twist(target(index), tap.frame,
+                                              dataclasses.replace(st, bootstrap_max=None))
+            if twist is not None:  # the recovery: register, move, run the element's task again
+                recovered.add(index)
+                res.recoveries.append(f"element {index}: {why}; {decision['reason']}")
+                tap.command(twist, st.dt)
+                continue
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
             break

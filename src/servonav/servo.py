@@ -442,7 +442,7 @@ def positioning_task(
             break
         frame = robot.image()
         if frame is not None and settings.bootstrap and res.bootstrap is None:
-            twist, decision = _bootstrap(target, frame, settings)
+            twist, decision = bootstrap_twist(target, frame, settings)
             res.bootstrap = decision
             if twist is not None:
                 res.iterations = k + 1
@@ -576,8 +576,9 @@ class CoarseToFine:
         return False
 
 
-def _bootstrap(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
-    """The bootstrap twist (None if refused) and its decision (a dict, for the log)."""
+def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
+    """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
+    ``settings`` (None if refused) and its decision (a dict, for the log)."""
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
     img, mask = frame
