@@ -13,7 +13,6 @@ from servonav.worlds.kinematic import KinematicRobot
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
 
-
 def _task(scene, start, goal, dof, levels, criterion="navigability"):
     st = ServoSettings.make(dof=dof, feature=FeatureSpec("zn"), eps_o=1e-3, levels=levels)
     view = lambda M: render(scene, CAM, M)  # noqa: E731

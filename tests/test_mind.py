@@ -14,7 +14,6 @@ from servonav.worlds.kinematic import KinematicRobot
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
 
-
 def test_mind_is_invariant_to_local_contrast_changes_and_inversion():
     img = smooth_texture(160, 120, seed=4).astype(np.float32)
     mask = np.ones(img.shape, bool)

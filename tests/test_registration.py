@@ -21,7 +21,6 @@ CAM = Camera(160, 120, 150.0, 150.0)
 GOAL = nadir(-0.2, -0.1, 0.25)
 
 
-
 def test_phase_correlation_finds_a_shift_and_rejects_noise():
     rng = np.random.default_rng(0)
     a = rng.random((120, 160)).astype(np.float32)

@@ -28,7 +28,6 @@ def test_interaction_matrix_matches_finite_differences(camera, feature, interact
         assert abs(scale - 1.0) < 0.05, (j, scale)
 
 
-
 @pytest.mark.parametrize("texture", ["synthetic", "shipped"])
 @pytest.mark.parametrize("dof,offset", [
     (2, [0.015, -0.01, 0, 0, 0, 0]),
