@@ -23,7 +23,7 @@ pixels (2 x 3.3 m) of the goal.
 (d) What the data allows: where the ZN and MIND costs of the world against the model's goal image
     are least, within ±20 m of the goal (the years' content registration and changes put it there).
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
-    of yaw (and ±3° of roll and pitch).
+    of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3.
 (f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
     variants.
 
@@ -83,10 +83,11 @@ RATIO_LABEL = f"domain_ratio {RATIO}"
 BOOT = "bootstrap + pyramid MIND"
 EPS_V_TIGHT = 0.0002 * NAIP_SCALE / 4  # m/s
 TIGHT = f"eps_v {EPS_V_TIGHT:g} m/s"
-ABLATIONS = {f"{BOOT}, coarse levels after it": {}, f"{BOOT}, bootstrap_psr 3": {"bootstrap_psr": 3.0},
+PSR3 = f"{BOOT}, bootstrap_psr 3"  # (a), and (e): the 4-DoF failures are mostly refused bootstraps
+ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0},
              f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT}}
 CEILING = ("zn", "mind")  # (d): the features whose cost minimum is located
-FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e), in 4 and 6 DoF
+FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e), in 4 and 6 DoF, and PSR3
 
 
 @contextlib.contextmanager
@@ -452,16 +453,18 @@ def main() -> None:
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
 
-    four = [k for k in FOUR_DOF if k in methods]
+    four = {k: methods[k] for k in FOUR_DOF if k in methods}
+    if BOOT in methods:
+        four[PSR3] = METHODS[BOOT] | ABLATIONS[PSR3]
     print("\n## (e) 4 and 6 DoF: starts 40 m off, 20 m higher, up to ±10° of yaw (and ±3° of roll and "
           f"pitch in 6 DoF), {args.tasks} tasks per year\n")
     print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
     for dof in ((0, 1, 2, 5), tuple(range(6))):
-        for name in four:
+        for name, kw in four.items():
             errs = []
             for year, world in worlds.items():
                 m = load_mission(naip_mission(tmp, model, world, args.half))
-                errs += dof_tasks(m, dataclasses.replace(m.settings, **methods[name]), args.tasks,
+                errs += dof_tasks(m, dataclasses.replace(m.settings, **kw), args.tasks,
                                   seed=int(year) + 7, dof=dof)
             rows.append({"part": "dof", "method": name, "dof": len(dof), "errors_m": errs})
             e = np.asarray(errs)
