@@ -57,6 +57,19 @@ def test_servo_command_writes_json(task, tmp_path, config):
         assert res["converged"] and res["position_error_m"] < 5e-4
 
 
+def test_a_pose_off_in_a_dof_the_servo_leaves_out_is_warned_of(task, tmp_path, capsys):
+    """A 2-DoF task whose initial camera is tilted 5°: no task corrects the tilt, and the command says
+    so in one line (with the view shift it causes) before it runs; a nadir one says nothing."""
+    assert main(["servo", str(task), "--out", str(tmp_path / "a")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    tilted = "pose = [0.012, -0.008, 0.25, 3.0543261909900767, 0.0, 0.0]"  # pi - 5 degrees about x
+    task.write_text(TASK.replace("pose = [0.012, -0.008, 0.25, 3.141592653589793, 0.0, 0.0]", tilted))
+    assert main(["servo", str(task), "--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err
+    assert "servonav servo: warning: " in err and "desired: differs from the robot's start in wx by" in err
+    assert "(vx, vy) does not control" in err and "about 0.0219 m" in err and "Traceback" not in err
+
+
 def test_bad_task_exit_code_2(task, tmp_path, capsys):
     task.write_text(TASK.replace("fx = 200.0", "fx = -3.0"))
     assert main(["servo", str(task), "--out", str(tmp_path / "o")]) == 2

@@ -17,6 +17,7 @@ import pytest
 
 from servonav.camera import Camera
 from servonav.cli import main
+from servonav.errors import MissionWarning
 from servonav.geo import nadir_pose, read_raster
 from servonav.geometry import pose_to_matrix
 from servonav.mission import MissionError, load_mission
@@ -121,7 +122,9 @@ def test_easting_northing_and_yaw_goals(tmp_path, truth):
              "[[goals]]\neasting = 620110.0\nnorthing = 3350081.0\naltitude_m = 50.0\nyaw_deg = 90.0\n"
              "[start]\neasting = 620091.0\nnorthing = 3350080.0\naltitude_m = 51.0\n")
     (tmp_path / "m.toml").write_text(MISSION.format(world="", goals=goals))
-    m = load_mission(tmp_path / "m.toml")
+    with pytest.warns(MissionWarning, match=r"goals\[0\]: .* in vz by 1 m") as caught:  # 2 DoF
+        m = load_mission(tmp_path / "m.toml")
+    assert any("goals[1]" in str(w.message) and "wz by -90°" in str(w.message) for w in caught)
     assert m.frame.to_json() == {"crs": UTM, "origin": [620100.0, 3350080.0]}
     np.testing.assert_allclose(m.goals[0][:3, 3], [-10.0, 1.0, 50.0], atol=1e-9)
     np.testing.assert_allclose(m.goals[0], pose_to_matrix([-10.0, 1.0, 50.0, math.pi, 0, 0]), atol=1e-12)

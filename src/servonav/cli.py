@@ -20,7 +20,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
-from .errors import InputError
+from .errors import InputError, MissionWarning
 from .mission import MissionError
 from .navigation import SWITCHING
 
@@ -170,12 +170,10 @@ def check_out(value: str) -> Path:
 
 def _one_line_warnings(command: str):
     """``showwarning`` printing servonav's own warnings as one line; others go to the previous one."""
-    from .planning.parallel import WorkersCapped
-
     previous = warnings.showwarning
 
     def show(message, category, filename, lineno, file=None, line=None):
-        if issubclass(category, WorkersCapped):
+        if issubclass(category, MissionWarning):
             print(f"servonav {command}: warning: {message}", file=sys.stderr)
         else:
             previous(message, category, filename, lineno, file, line)

@@ -5,6 +5,8 @@
 * :class:`MissionError` ``(path, key, reason)``: what the command line reports, one line
   ``FILE: KEY: REASON`` and exit code 2; the composition root turns an :class:`InputError` into it
   (:meth:`InputError.in_file`).
+* :class:`MissionWarning`: input that runs but will not do what it says (``FILE: KEY: REASON`` too);
+  the command line prints it as one line and goes on.
 """
 
 from __future__ import annotations
@@ -23,6 +25,11 @@ class MissionError(ValueError):
 
     def __reduce__(self):  # picklable: raised in the planner's worker processes too
         return (type(self), (self.path, self.key, self.reason))
+
+
+class MissionWarning(UserWarning):
+    """A mission that loads but cannot do what its keys ask (e.g. a start that differs from a goal in
+    a DoF the servo does not control)."""
 
 
 class InputError(ValueError):

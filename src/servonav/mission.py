@@ -13,6 +13,7 @@ import json
 import math
 import os
 import stat
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -31,10 +32,10 @@ from pydantic import (
 
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
-from .errors import SUBKEY, InputError, MissionError
+from .errors import SUBKEY, InputError, MissionError, MissionWarning
 from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
-from .geometry import pose_to_matrix
+from .geometry import inverse, pose_to_matrix, thetau_from_rotation
 from .planning.stage import PlanParams
 from .scene import PlanarScene, SceneError
 from .servo import ServoSettings
@@ -587,10 +588,47 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     if need == "task" and (m.initial is None or m.desired is None):
         key = "initial" if m.initial is None else "desired"
         raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
+    check_uncontrolled(m)
     check_memory(m, processes=1 if need == "task" else None)
     if need in ("mission", "teach"):
         check_work(m, teach=need == "teach")
     return m
+
+
+#: What a pose may differ from the robot's first one by in a DoF the servo does not control.
+UNCONTROLLED_ROTATION = np.deg2rad(0.5)  # [rad]
+UNCONTROLLED_TRANSLATION = 0.01  # [fraction of the camera's height]
+
+
+def check_uncontrolled(m: Mission) -> None:
+    """Warn (:class:`MissionWarning`) of a goal (or the desired pose) that differs from where the robot
+    starts in a DoF ``servo.dof`` leaves out: no task changes it, so it stays. A tilt the servo does
+    not control shifts the view by about height x tan(tilt), which the servo then "corrects" by a
+    translation: a 4.4° tilt at 600 m completes the mission 46 m from the goal."""
+    first = m.initial if m.initial is not None else (m.start if m.start is not None else
+                                                     (m.goals[0] if m.goals else None))
+    if first is None:
+        return
+    others = [(f"goals[{i}]", g) for i, g in enumerate(m.goals)]
+    others += [("desired", m.desired)] if m.desired is not None else []
+    free = [i for i in range(6) if i not in m.settings.dof]
+    height = max(float(first[2, 3]), 1e-12)
+    for key, goal in others:
+        cMg = inverse(first) @ goal
+        d = np.concatenate([cMg[:3, 3], thetau_from_rotation(cMg[:3, :3])])
+        off = [i for i in free if abs(d[i]) > (UNCONTROLLED_ROTATION if i >= 3 else
+                                               UNCONTROLLED_TRANSLATION * height)]
+        if not off:
+            continue
+        what = ", ".join(f"{DOF_NAMES[i]} by {np.rad2deg(d[i]):.2g}°" if i >= 3 else
+                         f"{DOF_NAMES[i]} by {d[i]:.3g} m" for i in off)
+        tilt = float(np.linalg.norm([d[i] for i in (3, 4) if i in off]))
+        shift = (f"; the tilt alone shifts the view about {height * np.tan(tilt):.3g} m, which the servo "
+                 "takes up by translating" if tilt else "")
+        warnings.warn(MissionWarning(
+            f"{m.path}: {key}: differs from the robot's start in {what}, which servo.dof "
+            f"({', '.join(DOF_NAMES[i] for i in m.settings.dof)}) does not control: no task corrects "
+            f"it{shift}"), stacklevel=3)
 
 
 BYTES_PER_PIXEL = 256  # peak working set of one positioning task per image pixel (measured, any DoF)

@@ -37,6 +37,8 @@ from concurrent.futures.process import BrokenProcessPool
 from itertools import count
 from typing import Any
 
+from ..errors import MissionWarning
+
 _CONTEXTS: dict[int, Any] = {}
 _IDS = count()
 DEADLINE_S = 600.0  # default: no result for this long -> the workers are stuck (planning.task_timeout_s)
@@ -47,7 +49,7 @@ class WorkerError(RuntimeError):
     """The worker processes failed to deliver (stuck past the deadline, or one died)."""
 
 
-class WorkersCapped(UserWarning):
+class WorkersCapped(MissionWarning):
     """More workers were asked for than there are usable CPUs; the pool was capped."""
 
 
