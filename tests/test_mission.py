@@ -339,13 +339,29 @@ def readme_table() -> str:
 
 
 def _row(folder: Path, what: str, args: list[str]) -> str:
-    r = subprocess.run([sys.executable, "-m", "servonav.cli", *args], capture_output=True, text=True,
-                       cwd=folder)
-    assert r.returncode == 2, r.stderr
-    msg = r.stderr.strip().replace("|", "\\|")
+    """The README row of the command line ``args`` run in ``folder`` (in this process)."""
+    import contextlib
+    import io
+    import os
+
+    err, cwd = io.StringIO(), os.getcwd()
+    os.chdir(folder)
+    try:
+        with contextlib.redirect_stderr(err):
+            rc = main(args)
+    finally:
+        os.chdir(cwd)
+    assert rc == 2, err.getvalue()
+    msg = err.getvalue().strip().replace("|", "\\|")
     for where in {str(folder.resolve()), str(folder)}:
         msg = msg.replace(where, "/path/to")
     return f"| {what} | `{msg}` |"
+
+
+def test_readme_table_is_what_the_commands_say():
+    """The README's bad-input table is this file's real runs (``python tests/test_mission.py``)."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    assert readme_table() in readme, "README bad-input table is stale: run python tests/test_mission.py"
 
 
 if __name__ == "__main__":
