@@ -214,7 +214,10 @@ def test_tables_build_the_settings_with_their_own_defaults(tmp_path):
 
     assert ServoTable().to_settings() == ServoSettings()
     assert PlanningTable().to_params() == PlanParams()
-    m = load_mission(_write(tmp_path, GOOD.replace("dof = 2", 'dof = ["vx", "wz"]\neps_v = 0.002')))
+    from servonav.errors import MissionWarning
+
+    with pytest.warns(MissionWarning, match=r"goals\[1\]: .* in vy by -0.05 m, which servo.dof \(vx, wz\)"):
+        m = load_mission(_write(tmp_path, GOOD.replace("dof = 2", 'dof = ["vx", "wz"]\neps_v = 0.002')))
     assert m.settings.dof == (0, 5) and m.settings.eps_v == 0.002
     assert ServoSettings(dof=4).dof == ServoSettings.make(4).dof == (0, 1, 2, 5)
     assert dataclasses.replace(m.settings, dof=(1, 0)).dof == (0, 1)
