@@ -208,6 +208,15 @@ def test_repeat_refuses_a_memory_taught_for_another_mission(mission, tmp_path, c
     assert rc == 2 and "mission_digest" in capsys.readouterr().err
 
 
+def test_teach_says_it_uses_gzn_when_servo_feature_names_another(mission, tmp_path, capsys):
+    assert main(["teach", str(mission), "--out", str(tmp_path / "a")]) == 0
+    assert "warning" not in capsys.readouterr().err
+    mission.write_text(mission.read_text().replace('feature = "gzn"', 'feature = "mind"'))
+    assert main(["teach", str(mission), "--out", str(tmp_path / "b")]) == 0
+    err = capsys.readouterr().err
+    assert "servonav teach: warning: " in err and "servo.feature: PT&R teaches and repeats with GZN" in err
+
+
 def test_teach_refuses_turning_goals_with_the_key(mission, capsys):
     text = mission.read_text().replace("[0.15, -0.1, 0.25, 3.141592653589793, 0.0, 0.0]",
                                        "[0.15, -0.1, 0.25, 3.0, 0.0, 0.0]")

@@ -11,8 +11,10 @@ the teach parameters and thresholds of ``[ptr]``, PT&R's GZN feature (``[servo] 
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from collections.abc import Callable
 
+from .errors import MissionWarning
 from .features import FeatureSpec
 from .geometry import matrix_to_pose
 from .memory import SensoryMemory
@@ -31,9 +33,16 @@ def mission_teach_parameters(mission) -> tuple[float, float]:
     return teach_parameters(mission.camera, mission.goals, p.step, p.eps_slope, p.eps_slope_px)
 
 
-def ptr_feature(mission) -> FeatureSpec:
+def ptr_feature(mission, warn: bool = False) -> FeatureSpec:
     """PT&R's feature: GZN with the mission's ``[servo] sigma`` (thesis 3.4.1), whatever
-    ``[servo] feature`` says (that one is PNS's)."""
+    ``[servo] feature`` says (that one is PNS's); ``warn``: say so (:class:`MissionWarning`) when it
+    names another (on NAIP 2009 -> 2015 at 600 m, a 1.2 km line, PT&R with MIND is lost at element
+    23 of 36 where GZN's repeat completes 10.5 m off)."""
+    if warn and mission.raw.servo.feature != "gzn":
+        warnings.warn(MissionWarning(
+            f"{mission.path}: servo.feature: PT&R teaches and repeats with GZN (servo.sigma = "
+            f"{mission.raw.servo.sigma:g}); {mission.raw.servo.feature!r} is for plan and navigate"),
+            stacklevel=2)
     return FeatureSpec("gzn", mission.raw.servo.sigma)
 
 

@@ -21,7 +21,7 @@ from ..ptr_root import ptr_feature, repeat_mission
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = mission_memory(m, args.memory, ptr_feature(m))
+    memory = mission_memory(m, args.memory, ptr_feature(m, warn=True))
     rec = open_recorder(getattr(args, "mcap", None))
     n_legs, n = (2 if args.round_trip else 1), len(memory)
     with progress("repeating", total=n_legs * n) as update:

@@ -12,11 +12,12 @@ from pathlib import Path
 from ..io import write_json
 from ..mission import load_mission
 from ..progress import progress
-from ..ptr_root import teach_candidates, teach_mission
+from ..ptr_root import ptr_feature, teach_candidates, teach_mission
 
 
 def run(args) -> int:
     m = load_mission(args.mission, need="teach")
+    ptr_feature(m, warn=True)
     with progress("teaching", total=teach_candidates(m)) as update:
         res, data = teach_mission(m, on_candidate=lambda k, c: update(1, info=f"C = {c:.3f}"))
     out = Path(args.out)
