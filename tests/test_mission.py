@@ -361,6 +361,37 @@ def _row(folder: Path, what: str, args: list[str]) -> str:
     return f"| {what} | `{msg}` |"
 
 
+def test_local_xy_goals_are_nadir_views_with_their_yaw(tmp_path):
+    """``x``/``y`` (local metres, any scene) with ``altitude_m`` and ``yaw_deg``: the yaw a 4-DoF
+    start needs without a θu vector (no uncontrolled-DoF warning), where ``pose = [.., π, 0, 0.12]``
+    is a tilt (warned of)."""
+    import warnings
+
+    from servonav.errors import MissionWarning
+    from servonav.geo import nadir_pose
+    from servonav.geometry import pose_to_matrix
+
+    goals = GOOD[GOOD.index("[[goals]]"):]
+    local = ("[[goals]]\nx = 0.0\ny = 0.0\naltitude_m = 0.25\n[[goals]]\nx = 0.1\ny = 0.05\n"
+             "altitude_m = 0.25\n[start]\nx = 0.01\ny = -0.01\naltitude_m = 0.26\nyaw_deg = 7.0\n")
+    text = GOOD.replace(goals, local).replace("dof = 2", "dof = 4")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MissionWarning)
+        m = load_mission(_write(tmp_path, text))
+    np.testing.assert_allclose(m.goals[1], pose_to_matrix(nadir_pose(0.1, 0.05, 0.25)), atol=1e-12)
+    np.testing.assert_allclose(m.start, pose_to_matrix(nadir_pose(0.01, -0.01, 0.26, 7.0)), atol=1e-12)
+    assert m.start[:3, 2] == pytest.approx([0, 0, -1])  # looking down: a yaw, not a tilt
+    tilted = text.replace("x = 0.01\ny = -0.01\naltitude_m = 0.26\nyaw_deg = 7.0",
+                          "pose = [0.01, -0.01, 0.26, 3.141592653589793, 0.0, 0.12]")
+    with pytest.warns(MissionWarning, match=r"goals\[[01]\]: .* wy by"):
+        load_mission(_write(tmp_path, tilted))
+    for bad, words in (("x = 0.1\naltitude_m = 0.25", "needs both"), ("x = 0.1\ny = 0.0", "altitude_m"),
+                       ("x = 0.1\ny = 0.0\naltitude_m = 0.25\npose = [0, 0, 1, 3.14, 0, 0]", "exactly one")):
+        with pytest.raises(MissionError, match=words) as exc:
+            load_mission(_write(tmp_path, text.replace("x = 0.1\ny = 0.05\naltitude_m = 0.25", bad)))
+        assert exc.value.key.startswith("goals[1]")
+
+
 def test_readme_table_is_what_the_commands_say():
     """The README's bad-input table is this file's real runs (``python tests/test_mission.py``)."""
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()

@@ -263,12 +263,15 @@ def nadir_pose(x: float, y: float, altitude: float, yaw_deg: float = 0.0) -> lis
 
 
 def goal_pose(goal, frame: Frame) -> tuple[list[float], str]:
-    """A goal table (``pose`` | ``easting``/``northing`` | ``lat``/``lon``) -> pose vector in the local
-    frame and the key it came from (for error messages). Raises ValueError when the form needs a
-    georeferenced scene that the mission does not have."""
+    """A goal table (``pose`` | ``x``/``y`` | ``easting``/``northing`` | ``lat``/``lon``) -> pose vector
+    in the local frame and the key it came from (for error messages). Raises ValueError when the form
+    needs a georeferenced scene that the mission does not have."""
     if goal.pose is not None:
         return list(goal.pose), "pose"
-    if goal.easting is not None:
+    if goal.x is not None:
+        x, y = goal.x, goal.y
+        key = "x"
+    elif goal.easting is not None:
         if not frame.mapped:
             raise ValueError("easting/northing need a georeferenced scene texture (a GeoTIFF)")
         x, y = frame.from_map(goal.easting, goal.northing)

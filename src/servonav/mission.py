@@ -270,12 +270,15 @@ class PoseTable(_Strict):
 
 
 class GoalTable(_Strict):
-    """A goal or start: ``pose`` in the local frame, or a place on a georeferenced map — ``easting`` and
-    ``northing`` (the frame's CRS) or ``lat`` and ``lon`` (WGS84 degrees) — with ``altitude_m`` above
-    the plane and ``yaw_deg`` (0 = camera x axis east, counter-clockwise). Converted by
-    :func:`servonav.geo.goal_pose`."""
+    """A goal or start: ``pose`` in the local frame, or a nadir view over a point — ``x`` and ``y`` in
+    the local frame (metres, the scene centred on the origin, any scene), or on a georeferenced map
+    ``easting`` and ``northing`` (the frame's CRS) or ``lat`` and ``lon`` (WGS84 degrees) — with
+    ``altitude_m`` above the plane and ``yaw_deg`` (0 = camera x axis along +x / east,
+    counter-clockwise). Converted by :func:`servonav.geo.goal_pose`."""
 
     pose: Pose | None = None
+    x: Finite | None = None
+    y: Finite | None = None
     easting: Finite | None = None
     northing: Finite | None = None
     lat: Annotated[float, Field(ge=-90, le=90), NotBool] | None = None
@@ -285,15 +288,16 @@ class GoalTable(_Strict):
 
     @model_validator(mode="after")
     def _one_form(self):
-        forms = [name for name, keys in (("pose", ("pose",)), ("easting/northing", ("easting", "northing")),
+        forms = [name for name, keys in (("pose", ("pose",)), ("x/y", ("x", "y")),
+                                         ("easting/northing", ("easting", "northing")),
                                          ("lat/lon", ("lat", "lon")))
                  if any(getattr(self, k) is not None for k in keys)]
         if len(forms) != 1:
-            raise ValueError("give exactly one of pose, easting/northing or lat/lon"
+            raise ValueError("give exactly one of pose, x/y, easting/northing or lat/lon"
                              + (f" (got {' and '.join(forms)})" if forms else ""))
         if forms[0] == "pose":
             if self.altitude_m is not None or self.yaw_deg is not None:
-                raise ValueError("altitude_m and yaw_deg go with easting/northing or lat/lon, not pose")
+                raise ValueError("altitude_m and yaw_deg go with x/y, easting/northing or lat/lon, not pose")
             return self
         a, b = forms[0].split("/")
         if getattr(self, a) is None or getattr(self, b) is None:
@@ -713,7 +717,7 @@ def _goal(path: Path, table: str, goal: GoalTable, m: Mission, strict: bool = Tr
     try:
         pose, key = goal_pose(goal, m.frame)
     except ValueError as exc:
-        form = "easting" if goal.easting is not None else "lat"
+        form = "x" if goal.x is not None else "easting" if goal.easting is not None else "lat"
         raise MissionError(path, f"{table}.{form}", str(exc)) from None
     return _pose(path, f"{table}.{key}", pose, m.scene, m.camera, strict, m.frame)
 
