@@ -35,7 +35,7 @@ from .control import DOF_NAMES, dof_indices
 from .errors import SUBKEY, InputError, MissionError, MissionWarning
 from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
-from .geometry import inverse, pose_to_matrix, thetau_from_rotation
+from .geometry import inverse, matrix_to_pose, pose_to_matrix
 from .planning.stage import PlanParams
 from .scene import PlanarScene, SceneError
 from .servo import ServoSettings
@@ -618,8 +618,7 @@ def check_uncontrolled(m: Mission) -> None:
     free = [i for i in range(6) if i not in m.settings.dof]
     height = max(float(first[2, 3]), 1e-12)
     for key, goal in others:
-        cMg = inverse(first) @ goal
-        d = np.concatenate([cMg[:3, 3], thetau_from_rotation(cMg[:3, :3])])
+        d = matrix_to_pose(inverse(first) @ goal)  # in the start's camera frame: (t, θu)
         off = [i for i in free if abs(d[i]) > (UNCONTROLLED_ROTATION if i >= 3 else
                                                UNCONTROLLED_TRANSLATION * height)]
         if not off:
