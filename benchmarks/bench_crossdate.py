@@ -4,7 +4,9 @@ summer as the world, for four positioning methods.
 Methods (all in the one servo loop, 2 DoF, Gauss-Newton): plain ZN; GZN (σ = 1 px); 4-level
 pyramid ZN (``[servo] levels = 4``); bootstrap + pyramid (``bootstrap = true``, ``levels = 4``);
 pyramid MIND (``feature = "mind"``, ``levels = 4``, and 3); bootstrap + pyramid MIND (the bootstrap's
-search then on MIND's correlation).
+search then on MIND's correlation); the same with the final registration (``final_registration =
+"cfog"``: when the task ends on ‖u‖ < ε_v, one CFOG registration of at most 5 px moves the robot;
+planning is unchanged, so its missions navigate bootstrap + pyramid MIND's plans).
 
 Scene as benchmarks/bench_outdated.py (b): 160 x 120 camera, f = 75 px, 250 m above the 5 m GSD
 NAIP tiles: a 533 x 400 m view at 3.3 m per image pixel. Success = final error within 2 ground
@@ -20,8 +22,9 @@ pixels (2 x 3.3 m) of the goal.
     and ``--segments`` - 1 seeded goal pairs as far apart elsewhere on the scene, planned on the model
     with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
     pyramid MIND), navigated in each world.
-(d) What the data allows: where the ZN and MIND costs of the world against the model's goal image
-    are least, within ±20 m of the goal (the years' content registration and changes put it there).
+(d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
+    image are least, within ±20 m of the goal (the years' content registration and changes put it
+    there).
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
     of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3.
 (f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
@@ -71,23 +74,26 @@ METHODS = {
     "pyramid MIND (3 levels)": {"feature": FeatureSpec("mind", 1.0), "levels": 3},
     "bootstrap + pyramid MIND": {"feature": FeatureSpec("mind", 1.0), "levels": 4, "bootstrap": True},
 }
+BOOT = "bootstrap + pyramid MIND"
+FINAL = f"{BOOT} + final registration"
+METHODS[FINAL] = METHODS[BOOT] | {"final_registration": "cfog"}
 NO_LOST = "pyramid MIND (3 levels)"  # its chains are navigated with the lost check off too
 # Missions are also planned with d_min = RATIO x the virtual one (planning.domain_ratio): the single
 # tasks (a) show the cross-date basin at about a quarter of the view, about half the virtual d_min.
-RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", "bootstrap + pyramid MIND")
+RATIO, RATIO_METHODS = 0.5, ("ZN", "pyramid MIND", BOOT, FINAL)
 RATIO_LABEL = f"domain_ratio {RATIO}"
 # Single tasks only, variants of bootstrap + pyramid MIND: without each of the bootstrap's two rules
 # ("coarse levels after it" lets the coarse levels run after an applied bootstrap, where the rule is
 # the finest level only; "bootstrap_psr 3" lowers the gate below its default 4, the 95th percentile
 # between unrelated views), and with a quarter of bench_outdated's ε_v (the task stops later).
-BOOT = "bootstrap + pyramid MIND"
 EPS_V_TIGHT = 0.0002 * NAIP_SCALE / 4  # m/s
 TIGHT = f"eps_v {EPS_V_TIGHT:g} m/s"
 PSR3 = f"{BOOT}, bootstrap_psr 3"  # (a), and (e): the 4-DoF failures are mostly refused bootstraps
 ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0},
              f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT}}
-CEILING = ("zn", "mind")  # (d): the features whose cost minimum is located
-FOUR_DOF = ("ZN", "pyramid MIND", BOOT)  # (e), in 4 and 6 DoF, and PSR3
+CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is located
+FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
+RUN_TIME = ("final_registration", "final_registration_px")  # servo settings a plan does not depend on
 
 
 @contextlib.contextmanager
@@ -260,15 +266,19 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     """Plan each goal pair on the model with each method's law; navigate it in every world."""
     rows = []
     first = next(iter(worlds.values()))
+    cache: dict[tuple, tuple] = {}  # a method that differs only at run time navigates the same plan
     for name, kw in methods.items():
         kw = dict(kw)
         planning = kw.pop("planning", {})
         for seg, (a, b) in enumerate(segments(n_segments, half)):
             m = load_mission(segment_mission(naip_mission(tmp, model, first, half), a, b, planning))
             m.settings = dataclasses.replace(m.settings, **kw)
-            t0 = time.perf_counter()
-            plan, memory = plan_mission(m)
-            plan_s = time.perf_counter() - t0
+            key = (seg, m.digest(), repr(dataclasses.replace(
+                m.settings, **{k: getattr(type(m.settings)(), k) for k in RUN_TIME})))
+            if key not in cache:
+                t0 = time.perf_counter()
+                cache[key] = (*plan_mission(m), time.perf_counter() - t0)
+            plan, memory, plan_s = cache[key]
             print(f"  {name}, goals {seg}: plan {plan_s:.0f} s, d_min {plan.d_min:.1f} m, "
                   f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
                   f"rejected", flush=True)
@@ -508,7 +518,8 @@ def main() -> None:
     chain_names = list(dict.fromkeys(r["method"] for r in chain))
     summary = ("single tasks from 1/4 view: " + ", ".join(f"{k} {rate(single, k)}"
                                                          for k in dict.fromkeys(r["method"] for r in single))
-               + f" (within 3 px: {BOOT} {rate(single, BOOT, 'success_3px')}; cost minimum within 2 px: "
+               + f" (within 3 px: {BOOT} {rate(single, BOOT, 'success_3px')}, "
+               + f"{FINAL} {rate(single, FINAL, 'success_3px')}; cost minimum within 2 px: "
                + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ceil.items()) + ")"
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
@@ -524,7 +535,8 @@ def main() -> None:
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,
          what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
-               "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND; single "
+               "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND, and with the "
+               "final registration (CFOG); single "
                "tasks, memory chains, planned missions, and where each feature's cost minimum lies"),
          meta={"years": list(worlds), "tasks_per_offset": args.tasks, "paths": args.paths,
                "offset_fractions": list(fractions), "spacing_fraction": spacing_fraction,

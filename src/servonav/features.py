@@ -1,6 +1,6 @@
 """Photometric features, costs and interaction matrices (thesis Eq. 2.21-2.24, 3.2-3.4, 5.1-5.2).
 
-Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
+Features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
 
 * ``luminance``: ``I`` itself (Eq. 2.21);
 * ``zn``: zero-mean, **unit standard deviation** luminance ``Ĩ = (I - mean) / std`` over the valid
@@ -15,6 +15,18 @@ Three features of a grey image ``I`` (``(height, width)`` float32, NaN = no data
   the *shape* of the local structure, not its grey levels: invariant to a local affine change
   ``a(x) I + b(x)`` and to a contrast inversion, which a field changing crop or a lake changing colour
   is, so the cost of two images of one place taken years apart keeps its minimum at the place.
+* ``cfog`` (beyond the thesis): *channel features of orientated gradients* (Ye et al., "Fast and
+  robust matching for multimodal remote sensing image registration", IEEE TGRS 57(11), 2019):
+  :data:`CFOG_CHANNELS` channels per pixel, the magnitude ``|cos θ ∂I/∂u + sin θ ∂I/∂v|`` of the
+  gradient along each of as many orientations ``θ`` over 180° (the sign dropped: a contrast
+  inversion keeps the channels), Gaussian-smoothed over ``sigma`` pixels and with ``[1, 2, 1] / 4``
+  across neighbouring orientations, then each pixel's channels divided by their norm; ZN-normalised
+  as ``mind``. It describes where the edges run and which way, not how they look. As a registration
+  descriptor across dates it locates a view best of the features here (NAIP, 180 views of 2009
+  against later summers, from the goal: within 2 pixels 94 % against MIND's 87 %), which is what the
+  positioning task's final registration uses it for (:mod:`servonav.servo`); its channels are second
+  derivatives of the image for a servo's interaction matrix, which narrows its basin, so it is not
+  the servo's feature of choice.
 
 Features are flattened row-major to ``(N,)`` float32 (``(C N,)``, channel-major, for a feature of ``C``
 channels), with a boolean mask of the same length; masked entries hold 0 and never take part in a
@@ -39,15 +51,16 @@ import numpy as np
 
 from .camera import Camera
 
-FEATURES = ("luminance", "zn", "gzn", "mind")
+FEATURES = ("luminance", "zn", "gzn", "mind", "cfog")
 MIND_OFFSETS = ((1, 0), (0, 1), (-1, 0), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1))  # (du, dv) px
 MIND_CHANNELS = len(MIND_OFFSETS)
+CFOG_CHANNELS = 9  # orientations over 180°
 
 
 @dataclass(frozen=True)
 class FeatureSpec:
     """Which photometric feature, and its Gaussian ``sigma`` (pixels): the filter of ``gzn``, the patch
-    weight of ``mind``."""
+    weight of ``mind``, the spatial smoothing of ``cfog``."""
 
     kind: str = "zn"
     sigma: float = 1.0
@@ -60,12 +73,12 @@ class FeatureSpec:
 
     @property
     def normalized(self) -> bool:
-        return self.kind in ("zn", "gzn", "mind")
+        return self.kind in ("zn", "gzn", "mind", "cfog")
 
     @property
     def uses_sigma(self) -> bool:
-        """Whether ``sigma`` shapes the feature (``gzn``, ``mind``)."""
-        return self.kind in ("gzn", "mind")
+        """Whether ``sigma`` shapes the feature (``gzn``, ``mind``, ``cfog``)."""
+        return self.kind in ("gzn", "mind", "cfog")
 
     def description(self) -> dict:
         """The feature as a memory manifest describes it (kind, and sigma [px] where it has one)."""
@@ -139,11 +152,39 @@ def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     return out.astype(np.float32), valid
 
 
+CFOG_PRESMOOTH = 0.8  # Gaussian σ [px] before the gradients (the image's noise, not its structure)
+
+
+def cfog(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """CFOG descriptor (module doc) of a ``(H, W)`` image: ``(C, H, W)`` float32 channels, each pixel's
+    of unit norm, and the ``(H, W)`` bool mask where they are defined (every pixel of the filters
+    valid)."""
+    filled = cv2.GaussianBlur(np.where(mask, image, 0.0).astype(np.float32), (0, 0), CFOG_PRESMOOTH)
+    gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3)
+    gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3)
+    theta = np.arange(CFOG_CHANNELS) * (np.pi / CFOG_CHANNELS)
+    ch = np.stack([cv2.GaussianBlur(np.abs(np.cos(t) * gu + np.sin(t) * gv), (0, 0), sigma)
+                   for t in theta])
+    ch = 0.25 * np.roll(ch, 1, axis=0) + 0.5 * ch + 0.25 * np.roll(ch, -1, axis=0)  # θ wraps at 180°
+    valid = mask.copy()
+    if not mask.all():
+        k = 2 * (int(np.ceil(3 * sigma)) + int(np.ceil(3 * CFOG_PRESMOOTH)) + 1) + 1
+        valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
+    norm = np.sqrt((ch * ch).sum(axis=0))
+    ref = float(norm[valid].mean()) if valid.any() else 0.0
+    out = ch / (norm + 1e-3 * ref + 1e-12)[None]  # a flat area keeps its weak channels weak
+    out[:, ~valid] = 0.0
+    return out.astype(np.float32), valid
+
+
 def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The ``(C, H, W)`` channels a feature is taken on, from the preprocessed ``(H, W)`` image and its
-    mask, and their common ``(H, W)`` mask: the image itself (``C = 1``) but for ``mind``."""
+    mask, and their common ``(H, W)`` mask: the image itself (``C = 1``) but for ``mind`` and
+    ``cfog``."""
     if spec.kind == "mind":
         return mind(image, mask, spec.sigma)
+    if spec.kind == "cfog":
+        return cfog(image, mask, spec.sigma)
     return image[None], mask
 
 

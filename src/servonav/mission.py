@@ -178,9 +178,9 @@ class ServoTable(_Strict):
     """The ``[servo]`` table; :meth:`to_settings` builds the :class:`~servonav.servo.ServoSettings`
     (units and meanings there; its defaults are these)."""
 
-    feature: Literal["luminance", "zn", "gzn", "mind"] = _SERVO.feature.kind
+    feature: Literal["luminance", "zn", "gzn", "mind", "cfog"] = _SERVO.feature.kind
     sigma: Annotated[float, Field(gt=0, le=8192, allow_inf_nan=False), NotBool] = \
-        _SERVO.feature.sigma  # GZN Gaussian σ, MIND patch σ [px]
+        _SERVO.feature.sigma  # GZN Gaussian σ, MIND patch σ, CFOG smoothing σ [px]
     law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = _SERVO.law
     gain: Positive = _SERVO.gain  # λ [1/s]
     mu: NonNegative = _SERVO.mu  # LM damping [dimensionless]
@@ -200,6 +200,9 @@ class ServoTable(_Strict):
     levels: Annotated[int, Field(strict=True, ge=1, le=8)] = _SERVO.levels  # coarse to fine: pyramid levels
     bootstrap: bool = _SERVO.bootstrap  # one gated global registration when a task starts
     bootstrap_psr: Positive = _SERVO.bootstrap_psr  # its least peak-to-sidelobe ratio [dimensionless]
+    # one registration when a task ends on ‖u‖ < ε_v, by this feature, and its largest shift [px]
+    final_registration: Literal["none", "zn", "gzn", "mind", "cfog"] = _SERVO.final_registration
+    final_registration_px: Positive = _SERVO.final_registration_px
 
     @field_validator("dof")
     @classmethod
@@ -368,7 +371,8 @@ class MissionFile(_Strict):
 # Keys that never change a memory (run-time settings): left out of the mission digest.
 RUN_TIME_KEYS = frozenset({
     "planning.workers", "planning.task_timeout_s", "planning.max_nodes", "planning.max_tasks",
-    "servo.switching", "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
+    "servo.switching", "servo.final_registration", "servo.final_registration_px",
+    "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
 })
 
 

@@ -442,6 +442,7 @@ def bootstrap(
     min_psr: float,
     max_displacement: float | None,
     dt: float = 1.0,
+    check_cost: bool = True,
 ) -> tuple[np.ndarray | None, BootstrapDecision]:
     """One-shot registration of ``current`` to ``desired`` turned into a twist, and its gate.
 
@@ -463,6 +464,10 @@ def bootstrap(
         Largest camera displacement (m) the plan expects here (e.g. the memory spacing); None: any.
     dt : float
         Seconds the twist is held.
+    check_cost : bool
+        Apply rule (2) below. Without it a translation's peak, at least the correlation at zero shift
+        by construction, is its own check (the warped image's interpolation and lost border make the
+        cost of a sub-pixel shift noisier than the gain it measures).
 
     Returns
     -------
@@ -488,9 +493,12 @@ def bootstrap(
         dec.reason = f"refused: weak correlation peak (psr {sim.psr:.1f} < {min_psr:g})"
         return None, dec
     if max_displacement is not None and dist > max_displacement:
-        dec.reason = (f"refused: displacement {dist:.3g} m beyond the {max_displacement:.3g} m the plan "
-                      "expects (a peak elsewhere)")
+        dec.reason = (f"refused: displacement {dist:.3g} m beyond the {max_displacement:.3g} m expected "
+                      "(a peak elsewhere)")
         return None, dec
+    if not check_cost:
+        dec.applied, dec.reason = True, f"applied: {dist:.3g} m (psr {sim.psr:.1f})"
+        return displacement_twist(cMd, dt), dec
     # Current image brought into the desired view: p_current = M q_desired.
     M = sim.matrix(center)
     back = cv2.warpAffine(np.asarray(current, np.float32), M, (w, h),

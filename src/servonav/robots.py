@@ -30,12 +30,15 @@ class RobotWrapper:
 
 class FrameTap(RobotWrapper):
     """Remembers the last frame the robot gave (``frame``: ``(image (H, W) float32, mask (H, W)
-    bool)`` or None), so that memory access can measure it against other elements too."""
+    bool)``; None before the first), so that memory access can measure it against other elements
+    too; a dropped frame (None) leaves the last one."""
 
     def __init__(self, robot) -> None:
         super().__init__(robot)
         self.frame: tuple[np.ndarray, np.ndarray] | None = None
 
     def image(self) -> tuple[np.ndarray, np.ndarray] | None:
-        self.frame = self.robot.image()
-        return self.frame
+        frame = self.robot.image()
+        if frame is not None:
+            self.frame = frame
+        return frame

@@ -23,6 +23,15 @@ coarse levels of a coarse-to-fine task could only move it away (NAIP cross-date,
 quarter of the view, bench_crossdate: 81 % of single tasks within 2 pixels when the coarse levels
 follow the bootstrap, 86 % when they are left out).
 
+**Final registration** (``final_registration``, beyond the thesis): when a task ends on the
+navigability criterion, one registration of the last image against the desired one with a structure
+descriptor (``"cfog"``: :func:`servonav.features.cfog`), the shift that maximises its correlation,
+becomes one translation twist, applied only when it is at most ``final_registration_px`` pixels (the
+task has converged: what is left is the servo's bias, not a distance to cover); the decision is
+logged in :attr:`ServoResult.final_registration`. Across dates the servo's minimum sits a few pixels
+off the place, where a structure descriptor's correlation peak does not (NAIP cross-date,
+bench_crossdate).
+
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
 ``mapping`` is a :class:`~servonav.features.PyramidLevel`), precomputed when the target is made. The
@@ -114,6 +123,8 @@ class ServoSettings:
             the level-switch rule's relative cost change [fraction] and patience [iterations].
         bootstrap, bootstrap_psr, bootstrap_max: the start-of-task registration (module doc), its
             least peak-to-sidelobe ratio [dimensionless] and largest displacement [m] (None: any).
+        final_registration, final_registration_px: the end-of-task registration (module doc): the
+            feature it registers with ("none": off) and its largest shift [px].
     """
 
     feature: FeatureSpec = FeatureSpec("zn")
@@ -148,6 +159,10 @@ class ServoSettings:
     bootstrap: bool = False
     bootstrap_psr: float = 4.0
     bootstrap_max: float | None = None
+    # Final registration (module doc): when the task ends on ‖u‖ < ε_v, one registration by this
+    # feature ("none": off), applied as one translation when it is within final_registration_px.
+    final_registration: str = "none"
+    final_registration_px: float = 5.0
     # Evaluation mode, planning's early exit ([planning] early_exit, beyond the thesis): fail as soon
     # as the position error exceeds give_up_ratio times the starting error while the cost has not
     # fallen below its first value on the level (0: off, the thesis' ε_t). A task whose cost falls
@@ -366,6 +381,7 @@ class ServoResult:
     seconds: float = 0.0
     level_switches: list[int] = field(default_factory=list)  # coarse to fine: iteration of each switch
     bootstrap: dict | None = None  # the bootstrap's measurement and gate decision, when it ran
+    final_registration: dict | None = None  # the final registration's, when it ran
 
     @property
     def ms_per_iteration(self) -> float:
@@ -392,6 +408,7 @@ class ServoResult:
             "ms_per_iteration": self.ms_per_iteration,
             "level_switches": [int(k) for k in self.level_switches],
             "bootstrap": self.bootstrap,
+            "final_registration": self.final_registration,
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -477,6 +494,12 @@ def positioning_task(
         if (criterion == "navigability" and fine and frame is not None
                 and np.linalg.norm(u) < settings.eps_v):
             res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
+            if settings.final_registration != "none":
+                twist, res.final_registration = final_registration_twist(target, frame, settings)
+                if twist is not None:
+                    robot.command(twist, settings.dt)
+                    robot.image()  # the image where the task leaves the robot (a tap keeps it)
+                    res.iterations += 1
             break
         if criterion == "evaluation":
             wMc = truth()
@@ -579,17 +602,38 @@ class CoarseToFine:
 def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
     """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
     ``settings`` (None if refused) and its decision (a dict, for the log)."""
+    dof = settings.dof
+    return _registration_twist(target, frame, settings, settings.feature, 2 in dof and 5 in dof,
+                               settings.bootstrap_psr, settings.bootstrap_max)
+
+
+FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its descriptor's scale)
+
+
+def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
+                             ) -> tuple[np.ndarray | None, dict]:
+    """The final registration's translation twist from ``frame`` to ``target`` (None if refused: a
+    shift beyond ``final_registration_px``) and its decision (a dict)."""
+    spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
+    bound = (None if target.camera is None or target.depth is None
+             else settings.final_registration_px * target.depth / target.camera.fx)
+    return _registration_twist(target, frame, settings, spec, False, 0.0, bound, check_cost=False)
+
+
+def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,
+                        rotation_and_scale: bool, min_psr: float, max_displacement: float | None,
+                        check_cost: bool = True) -> tuple[np.ndarray | None, dict]:
+    """:func:`~servonav.registration.bootstrap` of ``frame`` to ``target`` as a twist in the task's
+    DoF (None if refused) and its decision (a dict, for the log)."""
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
     img, mask = frame
     current = np.where(mask, img, np.nan).astype(np.float32)
-    dof = settings.dof
     twist, dec = bootstrap(target.image, current, target.camera, target.depth,
-                           rotation_and_scale=2 in dof and 5 in dof, spec=settings.feature,
-                           min_psr=settings.bootstrap_psr, max_displacement=settings.bootstrap_max,
-                           dt=settings.dt)
+                           rotation_and_scale=rotation_and_scale, spec=spec, min_psr=min_psr,
+                           max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost)
     if twist is not None:
-        twist = np.where(np.isin(np.arange(6), dof), twist, 0.0)
+        twist = np.where(np.isin(np.arange(6), settings.dof), twist, 0.0)
     return twist, dec.to_json()
 
 

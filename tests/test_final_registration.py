@@ -1,0 +1,108 @@
+"""CFOG (channel features of orientated gradients) and the positioning task's final registration."""
+
+import numpy as np
+import pytest
+
+from servonav.camera import Camera
+from servonav.features import CFOG_CHANNELS, FeatureSpec, cfog, feature, image_cost
+from servonav.geometry import nadir
+from servonav.mission import MissionError, load_mission
+from servonav.registration import feature_search
+from servonav.render import render
+from servonav.servo import ServoSettings, make_target, positioning_task
+from servonav.synth import smooth_texture
+from servonav.worlds.kinematic import KinematicRobot
+
+CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
+PX = 0.25 / CAM.fx  # metres per image pixel at the goal's height
+
+
+def test_cfog_is_invariant_to_contrast_changes_and_inversion():
+    img = smooth_texture(160, 120, seed=4).astype(np.float32)
+    mask = np.ones(img.shape, bool)
+    ch, valid = cfog(img, mask, 1.0)
+    assert ch.shape == (CFOG_CHANNELS, 120, 160) and valid.all()
+    norm = np.sqrt((ch * ch).sum(axis=0))
+    assert float(ch.min()) >= 0 and float(norm.max()) <= 1.0 + 1e-5 and float(np.median(norm)) > 0.99
+    for changed in (255 - img, 0.4 * img + 60):  # inversion, affine change
+        ch2, _ = cfog(changed, mask, 1.0)
+        assert float(np.abs(ch2 - ch).max()) < 1e-3
+    spec = FeatureSpec("cfog", 1.0)
+    assert image_cost(spec, 255 - img, img) < 1e-4
+    s, m = feature(spec, img)
+    assert s.shape == m.shape == (CFOG_CHANNELS * img.size,)
+    assert abs(float(s[m].mean())) < 1e-4 and float(s[m].std()) == pytest.approx(1.0, abs=1e-3)
+    nodata = mask.copy()
+    nodata[60, 80] = False  # a no-data pixel spoils its filters' support only
+    _, v2 = cfog(img, nodata, 1.0)
+    assert not v2[60, 80] and not v2[60, 84] and v2[60, 100] and v2.sum() > 0.9 * v2.size
+
+
+def test_cfog_interaction_matrix_against_finite_differences(interaction_columns):
+    """As MIND's (test_mind.py): each channel an image attached to the scene, its own gradients."""
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("cfog", 1.0))
+    for j, (rel, scale) in enumerate(interaction_columns(st, Camera(160, 120, 200.0, 200.0))):
+        assert rel < 0.35, (j, rel)
+        assert 0.85 < scale < 1.25, (j, scale)
+
+
+def test_cfog_search_finds_the_place_on_changed_imagery(shipped_scene, changed_shipped_world):
+    """The model's view against the world's (tiles re-contrasted, half inverted) 4 px away: CFOG's
+    correlation peak is at the displacement, the grey levels' is not."""
+    goal = nadir(-0.15, -0.1, 0.25)
+    here = goal.copy()
+    here[:2, 3] += (3 * PX, -2 * PX)  # 3 px right, 2 px "down" in the world frame
+    d, dm = render(shipped_scene, CAM, goal)
+    w, wm = render(changed_shipped_world, CAM, here)
+    d, w = np.where(dm, d, np.nan), np.where(wm, w, np.nan)
+    pc = feature_search(d, w, FeatureSpec("cfog", 1.0))
+    assert np.hypot(*(np.asarray(pc.shift) - (-3.0, -2.0))) < 0.5, pc.shift
+    assert np.hypot(*(np.asarray(feature_search(d, w, FeatureSpec("zn")).shift) - (-3.0, -2.0))) > 2
+
+
+def _stopped_early(model, world, start, goal, **kw):
+    """A 2-DoF task whose ε_v is so loose that it ends on its first image, where it started."""
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), eps_v=1e3, **kw)
+    target = make_target(st, CAM, *render(model, CAM, goal), goal)
+    robot = KinematicRobot(lambda M: render(world, CAM, M), start)
+    return positioning_task(robot, target, st, "navigability", goal, robot.true_pose, log=False)
+
+
+def test_final_registration_moves_a_converged_task_onto_the_goal(shipped_scene, changed_shipped_world):
+    goal = nadir(-0.15, -0.1, 0.25)
+    start = goal.copy()
+    start[:2, 3] += (3 * PX, 2 * PX)  # 3.6 px off
+    off = _stopped_early(shipped_scene, changed_shipped_world, start, goal)
+    assert off.converged and off.position_error > 3 * PX and off.final_registration is None
+    on = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog")
+    assert on.converged and on.position_error < 0.5 * PX, on.position_error / PX
+    assert on.final_registration["applied"] and on.final_registration["reason"].startswith("applied")
+    assert on.iterations == off.iterations + 1  # the one move
+    assert on.to_json()["final_registration"]["applied"]
+    # a shift beyond final_registration_px is refused and logged; the robot stays where it stopped
+    far = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog",
+                         final_registration_px=2.0)
+    assert not far.final_registration["applied"] and "beyond" in far.final_registration["reason"]
+    assert far.position_error == pytest.approx(off.position_error)
+
+
+def test_final_registration_is_a_run_time_key(tmp_path):
+    """``[servo] final_registration`` reaches the settings and leaves the mission digest (a memory
+    planned without it navigates with it)."""
+    from importlib.resources import files
+
+    data = files("servonav") / "data"
+    text = (data / "demo_quick.toml").read_text()
+    for name in ("demo.png", "demo_newer.png"):
+        text = text.replace(f'texture = "{name}"', f'texture = "{data / name}"')
+    base, with_it = tmp_path / "a.toml", tmp_path / "b.toml"
+    base.write_text(text)
+    keys = 'final_registration = "cfog"\nfinal_registration_px = 3\n'
+    with_it.write_text(text.replace("[servo]\n", f"[servo]\n{keys}", 1))
+    a, b = load_mission(base), load_mission(with_it)
+    assert a.settings.final_registration == "none"
+    assert b.settings.final_registration == "cfog" and b.settings.final_registration_px == 3.0
+    assert a.digest() == b.digest()
+    with_it.write_text(text.replace("[servo]\n", '[servo]\nfinal_registration = "sift"\n', 1))
+    with pytest.raises(MissionError, match="servo.final_registration"):
+        load_mission(with_it)
