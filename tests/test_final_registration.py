@@ -5,8 +5,10 @@ import pytest
 
 from servonav.camera import Camera
 from servonav.features import CFOG_CHANNELS, FeatureSpec, cfog, feature, image_cost
-from servonav.geometry import nadir
+from servonav.geometry import matrix_to_pose, nadir
+from servonav.memory import SensoryMemory, camera_sensor, feature_info
 from servonav.mission import MissionError, load_mission
+from servonav.navigation import hybrid_servo_navigation
 from servonav.registration import feature_search
 from servonav.render import render
 from servonav.servo import ServoSettings, make_target, positioning_task
@@ -106,3 +108,19 @@ def test_final_registration_is_a_run_time_key(tmp_path):
     with_it.write_text(text.replace("[servo]\n", '[servo]\nfinal_registration = "sift"\n', 1))
     with pytest.raises(MissionError, match="servo.final_registration"):
         load_mission(with_it)
+
+
+def test_navigation_records_the_last_elements_final_registration(shipped_scene, changed_shipped_world):
+    """A memory of two images 3 px apart and an ε_v so loose that each element's task ends on its
+    first image: only the last element's final registration moves the robot, onto the goal, and the
+    navigation result says so."""
+    poses = [nadir(-0.15, -0.1, 0.25), nadir(-0.15 + 3 * PX, -0.1, 0.25)]
+    spec = FeatureSpec("mind", 1.0)
+    mem = SensoryMemory([matrix_to_pose(p) for p in poses], [render(shipped_scene, CAM, p)[0] for p in poses],
+                        camera_sensor(CAM), feature_info(spec))
+    robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), poses[0])
+    st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog")
+    res = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=poses[-1],
+                                  lost_ratio=None)
+    assert res.completed and res.final_position_error < 0.5 * PX, (res.reason, res.final_position_error)
+    assert res.to_json()["final_registration"]["applied"]

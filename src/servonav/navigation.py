@@ -94,6 +94,7 @@ class NavigationResult:
     place_floors: list[float | None] = field(default_factory=list)  # ... and its unrelated-place floor
     arrival_gap: float | None = None  # the arrival check at the last element (None: not made)
     recoveries: list[str] = field(default_factory=list)  # lost alarms the bootstrap recovered from
+    final_registration: dict | None = None  # the last element's final registration (servo.py), if run
 
     @property
     def mean_speed(self) -> float | None:
@@ -134,6 +135,7 @@ class NavigationResult:
             "place_floors": [None if r is None else float(r) for r in self.place_floors],
             "arrival_gap": self.arrival_gap,
             "recoveries": list(self.recoveries),
+            "final_registration": self.final_registration,
         }
 
 
@@ -463,6 +465,8 @@ def hybrid_servo_navigation(
                              on_iteration=log, stop=stop)
         res.iterations += r.iterations
         res.time_s += r.iterations * st.dt
+        if last and r.final_registration is not None:
+            res.final_registration = r.final_registration
         if budget is not None:
             budget -= r.iterations
         if not r.converged:
