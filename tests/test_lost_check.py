@@ -180,3 +180,21 @@ def test_arrival_check_reads_the_more_significant_registration(shipped_scene, ch
     monkeypatch.setattr(nav, "ARRIVAL_FEATURE", FeatureSpec("zn"))  # the servo's feature alone
     alone = run()
     assert alone.completed and alone.arrival_gap < 1.0 and alone.final_position_error > 0.02
+
+
+def test_an_element_found_here_overrules_the_place_test(wide_scene, camera):
+    """Floors raised to 1 (the place test then calls every robot lost, as across dates where the
+    world at an element correlates with it less than an unrelated place of the model does): a robot
+    following the chain completes, each alarm overruled because the element's image is registered
+    where the robot stands, and logged; a robot in a false minimum half a metre away is still lost."""
+    mem, poses, st = _floored_chain(wide_scene, camera)
+    mem.lost_floors = [1.0] * len(mem)
+    robot = KinematicRobot(lambda M: render(wide_scene, camera, M), poses[0])
+    res = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+    assert res.completed and res.final_position_error < 5e-3, res.reason
+    assert len(res.lost_overrides) >= len(mem) - 1
+    assert all("unrelated place" in s and "found here" in s for s in res.lost_overrides)
+    assert res.to_json()["lost_overrides"] == res.lost_overrides
+    robot = KinematicRobot(lambda M: render(wide_scene, camera, M), nadir(-0.1, 0.5, 0.25))
+    r = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
+    assert not r.completed and r.outcome.name == "LOST" and not r.lost_overrides, r.reason

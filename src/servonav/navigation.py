@@ -95,6 +95,7 @@ class NavigationResult:
     arrival_gap: float | None = None  # the arrival check at the last element (None: not made)
     recoveries: list[str] = field(default_factory=list)  # lost alarms the bootstrap recovered from
     final_registration: dict | None = None  # the last element's final registration (servo.py), if run
+    lost_overrides: list[str] = field(default_factory=list)  # lost alarms the element's image overruled
 
     @property
     def mean_speed(self) -> float | None:
@@ -136,6 +137,7 @@ class NavigationResult:
             "arrival_gap": self.arrival_gap,
             "recoveries": list(self.recoveries),
             "final_registration": self.final_registration,
+            "lost_overrides": list(self.lost_overrides),
         }
 
 
@@ -401,6 +403,12 @@ def hybrid_servo_navigation(
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
             surface's peak (gap 0).
+            Any of these alarms is **overruled** when the element's image is registered where the
+            robot stands (:func:`_found_here`: the search of the arrival check, its more significant
+            peak within :data:`HERE_PX` of zero shift at a peak-to-sidelobe ratio of at least
+            :data:`HERE_PSR`; logged in ``lost_overrides``): across dates a robot at its element can
+            correlate with it less than an unrelated place of the model does (NAIP, bench_crossdate
+            chains: 12 -> 13 of 18 reached, false completions unchanged).
             With ``settings.bootstrap``, a lost alarm first gets one **recovery** per element: the
             bootstrap's registration of the element's image from the last image, under its gate
             but without the hop bound (the robot may have wandered off during the task), moves the
@@ -475,6 +483,11 @@ def hybrid_servo_navigation(
         floor = floors[index] if floors is not None and lost_target is not None else None
         why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
                     lost_ratio if access.lost_check else None, lost_contrast, floor)
+        if why:
+            here = _found_here(tap.frame, target(index), st.feature)
+            if here:
+                res.lost_overrides.append(f"element {index}: {why}; but {here}")
+                why = None
         if not why and last and access.lost_check and lost_ratio is not None:
             why = _arrival(tap.frame, target(index), st.feature, res)
         if why and settings.bootstrap and index not in recovered and tap.frame is not None:
@@ -590,16 +603,43 @@ ARRIVAL_FEATURE = FeatureSpec("mind", 1.0)
 ARRIVAL_WIDTH = 160  # ... on pyramid levels at most this wide [px] (640 x 512: 1.2 s -> 0.1 s)
 
 
+HERE_PX = 2.0  # the element found here: its registration's peak within this of zero [px, searched level]
+HERE_PSR = 4.0  # ... and at least this significant (bootstrap_psr's default: 95th pct. of unrelated views)
+
+
+def _search_level(frame, goal: ServoTarget, spec: FeatureSpec):
+    """The registrations of ``goal``'s image in ``frame`` on pyramid levels at most
+    :data:`ARRIVAL_WIDTH` wide, by ``spec`` and :data:`ARRIVAL_FEATURE`, those with a finite gap."""
+    img, mask = frame
+    current = reduced(np.where(mask, img, np.nan), ARRIVAL_WIDTH)
+    desired = reduced(goal.image, ARRIVAL_WIDTH)
+    found = [feature_search(desired, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
+    return [pc for pc in found if np.isfinite(pc.gap)]
+
+
+def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
+    """Whether the element's image is registered where the robot stands (the more significant of
+    :func:`_search_level`'s peaks within :data:`HERE_PX` of zero, psr at least :data:`HERE_PSR`): says
+    so, or None. Across dates a robot at its element can correlate with it less than an unrelated
+    place of the model does; an unrelated view puts a significant peak at zero shift by chance about
+    once in 10^5."""
+    if frame is None or element.image is None:
+        return None
+    found = _search_level(frame, element, spec)
+    if not found:
+        return None
+    pc = max(found, key=lambda pc: pc.psr)
+    if pc.psr >= HERE_PSR and float(np.hypot(*pc.shift)) <= HERE_PX:
+        return f"its image is found here (psr {pc.psr:.1f}, {float(np.hypot(*pc.shift)):.1f} px)"
+    return None
+
+
 def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
     """The arrival check on the last frame (see :func:`hybrid_servo_navigation`): logs the gap in
     ``res.arrival_gap``, returns why the robot is not at the goal or None."""
     if frame is None or goal.image is None:
         return None
-    img, mask = frame
-    current = reduced(np.where(mask, img, np.nan), ARRIVAL_WIDTH)
-    desired = reduced(goal.image, ARRIVAL_WIDTH)
-    found = [feature_search(desired, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
-    found = [pc for pc in found if np.isfinite(pc.gap)]
+    found = _search_level(frame, goal, spec)
     if not found:
         return None
     pc = max(found, key=lambda pc: pc.psr)
