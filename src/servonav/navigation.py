@@ -607,29 +607,27 @@ HERE_PX = 2.0  # the element found here: its registration's peak within this of 
 HERE_PSR = 4.0  # ... and at least this significant (bootstrap_psr's default: 95th pct. of unrelated views)
 
 
-def _search_level(frame, goal: ServoTarget, spec: FeatureSpec):
-    """The registrations of ``goal``'s image in ``frame`` on pyramid levels at most
-    :data:`ARRIVAL_WIDTH` wide, by ``spec`` and :data:`ARRIVAL_FEATURE`, those with a finite gap."""
+def _best_registration(frame, goal: ServoTarget, spec: FeatureSpec):
+    """The more significant (higher psr) of the registrations of ``goal``'s image in ``frame``, by
+    ``spec`` and by :data:`ARRIVAL_FEATURE`, on pyramid levels at most :data:`ARRIVAL_WIDTH` wide;
+    None without a frame, an image or a finite correlation surface."""
+    if frame is None or goal.image is None:
+        return None
     img, mask = frame
     current = reduced(np.where(mask, img, np.nan), ARRIVAL_WIDTH)
     desired = reduced(goal.image, ARRIVAL_WIDTH)
     found = [feature_search(desired, current, f) for f in dict.fromkeys((spec, ARRIVAL_FEATURE))]
-    return [pc for pc in found if np.isfinite(pc.gap)]
+    found = [pc for pc in found if np.isfinite(pc.gap)]
+    return max(found, key=lambda pc: pc.psr) if found else None
 
 
 def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
-    """Whether the element's image is registered where the robot stands (the more significant of
-    :func:`_search_level`'s peaks within :data:`HERE_PX` of zero, psr at least :data:`HERE_PSR`): says
-    so, or None. Across dates a robot at its element can correlate with it less than an unrelated
-    place of the model does; an unrelated view puts a significant peak at zero shift by chance about
-    once in 10^5."""
-    if frame is None or element.image is None:
-        return None
-    found = _search_level(frame, element, spec)
-    if not found:
-        return None
-    pc = max(found, key=lambda pc: pc.psr)
-    if pc.psr >= HERE_PSR and float(np.hypot(*pc.shift)) <= HERE_PX:
+    """Whether the element's image is registered where the robot stands (:func:`_best_registration`'s
+    peak within :data:`HERE_PX` of zero, psr at least :data:`HERE_PSR`): says so, or None. Across
+    dates a robot at its element can correlate with it less than an unrelated place of the model
+    does; an unrelated view puts a significant peak at zero shift by chance about once in 10^5."""
+    pc = _best_registration(frame, element, spec)
+    if pc is not None and pc.psr >= HERE_PSR and float(np.hypot(*pc.shift)) <= HERE_PX:
         return f"its image is found here (psr {pc.psr:.1f}, {float(np.hypot(*pc.shift)):.1f} px)"
     return None
 
@@ -637,12 +635,9 @@ def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
 def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
     """The arrival check on the last frame (see :func:`hybrid_servo_navigation`): logs the gap in
     ``res.arrival_gap``, returns why the robot is not at the goal or None."""
-    if frame is None or goal.image is None:
+    pc = _best_registration(frame, goal, spec)
+    if pc is None:
         return None
-    found = _search_level(frame, goal, spec)
-    if not found:
-        return None
-    pc = max(found, key=lambda pc: pc.psr)
     res.arrival_gap = float(pc.gap)
     if pc.gap >= ARRIVAL_GAP:
         return (f"lost (the goal image aligns {pc.gap:.1f} standard deviations better "
