@@ -29,8 +29,9 @@ descriptor (``"cfog"``: :func:`servonav.features.cfog`), the shift that maximise
 becomes one translation twist, applied only when it is at most ``final_registration_px`` pixels (the
 task has converged: what is left is the servo's bias, not a distance to cover); the decision is
 logged in :attr:`ServoResult.final_registration`. Across dates the servo's minimum sits a few pixels
-off the place, where a structure descriptor's correlation peak does not (NAIP cross-date,
-bench_crossdate).
+off the place more often than a structure descriptor's correlation peak does (NAIP cross-date,
+bench_crossdate: single tasks from a quarter of the view 86 % -> 89 % within 2 pixels, 88 % -> 94 %
+within 3).
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
