@@ -1,5 +1,7 @@
 """Global bootstrap: registration (feature search, log-polar yaw and scale), its twist and gate."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -14,7 +16,8 @@ from servonav.registration import (
     similarity_registration,
 )
 from servonav.render import render
-from servonav.servo import ServoSettings, make_target, positioning_task
+from servonav.scene import PlanarScene
+from servonav.servo import ServoSettings, bootstrap_twist, make_target, positioning_task
 from servonav.worlds.kinematic import KinematicRobot
 
 CAM = Camera(160, 120, 150.0, 150.0)
@@ -219,3 +222,29 @@ def test_a_lost_alarm_gets_one_recovery_by_the_bootstrap(shipped_scene):
     assert "applied" in res.to_json()["recoveries"][0]
     far = run(nadir(0.35, 0.25, 0.25), True)
     assert not far.completed and "lost" in far.reason and not far.recoveries
+
+
+NAIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "naip"
+
+
+@pytest.mark.skipif(not any(NAIP.glob("*_2009*.tif")) or not any(NAIP.glob("*_2012*.tif")),
+                    reason="../shared/data/naip absent")
+def test_a_translation_bootstrap_near_its_target_is_not_refused_by_interpolation():
+    """NAIP 2009 model, 2012 world, a robot 3.6 m from its element (a planned mission's start): the
+    search puts the element 1.2 px away (psr 4.5), where warping the image to check the cost blurs
+    it more than the shift gains (1.12 against 1.06). A translation's peak is its own check: the
+    bootstrap applies it, and the task then skips the coarse levels, which from there walked 255 m
+    away."""
+    model = PlanarScene.from_file(next(NAIP.glob("*_2009*.tif")))
+    world = PlanarScene.from_file(next(NAIP.glob("*_2012*.tif")))
+    cam = Camera(160, 120, 75.0, 75.0)
+    element, start = nadir(-939.8, -74.3, 250.0), nadir(-936.8, -72.3, 250.0)
+    d, dm = render(model, cam, element)
+    w, wm = render(world, cam, start)
+    d, w = np.where(dm, d, np.nan).astype(np.float32), np.where(wm, w, np.nan).astype(np.float32)
+    kw = {"rotation_and_scale": False, "spec": FeatureSpec("mind", 1.0), "min_psr": 4.0,
+          "max_displacement": 60.0}
+    assert bootstrap(d, w, cam, 250.0, check_cost=True, **kw)[0] is None  # what the cost check did
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), bootstrap=True, bootstrap_max=60.0)
+    twist, dec = bootstrap_twist(make_target(st, cam, *render(model, cam, element), element), (w, wm), st)
+    assert dec["applied"] and np.linalg.norm(twist[:2] - (-3.0, 2.0)) < 0.6  # camera y = −world y

@@ -7,8 +7,8 @@ among hypotheses scored the same way (the log-polar, Fourier–Mellin, estimate 
 spectra, and a grid) — which, for a camera above a plane, is a camera displacement: one twist that
 brings the robot near the target, where the servo takes over. :func:`bootstrap` gates it: it is
 applied only when the correlation peak is significant, the registered images agree better than the
-unregistered ones, and the displacement is within what the plan expects; the decision is always
-returned. :func:`phase_correlation` is the log-polar step's shift estimator.
+unregistered ones (where yaw and scale were estimated), and the displacement is within what the plan
+expects; the decision is always returned. :func:`phase_correlation` is the log-polar step's shift estimator.
 
 Images are ``(height, width)`` float32 grey levels, NaN = no data. Pixel shifts ``(du, dv)`` are
 such that ``moving(p) ≈ reference(p - (du, dv))`` (the content moved by ``(du, dv)``).
@@ -466,8 +466,9 @@ def bootstrap(
         Seconds the twist is held.
     check_cost : bool
         Apply rule (2) below. Without it a translation's peak, at least the correlation at zero shift
-        by construction, is its own check (the warped image's interpolation and lost border make the
-        cost of a sub-pixel shift noisier than the gain it measures).
+        by construction, is its own check: the warped image's interpolation and lost border make the
+        cost of a small shift noisier than the gain it measures (NAIP 2012, a robot 3.6 m from its
+        element: the right 1.2 px shift at psr 4.5 refused on 1.12 against 1.06).
 
     Returns
     -------
@@ -477,8 +478,10 @@ def bootstrap(
     Notes
     -----
     The gate applies the registration only when (1) the peak is significant (``psr >= min_psr``),
-    (2) the current image warped by it matches the desired one better than unwarped (the servo's
-    own cost falls), and (3) the displacement is within ``max_displacement``. A repetitive scene
+    (2) with ``check_cost``, the current image warped by it matches the desired one better than
+    unwarped (the servo's own cost falls; the positioning task asks for it where yaw and scale were
+    estimated, whose hypotheses the search did not compare with the identity), and (3) the
+    displacement is within ``max_displacement``. A repetitive scene
     (crop rows, parking lots) can give a strong peak one period away: (3) refuses it when the plan
     says the target is near. A refusal leaves the robot where it is; the servo starts from there.
     """

@@ -17,8 +17,10 @@ It iterates image -> feature -> error -> u -> robot until a success criterion ho
 current image against the desired one (:func:`servonav.registration.bootstrap`: the shift that
 maximises the correlation of the task's own feature, and when vz and wz are controlled the yaw and
 scale among hypotheses scored the same way) becomes one twist, applied only when its gate accepts
-it; the decision is logged in :attr:`ServoResult.bootstrap` either way. An applied bootstrap has put
-the robot within a pixel or two of the target, so the task then goes on on the finest level: the
+it (a translation on its peak's significance and the displacement the plan expects; yaw and scale
+also on the servo's cost falling); the decision is logged in :attr:`ServoResult.bootstrap` either
+way. An applied bootstrap has put the robot within a pixel or two of the target, so the task then
+goes on on the finest level: the
 coarse levels of a coarse-to-fine task could only move it away (NAIP cross-date, pyramid MIND from a
 quarter of the view, bench_crossdate: 81 % of single tasks within 2 pixels when the coarse levels
 follow the bootstrap, 86 % when they are left out).
@@ -603,9 +605,9 @@ class CoarseToFine:
 def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
     """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
     ``settings`` (None if refused) and its decision (a dict, for the log)."""
-    dof = settings.dof
-    return _registration_twist(target, frame, settings, settings.feature, 2 in dof and 5 in dof,
-                               settings.bootstrap_psr, settings.bootstrap_max)
+    similarity = 2 in settings.dof and 5 in settings.dof  # vz and wz: yaw and scale too
+    return _registration_twist(target, frame, settings, settings.feature, similarity,
+                               settings.bootstrap_psr, settings.bootstrap_max, check_cost=similarity)
 
 
 FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its descriptor's scale)
