@@ -625,7 +625,8 @@ def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
     """Whether the element's image is registered where the robot stands (:func:`_best_registration`'s
     peak within :data:`HERE_PX` of zero, psr at least :data:`HERE_PSR`): says so, or None. Across
     dates a robot at its element can correlate with it less than an unrelated place of the model
-    does; an unrelated view puts a significant peak at zero shift by chance about once in 10^5."""
+    does; an unrelated view's peak, as likely on any of thousands of shifts, seldom falls within a
+    few pixels of zero, and seldom is significant."""
     pc = _best_registration(frame, element, spec)
     if pc is not None and pc.psr >= HERE_PSR and float(np.hypot(*pc.shift)) <= HERE_PX:
         return f"its image is found here (psr {pc.psr:.1f}, {float(np.hypot(*pc.shift)):.1f} px)"
