@@ -48,5 +48,9 @@ def run(args) -> int:
     err = res.final_position_error
     print(f"{verdict}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} iterations, "
           f"final error {err * 1e3:.3f} mm, travelled {res.distance_travelled:.4f} m in {res.seconds:.2f} s")
+    if res.final_registration is not None:
+        print(f"final registration at the last element: {res.final_registration['reason']}")
+    for line in res.lost_overrides:
+        print(f"lost alarm overruled: {line}")
     print(f"wrote {out / 'navigation.json'} and {out / 'navigation.geojson'}")
     return 0
