@@ -628,9 +628,11 @@ def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
     does; an unrelated view's peak, as likely on any of thousands of shifts, seldom falls within a
     few pixels of zero, and seldom is significant."""
     pc = _best_registration(frame, element, spec)
-    if pc is not None and pc.psr >= HERE_PSR and float(np.hypot(*pc.shift)) <= HERE_PX:
-        return f"its image is found here (psr {pc.psr:.1f}, {float(np.hypot(*pc.shift)):.1f} px)"
-    return None
+    if pc is None:
+        return None
+    off = float(np.hypot(*pc.shift))
+    return f"its image is found here (psr {pc.psr:.1f}, {off:.1f} px)" \
+        if pc.psr >= HERE_PSR and off <= HERE_PX else None
 
 
 def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:

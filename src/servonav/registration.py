@@ -499,20 +499,17 @@ def bootstrap(
         dec.reason = (f"refused: displacement {dist:.3g} m beyond the {max_displacement:.3g} m expected "
                       "(a peak elsewhere)")
         return None, dec
-    if not check_cost:
-        dec.applied, dec.reason = True, f"applied: {dist:.3g} m (psr {sim.psr:.1f})"
-        return displacement_twist(cMd, dt), dec
-    # Current image brought into the desired view: p_current = M q_desired.
-    M = sim.matrix(center)
-    back = cv2.warpAffine(np.asarray(current, np.float32), M, (w, h),
-                          flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-    dec.cost_before = image_cost(spec, current, desired)
-    dec.cost_after = image_cost(spec, back, desired)
-    if not dec.cost_after < dec.cost_before:
-        dec.reason = (f"refused: registered cost {dec.cost_after:.3g} not below the unregistered "
-                      f"{dec.cost_before:.3g}")
-        return None, dec
+    if check_cost:
+        # Current image brought into the desired view: p_current = M q_desired.
+        back = cv2.warpAffine(np.asarray(current, np.float32), sim.matrix(center), (w, h),
+                              flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
+        dec.cost_before = image_cost(spec, current, desired)
+        dec.cost_after = image_cost(spec, back, desired)
+        if not dec.cost_after < dec.cost_before:
+            dec.reason = (f"refused: registered cost {dec.cost_after:.3g} not below the unregistered "
+                          f"{dec.cost_before:.3g}")
+            return None, dec
     dec.applied, dec.reason = True, f"applied: {dist:.3g} m (psr {sim.psr:.1f})"
     return displacement_twist(cMd, dt), dec
 
