@@ -89,11 +89,15 @@ RATIO_LABEL = f"domain_ratio {RATIO}"
 EPS_V_TIGHT = 0.0002 * NAIP_SCALE / 4  # m/s
 TIGHT = f"eps_v {EPS_V_TIGHT:g} m/s"
 PSR3 = f"{BOOT}, bootstrap_psr 3"  # (a), and (e): the 4-DoF failures are mostly refused bootstraps
+# And the final registration without its restart (a shift beyond final_registration_px refused).
+NO_RESTART = f"{FINAL}, no restart"
 ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0},
-             f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT}}
+             f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT},
+             NO_RESTART: {"final_registration": "cfog", "final_registration_restart": False}}
 CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is located
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
-RUN_TIME = ("final_registration", "final_registration_px")  # servo settings a plan does not depend on
+# servo settings a plan does not depend on
+RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
 
 @contextlib.contextmanager
@@ -425,6 +429,7 @@ def main() -> None:
     print("|---|---|---|---|---|---|")
     variants = [(k, kw, True) for k, kw in methods.items()]
     variants += [(k, kw, False) for k, kw in methods.items() if k == NO_LOST]
+    variants += [(NO_RESTART, METHODS[BOOT] | ABLATIONS[NO_RESTART], True)] if FINAL in methods else []
     for name, kw, lost_check in variants:
         out = []
         if not lost_check:
@@ -528,6 +533,8 @@ def main() -> None:
                    f"{k} {plans[k][0][0]:.0f} m" for k in mission_names if 0 in plans.get(k, {}))
                + f"; completions beyond 2 px with the lost check: {len(late)}"
                + (f" ({min(late):.0f}-{max(late):.0f} m)" if late else "")
+               + f" ({FINAL} and its variants: "
+               + f"{sum(r['method'].startswith(FINAL) and bool(r.get('false_completion')) for r in on)})"
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
                + "".join(f"; {r['dof']} DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
                          f"{len(r['errors_m'])}" for r in rows if r["part"] == "dof")

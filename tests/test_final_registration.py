@@ -81,9 +81,9 @@ def test_final_registration_moves_a_converged_task_onto_the_goal(shipped_scene, 
     assert on.final_registration["applied"] and on.final_registration["reason"].startswith("applied")
     assert on.iterations == off.iterations + 1  # the one move
     assert on.to_json()["final_registration"]["applied"]
-    # a shift beyond final_registration_px is refused and logged; the robot stays where it stopped
+    # a shift beyond final_registration_px, without a restart, is refused and logged; the robot stays
     far = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog",
-                         final_registration_px=2.0)
+                         final_registration_px=2.0, final_registration_restart=False)
     assert not far.final_registration["applied"] and "beyond" in far.final_registration["reason"]
     assert far.position_error == pytest.approx(off.position_error)
 
@@ -124,3 +124,46 @@ def test_navigation_records_the_last_elements_final_registration(shipped_scene, 
                                   lost_ratio=None)
     assert res.completed and res.final_position_error < 0.5 * PX, (res.reason, res.final_position_error)
     assert res.to_json()["final_registration"]["applied"]
+
+
+def test_a_final_registration_beyond_its_bound_restarts_the_task(shipped_scene, changed_shipped_world):
+    """A task that ends 15 px from its goal (a false minimum, here an ε_v that stops it at once):
+    the final registration finds the goal beyond final_registration_px, the robot moves there and
+    the task runs again; the restart is logged. Without the key, or beyond bootstrap_max, the robot
+    stays."""
+    goal = nadir(-0.15, -0.1, 0.25)
+    start = goal.copy()
+    start[:2, 3] += (12 * PX, -9 * PX)  # 15 px off
+    on = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog")
+    assert on.converged and on.position_error < 0.5 * PX, on.position_error / PX
+    assert len(on.restarts) == 1 and on.restarts[0]["kept"] and on.restarts[0]["reason"].startswith("restart")
+    assert on.final_registration["applied"] and on.to_json()["restarts"][0]["kept"]
+    for kw in ({"final_registration_restart": False}, {"bootstrap_max": 5 * PX}):
+        off = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog",
+                             **kw)
+        assert off.converged and not off.restarts and off.position_error > 14 * PX
+        assert not off.final_registration["applied"] and "beyond" in off.final_registration["reason"]
+
+
+def test_a_weak_restart_that_ends_on_a_higher_cost_goes_back(shipped_scene, changed_shipped_world):
+    """A restart on a peak below bootstrap_psr is on trial: where the world near the goal is noise
+    (the cost there is higher than where the task had stopped), the robot goes back to where it was."""
+    goal = nadir(-0.15, -0.1, 0.25)
+    start = goal.copy()
+    start[:2, 3] += (12 * PX, -9 * PX)
+    noise = np.random.default_rng(0).uniform(0, 255, (CAM.height, CAM.width)).astype(np.float32)
+
+    def world(M):
+        near_goal = np.hypot(*(M[:2, 3] - goal[:2, 3])) < 5 * PX
+        return (noise, np.ones(noise.shape, bool)) if near_goal else render(changed_shipped_world, CAM, M)
+
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), eps_v=1e3, final_registration="cfog",
+                            bootstrap_psr=1e3)  # every peak counts as weak
+    target = make_target(st, CAM, *render(shipped_scene, CAM, goal), goal)
+    robot = KinematicRobot(world, start)
+    res = positioning_task(robot, target, st, "navigability", goal, robot.true_pose, log=False)
+    assert res.converged and len(res.restarts) == 1
+    r = res.restarts[0]
+    assert not r["kept"] and "gone back" in r["reason"] and r["cost_there"] >= r["cost_left"]
+    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it stopped
+    assert not res.final_registration["applied"]  # and no second restart

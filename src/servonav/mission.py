@@ -203,6 +203,9 @@ class ServoTable(_Strict):
     # one registration when a task ends on ‖u‖ < ε_v, by this feature, and its largest shift [px]
     final_registration: Literal["none", "zn", "gzn", "mind", "cfog"] = _SERVO.final_registration
     final_registration_px: Positive = _SERVO.final_registration_px
+    # a final registration beyond that restarts the task from where it puts the robot (kept when the
+    # servo's cost ends lower there, else the robot goes back)
+    final_registration_restart: bool = _SERVO.final_registration_restart
 
     @field_validator("dof")
     @classmethod
@@ -372,6 +375,7 @@ class MissionFile(_Strict):
 RUN_TIME_KEYS = frozenset({
     "planning.workers", "planning.task_timeout_s", "planning.max_nodes", "planning.max_tasks",
     "servo.switching", "servo.final_registration", "servo.final_registration_px",
+    "servo.final_registration_restart",
     "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
 })
 

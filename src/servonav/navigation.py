@@ -96,6 +96,7 @@ class NavigationResult:
     recoveries: list[str] = field(default_factory=list)  # lost alarms the bootstrap recovered from
     final_registration: dict | None = None  # the last element's final registration (servo.py), if run
     lost_overrides: list[str] = field(default_factory=list)  # lost alarms the element's image overruled
+    restarts: list[str] = field(default_factory=list)  # elements' final-registration restarts (servo.py)
 
     @property
     def mean_speed(self) -> float | None:
@@ -138,6 +139,7 @@ class NavigationResult:
             "recoveries": list(self.recoveries),
             "final_registration": self.final_registration,
             "lost_overrides": list(self.lost_overrides),
+            "restarts": list(self.restarts),
         }
 
 
@@ -475,6 +477,7 @@ def hybrid_servo_navigation(
         res.time_s += r.iterations * st.dt
         if last and r.final_registration is not None:
             res.final_registration = r.final_registration
+        res.restarts += [f"element {index}: {d['reason']}" for d in r.restarts]
         if budget is not None:
             budget -= r.iterations
         if not r.converged:

@@ -35,6 +35,16 @@ off the place more often than a structure descriptor's correlation peak does (NA
 bench_crossdate: single tasks from a quarter of the view 86 % -> 89 % within 2 pixels, 88 % -> 94 %
 within 3).
 
+**Restart** (``final_registration_restart``, beyond the thesis): where the final registration's
+shift is beyond ``final_registration_px`` (the task converged in a false minimum, its target
+registered further away) but within the bootstrap's bound ``bootstrap_max`` (the navigation stage
+sets the hop the plan expects), the robot moves by it and the task servoes again from there, once.
+A peak that passes the bootstrap's gate (``bootstrap_psr``) is trusted as a bootstrap is; a weaker
+one is on trial: kept when the servo's cost ends lower there than where the task had converged,
+else the robot goes back by the displacement it made since (its own commands, integrated), where
+the final registration then refuses the shift as before. Each restart is logged in
+:attr:`ServoResult.restarts`.
+
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
 ``mapping`` is a :class:`~servonav.features.PyramidLevel`), precomputed when the target is made. The
@@ -68,9 +78,9 @@ from .features import (
     pyramid_levels,
     zn_interaction,
 )
-from .geometry import matrix_to_pose, plane_inverse_depth, pose_error
+from .geometry import integrate, inverse, matrix_to_pose, plane_inverse_depth, pose_error
 from .outcome import Outcome
-from .registration import bootstrap
+from .registration import bootstrap, displacement_twist
 
 
 class Robot(Protocol):
@@ -128,6 +138,8 @@ class ServoSettings:
             least peak-to-sidelobe ratio [dimensionless] and largest displacement [m] (None: any).
         final_registration, final_registration_px: the end-of-task registration (module doc): the
             feature it registers with ("none": off) and its largest shift [px].
+        final_registration_restart: a final registration beyond that bound restarts the task from
+            where it puts the robot (module doc).
     """
 
     feature: FeatureSpec = FeatureSpec("zn")
@@ -163,9 +175,11 @@ class ServoSettings:
     bootstrap_psr: float = 4.0
     bootstrap_max: float | None = None
     # Final registration (module doc): when the task ends on ‖u‖ < ε_v, one registration by this
-    # feature ("none": off), applied as one translation when it is within final_registration_px.
+    # feature ("none": off), applied as one translation when it is within final_registration_px;
+    # beyond it, within bootstrap_max, the restart (module doc).
     final_registration: str = "none"
     final_registration_px: float = 5.0
+    final_registration_restart: bool = True
     # Evaluation mode, planning's early exit ([planning] early_exit, beyond the thesis): fail as soon
     # as the position error exceeds give_up_ratio times the starting error while the cost has not
     # fallen below its first value on the level (0: off, the thesis' ε_t). A task whose cost falls
@@ -385,6 +399,7 @@ class ServoResult:
     level_switches: list[int] = field(default_factory=list)  # coarse to fine: iteration of each switch
     bootstrap: dict | None = None  # the bootstrap's measurement and gate decision, when it ran
     final_registration: dict | None = None  # the final registration's, when it ran
+    restarts: list = field(default_factory=list)  # final registrations beyond its bound that restarted
 
     @property
     def ms_per_iteration(self) -> float:
@@ -412,6 +427,7 @@ class ServoResult:
             "level_switches": [int(k) for k in self.level_switches],
             "bootstrap": self.bootstrap,
             "final_registration": self.final_registration,
+            "restarts": self.restarts,
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -452,6 +468,7 @@ def positioning_task(
     d_start: float | None = None
     cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
+    restart: _Restart | None = None  # after a final registration's restart: where and what it left
     u = np.zeros(6)
     for k in range(settings.eps_t):
         if k == settings.mu_switch and settings.law == "levenberg-marquardt":
@@ -496,13 +513,32 @@ def positioning_task(
             on_iteration(k, prev_cost, u)
         if (criterion == "navigability" and fine and frame is not None
                 and np.linalg.norm(u) < settings.eps_v):
-            res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
             if settings.final_registration != "none":
-                twist, res.final_registration = final_registration_twist(target, frame, settings)
+                if restart is not None and restart.moved is not None:  # a weak peak's: the cost decides
+                    kept = prev_cost < restart.cost
+                    res.restarts[-1].update(kept=kept, cost_left=restart.cost, cost_there=prev_cost)
+                    if not kept:  # no better there: go back
+                        robot.command(displacement_twist(inverse(restart.moved), settings.dt), settings.dt)
+                        res.iterations += 1
+                        res.restarts[-1]["reason"] += (f"; gone back: cost {prev_cost:.3g} there, not "
+                                                       f"below {restart.cost:.3g}")
+                        frame = robot.image() or frame
+                    restart.moved = None
+                again = restart is None and settings.final_registration_restart
+                twist, res.final_registration = final_registration_twist(target, frame, settings, again)
                 if twist is not None:
                     robot.command(twist, settings.dt)
-                    robot.image()  # the image where the task leaves the robot (a tap keeps it)
                     res.iterations += 1
+                    if res.final_registration.get("restart"):  # far off: servo again from there
+                        res.restarts.append(res.final_registration | {"kept": True})
+                        strong = res.final_registration["psr"] >= settings.bootstrap_psr
+                        res.final_registration = None
+                        restart = _Restart(prev_cost, None if strong else integrate(np.eye(4), twist,
+                                                                                     settings.dt))
+                        rising, prev_cost, cost_ref = 0, np.inf, None
+                        continue
+                    robot.image()  # the image where the task leaves the robot (a tap keeps it)
+            res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
             break
         if criterion == "evaluation":
             wMc = truth()
@@ -531,12 +567,23 @@ def positioning_task(
                 break
         why = stop(k, prev_cost, u) if stop is not None and fine and frame is not None else None
         robot.command(u, settings.dt)
+        if restart is not None and restart.moved is not None:
+            restart.moved = integrate(restart.moved, u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
         if why:
             res.end(Outcome.SWITCHED, why)
             break
     return _finish(res, truth, goal_wMc, t0)
+
+
+@dataclass
+class _Restart:
+    """A task's restart: the cost where it had converged and, while a weak peak's restart is on
+    trial, the camera's displacement since it left (else None)."""
+
+    cost: float
+    moved: np.ndarray | None
 
 
 class CoarseToFine:
@@ -613,14 +660,29 @@ def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tupl
 FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its descriptor's scale)
 
 
-def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
+def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings, restart: bool = False
                              ) -> tuple[np.ndarray | None, dict]:
-    """The final registration's translation twist from ``frame`` to ``target`` (None if refused: a
-    shift beyond ``final_registration_px``) and its decision (a dict)."""
+    """The final registration's translation twist from ``frame`` to ``target`` and its decision (a
+    dict). Within ``final_registration_px`` it is applied; beyond, with ``restart``, it is applied
+    when it also passes the bootstrap's gate (``bootstrap_psr``, ``bootstrap_max``), the decision
+    then saying ``restart`` (the task servoes again from there); else None (refused)."""
     spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
-    bound = (None if target.camera is None or target.depth is None
-             else settings.final_registration_px * target.depth / target.camera.fx)
-    return _registration_twist(target, frame, settings, spec, False, 0.0, bound, check_cost=False)
+    if target.camera is None or target.depth is None:
+        return _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
+    bound = settings.final_registration_px * target.depth / target.camera.fx
+    twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0,
+                                     None if restart else bound, check_cost=False)
+    if twist is None or dec["displacement_m"] <= bound:
+        return twist, dec
+    if settings.bootstrap_max is None or dec["displacement_m"] <= settings.bootstrap_max:
+        dec["restart"] = True
+        dec["reason"] = (f"restart: {dec['displacement_m']:.3g} m beyond the {bound:.3g} m of a final "
+                         f"registration, psr {dec['psr']:.1f}")
+        return twist, dec
+    dec["applied"], dec["max_displacement_m"] = False, bound
+    dec["reason"] = (f"refused: displacement {dec['displacement_m']:.3g} m beyond the {bound:.3g} m "
+                     f"expected, and no restart (psr {dec['psr']:.1f}, bound {settings.bootstrap_max})")
+    return None, dec
 
 
 def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,

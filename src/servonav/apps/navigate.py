@@ -52,5 +52,7 @@ def run(args) -> int:
         print(f"final registration at the last element: {res.final_registration['reason']}")
     for line in res.lost_overrides:
         print(f"lost alarm overruled: {line}")
+    for line in res.restarts:
+        print(f"task restarted: {line}")
     print(f"wrote {out / 'navigation.json'} and {out / 'navigation.geojson'}")
     return 0
