@@ -101,3 +101,41 @@ def test_levels_mission_key(tmp_path):
     p.write_text(text.replace('[servo]\n', '[servo]\nlevels = 0\n'))
     with pytest.raises(MissionError, match="servo.levels"):
         load_mission(p)
+
+
+def test_coarse_levels_that_carry_the_robot_beyond_bootstrap_max_hand_over_at_the_start(shipped_scene):
+    """From 4 cm, the 4-level pyramid moves the robot towards the goal; with bootstrap_max (the
+    displacement the plan expects) at 1 cm, that is another place: the task goes back to where it
+    started (its own commands, integrated) and goes on on the finest level, logged; without the
+    bound it reaches the goal."""
+    goal = nadir(-0.2, -0.1, 0.25)
+    start = _ring(goal, 0.04, 8)[1]
+    view = lambda M: render(shipped_scene, CAM, M)  # noqa: E731
+    runs = {}
+    for bound in (None, 0.01):
+        st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), levels=4, bootstrap_max=bound)
+        robot = KinematicRobot(view, start)
+        runs[bound] = positioning_task(robot, make_target(st, CAM, *view(goal), goal), st, "navigability",
+                                       goal, robot.true_pose, log=True)
+    free, bounded = runs[None], runs[0.01]
+    assert free.coarse_return is None and free.position_error < 5e-4
+    ret = bounded.coarse_return
+    assert ret is not None and ret["displacement_m"] > 0.01 == ret["bound_m"] and ret["level"] < 3
+    # the first pose after the return is one finest-level step from the start, not 1 cm away
+    after = bounded.poses[ret["iteration"]]
+    assert np.hypot(*(after[:2] - start[:2, 3])) < 0.01
+    assert bounded.to_json()["coarse_return"]["iteration"] == ret["iteration"]
+
+
+def test_odometry_goes_back_by_its_integrated_commands():
+    from servonav.robots import Odometry
+
+    start = nadir(0.1, -0.2, 0.3, yaw=0.4)
+    robot = KinematicRobot(lambda M: None, start)
+    odo = Odometry(robot)
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        odo.command(rng.normal(0, 0.02, 6), 0.5)
+    assert np.linalg.norm(robot.true_pose()[:3, 3] - start[:3, 3]) > 0.01
+    odo.go_to(np.eye(4), 0.5)
+    assert np.abs(robot.true_pose() - start).max() < 1e-9

@@ -42,3 +42,26 @@ class FrameTap(RobotWrapper):
         if frame is not None:
             self.frame = frame
         return frame
+
+
+class Odometry(RobotWrapper):
+    """Integrates the commands it forwards: ``moved`` is the camera's displacement (4, 4) since the
+    wrapper was made, as commanded (the robot's own odometry over the tens of metres of one task,
+    never a position in the world); :meth:`go_to` commands the robot back to an earlier ``moved``."""
+
+    def __init__(self, robot) -> None:
+        super().__init__(robot)
+        self.moved = np.eye(4)
+
+    def command(self, twist: np.ndarray, dt: float) -> None:
+        from .geometry import integrate
+
+        self.robot.command(twist, dt)
+        self.moved = integrate(self.moved, twist, dt)
+
+    def go_to(self, moved: np.ndarray, dt: float) -> None:
+        """One command from here to the displacement ``moved`` (since the wrapper was made)."""
+        from .geometry import inverse
+        from .registration import displacement_twist
+
+        self.command(displacement_twist(inverse(self.moved) @ moved, dt), dt)

@@ -39,21 +39,26 @@ within 3).
 shift is beyond ``final_registration_px`` (the task converged in a false minimum, its target
 registered further away) but within the bootstrap's bound ``bootstrap_max`` (the navigation stage
 sets the hop the plan expects), the robot moves by it and the task servoes again from there, once.
-A peak that passes the bootstrap's gate (``bootstrap_psr``) is trusted as a bootstrap is; a weaker
-one is on trial: kept when the servo's cost ends lower there than where the task had converged,
-else the robot goes back by the displacement it made since (its own commands, integrated), where
-the final registration then refuses the shift as before. Each restart is logged in
-:attr:`ServoResult.restarts`.
+The restart is on trial until the task converges again: it fails when the servo carries the robot
+further than ``bootstrap_max`` from where it left, or, for a peak weaker than the bootstrap's gate
+(``bootstrap_psr``), when the servo's cost does not end lower than where the task had converged; a
+failed restart sends the robot back there (its own commands, integrated:
+:class:`~servonav.robots.Odometry`), where the final registration then refuses the shift as
+before. Each restart and its outcome is logged in :attr:`ServoResult.restarts`.
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
 ``mapping`` is a :class:`~servonav.features.PyramidLevel`), precomputed when the target is made. The
 loop starts on the coarsest level and moves one level finer when the **level-switch rule** holds: the
-level's best cost has not fallen by more than ``level_tol`` (2 %) for ``level_patience`` (3)
-consecutive images, i.e. the level has converged as far as its resolution lets it, or its image lost
-too much of the desired support, or it ran ``eps_t / levels`` iterations. Every criterion that ends a
-task (‖u‖ < ε_v, ``stop``, stall, false convergence, divergence) is judged on the finest level only,
-which is the plain feature, target and control law: its accuracy is unchanged.
+level's command fell to ``level_tol`` (a tenth) of its largest, or its best cost has not fallen for
+``level_patience`` (3) consecutive images, i.e. the level has converged as far as its resolution lets
+it, or its image lost too much of the desired support, or it ran ``eps_t / levels`` iterations. Every
+criterion that ends a task (‖u‖ < ε_v, ``stop``, stall, false convergence, divergence) is judged on
+the finest level only, which is the plain feature, target and control law: its accuracy is unchanged.
+Where ``bootstrap_max`` is set (the navigation stage sets the hop the plan expects), a coarse level
+that carries the robot further than that from where the task started (its commands integrated,
+:class:`~servonav.robots.Odometry`) is converging on another place: the robot goes back to the
+task's start and the task goes on on the finest level (logged in :attr:`ServoResult.coarse_return`).
 """
 
 from __future__ import annotations
@@ -78,9 +83,10 @@ from .features import (
     pyramid_levels,
     zn_interaction,
 )
-from .geometry import integrate, inverse, matrix_to_pose, plane_inverse_depth, pose_error
+from .geometry import matrix_to_pose, plane_inverse_depth, pose_error
 from .outcome import Outcome
-from .registration import bootstrap, displacement_twist
+from .registration import bootstrap
+from .robots import Odometry
 
 
 class Robot(Protocol):
@@ -400,6 +406,7 @@ class ServoResult:
     bootstrap: dict | None = None  # the bootstrap's measurement and gate decision, when it ran
     final_registration: dict | None = None  # the final registration's, when it ran
     restarts: list = field(default_factory=list)  # final registrations beyond its bound that restarted
+    coarse_return: dict | None = None  # where the coarse levels went beyond bootstrap_max (module doc)
 
     @property
     def ms_per_iteration(self) -> float:
@@ -428,6 +435,7 @@ class ServoResult:
             "bootstrap": self.bootstrap,
             "final_registration": self.final_registration,
             "restarts": self.restarts,
+            "coarse_return": self.coarse_return,
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -465,6 +473,7 @@ def positioning_task(
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
+    robot = Odometry(robot)  # the commands integrated: where the task has taken the robot
     d_start: float | None = None
     cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
@@ -514,27 +523,20 @@ def positioning_task(
         if (criterion == "navigability" and fine and frame is not None
                 and np.linalg.norm(u) < settings.eps_v):
             if settings.final_registration != "none":
-                if restart is not None and restart.moved is not None:  # a weak peak's: the cost decides
-                    kept = prev_cost < restart.cost
-                    res.restarts[-1].update(kept=kept, cost_left=restart.cost, cost_there=prev_cost)
-                    if not kept:  # no better there: go back
-                        robot.command(displacement_twist(inverse(restart.moved), settings.dt), settings.dt)
-                        res.iterations += 1
-                        res.restarts[-1]["reason"] += (f"; gone back: cost {prev_cost:.3g} there, not "
-                                                       f"below {restart.cost:.3g}")
+                if restart is not None and restart.open:  # a restart's trial ends here
+                    if restart.judge(prev_cost, robot, res, settings.dt):
                         frame = robot.image() or frame
-                    restart.moved = None
                 again = restart is None and settings.final_registration_restart
                 twist, res.final_registration = final_registration_twist(target, frame, settings, again)
                 if twist is not None:
+                    left = robot.moved
                     robot.command(twist, settings.dt)
                     res.iterations += 1
                     if res.final_registration.get("restart"):  # far off: servo again from there
                         res.restarts.append(res.final_registration | {"kept": True})
-                        strong = res.final_registration["psr"] >= settings.bootstrap_psr
+                        weak = res.final_registration["psr"] < settings.bootstrap_psr
                         res.final_registration = None
-                        restart = _Restart(prev_cost, None if strong else integrate(np.eye(4), twist,
-                                                                                     settings.dt))
+                        restart = _Restart(prev_cost, left, weak)
                         rising, prev_cost, cost_ref = 0, np.inf, None
                         continue
                     robot.image()  # the image where the task leaves the robot (a tap keeps it)
@@ -567,23 +569,60 @@ def positioning_task(
                 break
         why = stop(k, prev_cost, u) if stop is not None and fine and frame is not None else None
         robot.command(u, settings.dt)
-        if restart is not None and restart.moved is not None:
-            restart.moved = integrate(restart.moved, u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
         if why:
             res.end(Outcome.SWITCHED, why)
             break
+        bound = settings.bootstrap_max
+        if bound is not None and not ladder.finest and _distance(robot.moved, np.eye(4)) > bound:
+            # A coarse level has carried the robot beyond the displacement the plan expects: it is
+            # converging on another place. Back to where the task started, on the finest level.
+            res.coarse_return = {"iteration": k + 1, "level": ladder.index, "bound_m": bound,
+                                 "displacement_m": _distance(robot.moved, np.eye(4))}
+            robot.go_to(np.eye(4), settings.dt)
+            ladder.finest_only()
+            rising, prev_cost, cost_ref = 0, np.inf, None
+        elif (bound is not None and restart is not None and restart.open
+              and _distance(robot.moved, restart.left) > bound):
+            restart.back(robot, res, f"the servo took the robot {_distance(robot.moved, restart.left):.3g} "
+                         f"m from where it left, beyond the {bound:.3g} m expected", settings.dt)
+            rising, prev_cost, cost_ref = 0, np.inf, None
     return _finish(res, truth, goal_wMc, t0)
+
+
+def _distance(aMb: np.ndarray, aMc: np.ndarray) -> float:
+    """Distance (m) between two camera positions given in one frame."""
+    return float(np.linalg.norm(aMb[:3, 3] - aMc[:3, 3]))
 
 
 @dataclass
 class _Restart:
-    """A task's restart: the cost where it had converged and, while a weak peak's restart is on
-    trial, the camera's displacement since it left (else None)."""
+    """A task's restart (module doc), on trial until the task converges again: the cost where it had
+    converged, where that was (the task's odometry), and whether its peak was weak (below
+    ``bootstrap_psr``: kept only when the cost ends lower)."""
 
     cost: float
-    moved: np.ndarray | None
+    left: np.ndarray
+    weak: bool
+    open: bool = True
+
+    def judge(self, cost: float, robot: Odometry, res: ServoResult, dt: float) -> bool:
+        """The task converged again with ``cost``: keep the restart, or go back (True)."""
+        res.restarts[-1].update(cost_left=self.cost, cost_there=cost)
+        self.open = False
+        if self.weak and not cost < self.cost:
+            self.back(robot, res, f"cost {cost:.3g} there, not below {self.cost:.3g}", dt)
+            return True
+        return False
+
+    def back(self, robot: Odometry, res: ServoResult, why: str, dt: float) -> None:
+        """The restart failed its trial: the robot goes back to where the task had converged."""
+        robot.go_to(self.left, dt)
+        res.iterations += 1
+        res.restarts[-1]["kept"] = False
+        res.restarts[-1]["reason"] += f"; gone back: {why}"
+        self.open = False
 
 
 class CoarseToFine:
