@@ -473,7 +473,8 @@ def positioning_task(
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
-    robot = Odometry(robot)  # the commands integrated: where the task has taken the robot
+    if settings.bootstrap_max is not None or settings.final_registration != "none":
+        robot = Odometry(robot)  # the commands integrated: the guard's and the restart's odometry
     d_start: float | None = None
     cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
