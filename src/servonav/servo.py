@@ -704,8 +704,8 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
                              ) -> tuple[np.ndarray | None, dict]:
     """The final registration's translation twist from ``frame`` to ``target`` and its decision (a
     dict). Within ``final_registration_px`` it is applied; beyond, with ``restart``, it is applied
-    when it also passes the bootstrap's gate (``bootstrap_psr``, ``bootstrap_max``), the decision
-    then saying ``restart`` (the task servoes again from there); else None (refused)."""
+    when it is within ``bootstrap_max`` (if set), the decision then saying ``restart`` (the task
+    servoes again from there, module doc); else None (refused)."""
     spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
     if target.camera is None or target.depth is None:
         return _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
