@@ -404,10 +404,7 @@ def hybrid_servo_navigation(
             :data:`ARRIVAL_GAP` standard deviations of the correlation surface better elsewhere
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
-            surface's peak (gap 0). With ``settings.final_registration``, the arrival is also not
-            confirmed where the last element's final registration refused its shift (the goal
-            image registered beyond ``final_registration_px`` of where the robot stands, after any
-            restart): a completion there is as likely off the goal as at it (bench_crossdate).
+            surface's peak (gap 0).
             Any of these alarms is **overruled** when the element's image is registered where the
             robot stands (:func:`_found_here`: the search of the arrival check, its more significant
             peak within :data:`HERE_PX` of zero shift at a peak-to-sidelobe ratio of at least
@@ -495,7 +492,7 @@ def hybrid_servo_navigation(
                 res.lost_overrides.append(f"element {index}: {why}; but {here}")
                 why = None
         if not why and last and access.lost_check and lost_ratio is not None:
-            why = _arrival(tap.frame, target(index), st.feature, res, r.final_registration)
+            why = _arrival(tap.frame, target(index), st.feature, res)
         if why and settings.bootstrap and index not in recovered and tap.frame is not None:
             twist, decision = bootstrap_twist(target(index), tap.frame,
                                               dataclasses.replace(st, bootstrap_max=None))
@@ -641,15 +638,9 @@ def _found_here(frame, element: ServoTarget, spec: FeatureSpec) -> str | None:
         if pc.psr >= HERE_PSR and off <= HERE_PX else None
 
 
-def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult,
-             final: dict | None = None) -> str | None:
+def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult) -> str | None:
     """The arrival check on the last frame (see :func:`hybrid_servo_navigation`): logs the gap in
-    ``res.arrival_gap``, returns why the robot is not at the goal or None. ``final``: the last
-    task's final registration decision (servo.py), if it ran."""
-    if final is not None and not final.get("applied"):
-        away = final.get("displacement_m", float("nan"))
-        return f"lost (the goal image registers {away:.3g} m from here, beyond final_registration_px: " \
-               "arrival not confirmed)"
+    ``res.arrival_gap``, returns why the robot is not at the goal or None."""
     pc = _best_registration(frame, goal, spec)
     if pc is None:
         return None
