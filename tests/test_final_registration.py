@@ -167,3 +167,23 @@ def test_a_weak_restart_that_ends_on_a_higher_cost_goes_back(shipped_scene, chan
     assert not r["kept"] and "gone back" in r["reason"] and r["cost_there"] >= r["cost_left"]
     assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it stopped
     assert not res.final_registration["applied"]  # and no second restart
+
+
+def test_navigation_logs_an_elements_restart(shipped_scene, changed_shipped_world):
+    """A one-image memory, the robot 12 px from it and an ε_v that ends the task on its first image:
+    with the restart the final registration moves the robot there, the task runs again and the
+    navigation result logs it; without it the robot ends where it stopped."""
+    goal = nadir(-0.15 + 12 * PX, -0.1, 0.25)
+    spec = FeatureSpec("mind", 1.0)
+    mem = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, CAM, goal)[0]], camera_sensor(CAM),
+                        feature_info(spec))
+    out = {}
+    for restart in (False, True):
+        robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), nadir(-0.15, -0.1, 0.25))
+        st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog",
+                                final_registration_restart=restart)
+        out[restart] = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=goal)
+    assert out[False].final_position_error > 10 * PX and not out[False].restarts
+    moved = out[True]
+    assert moved.completed and moved.final_position_error < 0.5 * PX, moved.reason
+    assert moved.restarts[0].startswith("element 0: restart") and moved.to_json()["restarts"] == moved.restarts
