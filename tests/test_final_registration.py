@@ -186,4 +186,5 @@ def test_navigation_logs_an_elements_restart(shipped_scene, changed_shipped_worl
     assert out[False].final_position_error > 10 * PX and not out[False].restarts
     moved = out[True]
     assert moved.completed and moved.final_position_error < 0.5 * PX, moved.reason
-    assert moved.restarts[0].startswith("element 0: restart") and moved.to_json()["restarts"] == moved.restarts
+    assert moved.restarts[0].startswith("element 0: restart")
+    assert moved.to_json()["restarts"] == moved.restarts
