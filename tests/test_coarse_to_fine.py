@@ -104,21 +104,23 @@ def test_levels_mission_key(tmp_path):
 
 
 def test_coarse_levels_that_carry_the_robot_beyond_bootstrap_max_hand_over_at_the_start(shipped_scene):
-    """From 4 cm, the 4-level pyramid moves the robot towards the goal; with bootstrap_max (the
-    displacement the plan expects) at 1 cm, that is another place: the task goes back to where it
-    started (its own commands, integrated) and goes on on the finest level, logged; without the
-    bound it reaches the goal."""
+    """From 4 cm, the 4-level pyramid moves the robot towards the goal; with the final
+    registration's restart on and bootstrap_max (the displacement the plan expects) at 1 cm, that is
+    another place: the task goes back to where it started (its own commands, integrated) and goes on
+    on the finest level, logged; without the bound, or without the restart, it reaches the goal."""
     goal = nadir(-0.2, -0.1, 0.25)
     start = _ring(goal, 0.04, 8)[1]
     view = lambda M: render(shipped_scene, CAM, M)  # noqa: E731
     runs = {}
-    for bound in (None, 0.01):
-        st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), levels=4, bootstrap_max=bound)
+    for bound, final in ((None, "cfog"), (0.01, "cfog"), (0.01, "none")):
+        st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), levels=4, bootstrap_max=bound,
+                                final_registration=final)
         robot = KinematicRobot(view, start)
-        runs[bound] = positioning_task(robot, make_target(st, CAM, *view(goal), goal), st, "navigability",
-                                       goal, robot.true_pose, log=True)
-    free, bounded = runs[None], runs[0.01]
-    assert free.coarse_return is None and free.position_error < 5e-4
+        runs[bound, final] = positioning_task(robot, make_target(st, CAM, *view(goal), goal), st,
+                                              "navigability", goal, robot.true_pose, log=True)
+    for free in (runs[None, "cfog"], runs[0.01, "none"]):
+        assert free.coarse_return is None and free.position_error < 5e-4
+    bounded = runs[0.01, "cfog"]
     ret = bounded.coarse_return
     assert ret is not None and ret["displacement_m"] > 0.01 == ret["bound_m"] and ret["level"] < 3
     # the first pose after the return is one finest-level step from the start, not 1 cm away

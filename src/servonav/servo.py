@@ -55,10 +55,14 @@ level's command fell to ``level_tol`` (a tenth) of its largest, or its best cost
 it, or its image lost too much of the desired support, or it ran ``eps_t / levels`` iterations. Every
 criterion that ends a task (‖u‖ < ε_v, ``stop``, stall, false convergence, divergence) is judged on
 the finest level only, which is the plain feature, target and control law: its accuracy is unchanged.
-Where ``bootstrap_max`` is set (the navigation stage sets the hop the plan expects), a coarse level
-that carries the robot further than that from where the task started (its commands integrated,
-:class:`~servonav.robots.Odometry`) is converging on another place: the robot goes back to the
-task's start and the task goes on on the finest level (logged in :attr:`ServoResult.coarse_return`).
+With the final registration's restart on and ``bootstrap_max`` set (the navigation stage sets the
+hop the plan expects), a coarse level that carries the robot further than that from where the task
+started (its commands integrated, :class:`~servonav.robots.Odometry`) is converging on another
+place: the robot goes back to the task's start and the task goes on on the finest level (logged in
+:attr:`ServoResult.coarse_return`), where the restart can then register the target and move there.
+Without the restart the coarse levels are the only way to a target beyond the finest level's basin
+and run free (NAIP chains, bench_crossdate: bootstrap + pyramid MIND 11 -> 8 of 18 reached with the
+bound and no restart, + final registration with its restart 13 -> 14).
 """
 
 from __future__ import annotations
@@ -473,8 +477,9 @@ def positioning_task(
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
-    if settings.bootstrap_max is not None or settings.final_registration != "none":
-        robot = Odometry(robot)  # the commands integrated: the guard's and the restart's odometry
+    restarts = settings.final_registration != "none" and settings.final_registration_restart
+    if restarts:
+        robot = Odometry(robot)  # the commands integrated: the restart's and the guard's odometry
     d_start: float | None = None
     cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
@@ -530,7 +535,7 @@ def positioning_task(
                 again = restart is None and settings.final_registration_restart
                 twist, res.final_registration = final_registration_twist(target, frame, settings, again)
                 if twist is not None:
-                    left = robot.moved
+                    left = robot.moved if again else None
                     robot.command(twist, settings.dt)
                     res.iterations += 1
                     if res.final_registration.get("restart"):  # far off: servo again from there
@@ -576,7 +581,8 @@ def positioning_task(
             res.end(Outcome.SWITCHED, why)
             break
         bound = settings.bootstrap_max
-        if bound is not None and not ladder.finest and _distance(robot.moved, np.eye(4)) > bound:
+        if (bound is not None and restarts and not ladder.finest
+                and _distance(robot.moved, np.eye(4)) > bound):
             # A coarse level has carried the robot beyond the displacement the plan expects: it is
             # converging on another place. Back to where the task started, on the finest level.
             res.coarse_return = {"iteration": k + 1, "level": ladder.index, "bound_m": bound,
