@@ -44,7 +44,9 @@ further than ``bootstrap_max`` from where it left, or, for a peak weaker than th
 (``bootstrap_psr``), when the servo's cost does not end lower than where the task had converged; a
 failed restart sends the robot back there (its own commands, integrated:
 :class:`~servonav.robots.Odometry`), where the final registration then refuses the shift as
-before. Each restart and its outcome is logged in :attr:`ServoResult.restarts`.
+before. Each restart and its outcome is logged in :attr:`ServoResult.restarts`. NAIP cross-date,
+single tasks from a quarter of the view within 2 pixels: 89.7 -> 91.7 % of 360 (bench_crossdate's
+90: 89 -> 90 %, within 3 pixels 94 -> 96 %); chains 13 -> 14 of 18.
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
