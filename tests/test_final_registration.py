@@ -188,3 +188,33 @@ def test_navigation_logs_an_elements_restart(shipped_scene, changed_shipped_worl
     assert moved.completed and moved.final_position_error < 0.5 * PX, moved.reason
     assert moved.restarts[0].startswith("element 0: restart")
     assert moved.to_json()["restarts"] == moved.restarts
+
+
+def test_a_restart_whose_servo_carries_the_robot_beyond_bootstrap_max_goes_back(shipped_scene,
+                                                                               changed_shipped_world):
+    """A control law that stops at once, then, on the first image after the restart, jumps 40 px:
+    the robot is then further than bootstrap_max from where the restart left, the restart fails its
+    trial and the robot goes back there (its own commands, integrated)."""
+    from servonav.control import LawWrapper
+
+    class JumpAfterRestart(LawWrapper):
+        calls = 0
+
+        def velocity(self, e, valid=None):
+            self.calls += 1
+            return np.array([40 * PX if self.calls == 2 else 0.0, 0, 0, 0, 0, 0])
+
+    goal = nadir(-0.15, -0.1, 0.25)
+    start = goal.copy()
+    start[:2, 3] += (12 * PX, -9 * PX)  # 15 px off
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), eps_v=1e-3 * PX,
+                            final_registration="cfog", bootstrap_max=20 * PX)
+    target = make_target(st, CAM, *render(shipped_scene, CAM, goal), goal)
+    robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), start)
+    res = positioning_task(robot, target, st, "navigability", goal, robot.true_pose, log=False,
+                           law=JumpAfterRestart(target.law(st)))
+    assert res.converged and len(res.restarts) == 1, res.reason
+    r = res.restarts[0]
+    assert not r["kept"] and "took the robot" in r["reason"], r
+    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it had stopped
+    assert not res.final_registration["applied"]
