@@ -203,8 +203,8 @@ class ServoTable(_Strict):
     # one registration when a task ends on ‖u‖ < ε_v, by this feature, and its largest shift [px]
     final_registration: Literal["none", "zn", "gzn", "mind", "cfog"] = _SERVO.final_registration
     final_registration_px: Positive = _SERVO.final_registration_px
-    # a final registration beyond that restarts the task from where it puts the robot (kept when the
-    # servo's cost ends lower there, else the robot goes back)
+    # a final registration beyond that, within the bootstrap's bound, restarts the task from where it
+    # puts the robot (on trial: servo.py's module doc)
     final_registration_restart: bool = _SERVO.final_registration_restart
 
     @field_validator("dof")

@@ -10,6 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry import integrate, inverse
+from .registration import displacement_twist
+
 
 class RobotWrapper:
     """Forwards ``image()``, ``command()`` and ``fault`` to ``robot``; subclasses override one."""
@@ -54,14 +57,9 @@ class Odometry(RobotWrapper):
         self.moved = np.eye(4)
 
     def command(self, twist: np.ndarray, dt: float) -> None:
-        from .geometry import integrate
-
         self.robot.command(twist, dt)
         self.moved = integrate(self.moved, twist, dt)
 
     def go_to(self, moved: np.ndarray, dt: float) -> None:
         """One command from here to the displacement ``moved`` (since the wrapper was made)."""
-        from .geometry import inverse
-        from .registration import displacement_twist
-
         self.command(displacement_twist(inverse(self.moved) @ moved, dt), dt)

@@ -534,7 +534,7 @@ def positioning_task(
                 if restart is not None and restart.open:  # a restart's trial ends here
                     if restart.judge(prev_cost, robot, res, settings.dt):
                         frame = robot.image() or frame
-                again = restart is None and settings.final_registration_restart
+                again = restart is None and restarts
                 twist, res.final_registration = final_registration_twist(target, frame, settings, again)
                 if twist is not None:
                     left = robot.moved if again else None
@@ -583,19 +583,19 @@ def positioning_task(
             res.end(Outcome.SWITCHED, why)
             break
         bound = settings.bootstrap_max
-        if (bound is not None and restarts and not ladder.finest
-                and _distance(robot.moved, np.eye(4)) > bound):
+        if bound is None or not restarts:
+            continue
+        if not ladder.finest and (away := _distance(robot.moved, np.eye(4))) > bound:
             # A coarse level has carried the robot beyond the displacement the plan expects: it is
             # converging on another place. Back to where the task started, on the finest level.
             res.coarse_return = {"iteration": k + 1, "level": ladder.index, "bound_m": bound,
-                                 "displacement_m": _distance(robot.moved, np.eye(4))}
+                                 "displacement_m": away}
             robot.go_to(np.eye(4), settings.dt)
             ladder.finest_only()
             rising, prev_cost, cost_ref = 0, np.inf, None
-        elif (bound is not None and restart is not None and restart.open
-              and _distance(robot.moved, restart.left) > bound):
-            restart.back(robot, res, f"the servo took the robot {_distance(robot.moved, restart.left):.3g} "
-                         f"m from where it left, beyond the {bound:.3g} m expected", settings.dt)
+        elif restart is not None and restart.open and (away := _distance(robot.moved, restart.left)) > bound:
+            restart.back(robot, res, f"the servo took the robot {away:.3g} m from where it left, beyond "
+                         f"the {bound:.3g} m expected", settings.dt)
             rising, prev_cost, cost_ref = 0, np.inf, None
     return _finish(res, truth, goal_wMc, t0)
 
