@@ -78,6 +78,7 @@ eps_d = {eps_d}
 eps_o = 0.001
 eps_t = 400
 eps_v = {eps_v}
+{servo}
 [planning]
 graph_dim = 2
 domain = {domain}
@@ -96,9 +97,10 @@ SIZES = {"160x120": (160, 120, 150.0), "640x512": (640, 512, 600.0)}
 
 def write(tmp: Path, name: str, half: float, delta: float, dof=2, domain='"virtual"', world=None,
           scene=None, gain=1.1, offset=-8.0, textureless="[]", robot="kinematic", scale=1.0,
-          size="160x120", workers=0) -> Path:
+          size="160x120", workers=0, servo="") -> Path:
     """A mission file: the thesis bench (``scale`` 1) or the same geometry with every length × scale;
-    ``domain`` a quoted TOML string or a d_min in thesis-bench metres (scaled too)."""
+    ``domain`` a quoted TOML string or a d_min in thesis-bench metres (scaled too); ``servo``: more
+    ``[servo]`` lines (TOML)."""
     w, h, fx = SIZES[size]
     arm = (ARM.format(reach=0.67 * scale, base=-0.2 * scale) if robot == "kinematic"
            else f'robot = "{robot}"')
@@ -109,8 +111,8 @@ def write(tmp: Path, name: str, half: float, delta: float, dof=2, domain='"virtu
         size=tex_size, gain=gain, offset=offset, textureless=textureless, robot=arm, width=w, height=h,
         fx=fx, dof=dof, eps_d=0.0005 * scale, eps_v=0.0002 * scale, delta=delta * scale,
         domain=domain if isinstance(domain, str) else f"{domain * scale:.9g}",
-        workers=workers, x0=-half * scale, x1=half * scale, xs=(-half + 0.003) * scale, ys=0.002 * scale,
-        z=0.25 * scale))
+        workers=workers, servo=servo, x0=-half * scale, x1=half * scale, xs=(-half + 0.003) * scale,
+        ys=0.002 * scale, z=0.25 * scale))
     return p
 
 
