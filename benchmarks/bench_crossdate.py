@@ -96,6 +96,8 @@ ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0}
              NO_RESTART: {"final_registration": "cfog", "final_registration_restart": False}}
 CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is located
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
+DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
+NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
 # servo settings a plan does not depend on
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
@@ -273,7 +275,7 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     cache: dict[tuple, tuple] = {}  # a method that differs only at run time navigates the same plan
     for name, kw in methods.items():
         kw = dict(kw)
-        planning = kw.pop("planning", {})
+        planning, navigation = kw.pop("planning", {}), kw.pop("navigation", {})
         for seg, (a, b) in enumerate(segments(n_segments, half)):
             m = load_mission(segment_mission(naip_mission(tmp, model, first, half), a, b, planning))
             m.settings = dataclasses.replace(m.settings, **kw)
@@ -294,7 +296,7 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                                  "reason": plan.reason})
                     continue
                 t1 = time.perf_counter()
-                res, _ = navigate_mission(wm, memory)
+                res, _ = navigate_mission(wm, memory, **navigation)
                 err = res.final_position_error
                 tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
                 rows.append({"method": name, "segment": seg, "year": year, "planned": True,
@@ -380,6 +382,12 @@ def main() -> None:
     methods = {k: METHODS[k] for k in args.methods.split(",")}
     mission_methods = methods | {f"{k}, {RATIO_LABEL}": METHODS[k] | {"planning": {"domain_ratio": RATIO}}
                                  for k in RATIO_METHODS if k in methods}
+    if FINAL in methods:  # and in 4 and 6 DoF (vx, vy, vz, wz; all), 4 DoF also without the altitude check
+        for dof in (4, 6):
+            mission_methods[f"{FINAL}, {RATIO_LABEL}, {dof} DoF"] = (
+                METHODS[FINAL] | {"dof": DOF[dof], "planning": {"domain_ratio": RATIO}})
+        mission_methods[NO_ALTITUDE] = mission_methods[f"{FINAL}, {RATIO_LABEL}, 4 DoF"] | {
+            "navigation": {"altitude_tolerance": None}}
     if BOOT in methods:  # and with the tighter ε_v
         mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
                                                              | {"planning": {"domain_ratio": RATIO}})
@@ -474,7 +482,7 @@ def main() -> None:
     print("\n## (e) 4 and 6 DoF: starts 40 m off, 20 m higher, up to ±10° of yaw (and ±3° of roll and "
           f"pitch in 6 DoF), {args.tasks} tasks per year\n")
     print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
-    for dof in ((0, 1, 2, 5), tuple(range(6))):
+    for dof in (DOF[4], DOF[6]):
         for name, kw in four.items():
             errs = []
             for year, world in worlds.items():
@@ -541,7 +549,7 @@ def main() -> None:
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
                          if r["method"] in ("GN", "GN, levels 3", "GN, bootstrap")))
     save("bench_crossdate", rows, summary=summary,
-         what=("NAIP 2009 model against each later summer (160×120, 2 DoF, 3.3 m/px): ZN, GZN, "
+         what=("NAIP 2009 model against each later summer (160×120, 2 DoF unless stated, 3.3 m/px): ZN, GZN, "
                "pyramid ZN, bootstrap + pyramid, pyramid MIND, bootstrap + pyramid MIND, and with the "
                "final registration (CFOG); single "
                "tasks, memory chains, planned missions, and where each feature's cost minimum lies"),

@@ -198,3 +198,28 @@ def test_an_element_found_here_overrules_the_place_test(wide_scene, camera):
     robot = KinematicRobot(lambda M: render(wide_scene, camera, M), nadir(-0.1, 0.5, 0.25))
     r = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=poses[-1])
     assert not r.completed and r.outcome.name == "LOST" and not r.lost_overrides, r.reason
+
+
+def test_a_task_that_converges_at_another_altitude_is_lost(scene, camera):
+    """4 DoF, a memory whose second image was seen from 24 % higher than its pose says (the plan
+    keeps the altitude): the robot climbs there, the image matches, but its own commands say the task
+    changed the altitude beyond the plan's change plus the bootstrap's scale range: lost after one
+    recovery, not a completion. With the pose that says the climb, or without the check, it
+    completes."""
+    low, high = nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.31)
+    images = [render(scene, camera, M)[0] for M in (low, high)]
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    out = {}
+    for label, said, kw in (("mislabelled", nadir(-0.095, 0.0, 0.25), {}),
+                            ("labelled", high, {}), ("unchecked", nadir(-0.095, 0.0, 0.25),
+                                                     {"altitude_tolerance": None})):
+        mem = SensoryMemory([matrix_to_pose(low), matrix_to_pose(said)], images, {}, {})
+        robot = KinematicRobot(lambda M: render(scene, camera, M), low)
+        out[label] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=high,
+                                             **kw)
+    lost = out["mislabelled"]
+    assert not lost.completed and "another scale" in lost.reason, lost.reason
+    # one recovery first: back to where the element's task began, its finest level (the same climb)
+    assert len(lost.recoveries) == 1 and "finest level" in lost.recoveries[0], lost.recoveries
+    for label in ("labelled", "unchecked"):
+        assert out[label].completed and out[label].final_position_error < 1e-3, (label, out[label].reason)

@@ -39,8 +39,8 @@ from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
-from .registration import bootstrap_gate, feature_search, reduced
-from .robots import FrameTap
+from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
+from .robots import FrameTap, Odometry
 from .servo import (
     Robot,
     ServoSettings,
@@ -57,6 +57,9 @@ LOST_CONTRAST = 0.5  # the calibrated lost check: least seen / predicted place c
 LOST_MIN_CORRELATION = 0.25  # ... and the least correlation with the element it needs [-1..1]
 COST_RATIO = 0.1  # "cost": switch when cost(current) < COST_RATIO * cost(next) [dimensionless]
 BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch); ρ: cost ratio [dimensionless]
+# The altitude check: an element's task may change the depth by the plan's change plus this fraction
+# of the element's depth, the scale range the bootstrap considers (registration.SCALE_HYPOTHESES).
+ALTITUDE_TOLERANCE = max(SCALE_HYPOTHESES) - 1.0
 
 
 @dataclass
@@ -349,6 +352,7 @@ def hybrid_servo_navigation(
     lost_ratio: float | None = LOST_RATIO,
     lost_contrast: float = LOST_CONTRAST,
     floor_patience: int | None = None,
+    altitude_tolerance: float | None = ALTITUDE_TOLERANCE,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -416,6 +420,16 @@ def hybrid_servo_navigation(
             but without the hop bound (the robot may have wandered off during the task), moves the
             robot and the element's task runs again; the lost check then decides again (logged in
             ``recoveries``).
+        altitude_tolerance: the **altitude check** (beyond the thesis; None disables it), with the
+            lost check on, where the task controls vz: the robot's own commands are integrated
+            (:class:`~servonav.robots.Odometry`, never a position in the world) and an element whose
+            task, from where the robot was when the element's first task started, moved the camera
+            along the optical axis of the mission's start (a nadir view, as the memory's) by more
+            than the plan's change in altitude to that element plus ``altitude_tolerance`` times its
+            depth is called lost: it converged at another scale,
+            where an image of the whole region seen from higher up can pass the place test
+            (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
+            Such an alarm gets the recovery too, but no override.
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -446,14 +460,21 @@ def hybrid_servo_navigation(
         res.trajectory.append(matrix_to_pose(truth()))
 
     tap = FrameTap(robot)
+    odometry = (Odometry(tap) if altitude_tolerance is not None and lost_ratio is not None
+                and 2 in settings.dof else None)
+    driven = odometry or tap  # what the tasks command
+    began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
     budget = max_iterations
     index = start_index
     recovered: set[int] = set()  # elements whose lost alarm has had its recovery
+    finest: set[int] = set()  # elements whose task runs again on its finest level only
     while True:
         last = index == n - 1
         st = settings
         if settings.bootstrap and settings.bootstrap_max is None:  # gate: the hop the plan expects
             st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
+        if index in finest:  # the altitude check's recovery (below)
+            st = dataclasses.replace(st, levels=1, bootstrap=False)
         if budget is not None:
             if budget <= 0:
                 res.outcome = Outcome.BUDGET
@@ -471,7 +492,9 @@ def hybrid_servo_navigation(
             if on_iteration is not None:
                 on_iteration(res.iterations + k, index, c, u)
 
-        r = positioning_task(tap, target(index), st, "navigability", log=False, law=law,
+        if odometry is not None:
+            began.setdefault(index, odometry.moved)
+        r = positioning_task(driven, target(index), st, "navigability", log=False, law=law,
                              on_iteration=log, stop=stop)
         res.iterations += r.iterations
         res.time_s += r.iterations * st.dt
@@ -484,22 +507,32 @@ def hybrid_servo_navigation(
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
         floor = floors[index] if floors is not None and lost_target is not None else None
-        why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
-                    lost_ratio if access.lost_check else None, lost_contrast, floor)
-        if why:
-            here = _found_here(tap.frame, target(index), st.feature)
-            if here:
+        why = scaled = None if odometry is None else _altitude(odometry, began[index], positions, index,
+                                                               target(index), altitude_tolerance)
+        if not why:
+            why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
+                        lost_ratio if access.lost_check else None, lost_contrast, floor)
+            if why and (here := _found_here(tap.frame, target(index), st.feature)):
                 res.lost_overrides.append(f"element {index}: {why}; but {here}")
                 why = None
         if not why and last and access.lost_check and lost_ratio is not None:
             why = _arrival(tap.frame, target(index), st.feature, res)
+        if scaled and index not in recovered:
+            # The element's coarse stages took the robot to another scale: back to where its task
+            # began, and the task again on its finest level.
+            recovered.add(index)
+            finest.add(index)
+            res.recoveries.append(f"element {index}: {why}; back to where its task began, on the finest "
+                                  "level")
+            odometry.go_to(began[index], st.dt)
+            continue
         if why and settings.bootstrap and index not in recovered and tap.frame is not None:
             twist, decision = bootstrap_twist(target(index), tap.frame,
                                               dataclasses.replace(st, bootstrap_max=None))
             if twist is not None:  # the recovery: register, move, run the element's task again
                 recovered.add(index)
                 res.recoveries.append(f"element {index}: {why}; {decision['reason']}")
-                tap.command(twist, st.dt)
+                driven.command(twist, st.dt)
                 continue
         if why:
             res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
@@ -547,6 +580,24 @@ def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[flo
         return None
 
     return stop
+
+
+def _altitude(odometry: Odometry, began: np.ndarray, positions: np.ndarray, index: int, target,
+              tolerance: float) -> str | None:
+    """The altitude check on element ``index`` (see :func:`hybrid_servo_navigation`): why the robot
+    is lost, or None."""
+    depth = getattr(target, "depth", None)
+    if depth is None:
+        return None
+    # Along the optical axis where the odometry began (the mission's start, a view like the memory's):
+    # the vertical, whatever the camera's tilt since.
+    moved = abs(float(odometry.moved[2, 3] - began[2, 3]))
+    planned = abs(float(positions[index, 2] - positions[index - 1, 2])) if index > 0 else 0.0
+    bound = planned + tolerance * depth
+    if moved <= bound:
+        return None
+    return (f"lost (its task moved the camera {moved:.3g} m vertically where the plan "
+            f"changes the altitude by {planned:.3g} m, beyond {bound:.3g} m: converged at another scale)")
 
 
 def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,

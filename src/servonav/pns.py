@@ -33,6 +33,7 @@ from .errors import InputError
 from .geometry import matrix_to_pose
 from .memory import SensoryMemory, camera_sensor, feature_info
 from .navigation import (
+    ALTITUDE_TOLERANCE,
     MemoryAccess,
     NavigationResult,
     evaluate_arrival,
@@ -219,14 +220,15 @@ def plan_mission_routes(mission, progress=None, cache_dir=None) -> tuple[list[Ro
 
 def navigate_mission(mission, memory: SensoryMemory, switching: str | None = None,
                      max_iterations: int | None = None, on_iteration=None,
-                     wrap_robot: Callable | None = None) -> tuple[NavigationResult, dict]:
+                     wrap_robot: Callable | None = None,
+                     altitude_tolerance: float | None = ALTITUDE_TOLERANCE) -> tuple[NavigationResult, dict]:
     """Experiment harness: the robot of ``[world]`` at ``mission.start`` (default: the first goal)
     navigates through ``memory``; returns the result and its navigation.json dictionary.
 
     The harness, not the navigation stage, reads the ground truth (trajectory, final error).
     ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder).
     ``switching`` (default ``[servo] switching``) names the memory access; ``"error"`` takes its
-    threshold from ``[ptr] eps_e``."""
+    threshold from ``[ptr] eps_e``; ``altitude_tolerance``: the navigation's altitude check (None: off)."""
     access = mission_access(mission, switching)
     world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
@@ -241,7 +243,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     with in_file(mission):
         res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
                                       truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
-                                      on_iteration=on_iteration)
+                                      on_iteration=on_iteration, altitude_tolerance=altitude_tolerance)
     tol = goal_tolerance(st)
     evaluate_arrival(res, tol)
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
