@@ -1,6 +1,7 @@
 """The calibrated lost check: a robot following a chain through a changed world is not lost, a robot
 in a false minimum still is; the calibration travels in the memory manifest (version 2)."""
 
+import dataclasses
 import json
 
 import numpy as np
@@ -205,21 +206,23 @@ def test_a_task_that_converges_at_another_altitude_is_lost(scene, camera):
     keeps the altitude): the robot climbs there, the image matches, but its own commands say the task
     changed the altitude beyond the plan's change plus the bootstrap's scale range: lost after one
     recovery, not a completion. With the pose that says the climb, or without the check, it
-    completes."""
+    completes (and without the bootstrap, whose scale range the check takes)."""
     low, high = nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.31)
     images = [render(scene, camera, M)[0] for M in (low, high)]
-    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400, bootstrap=True)
     out = {}
     for label, said, kw in (("mislabelled", nadir(-0.095, 0.0, 0.25), {}),
                             ("labelled", high, {}), ("unchecked", nadir(-0.095, 0.0, 0.25),
-                                                     {"altitude_tolerance": None})):
+                                                     {"altitude_tolerance": None}),
+                            ("plain", nadir(-0.095, 0.0, 0.25), {"bootstrap": False})):
         mem = SensoryMemory([matrix_to_pose(low), matrix_to_pose(said)], images, {}, {})
         robot = KinematicRobot(lambda M: render(scene, camera, M), low)
-        out[label] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, goal_wMc=high,
+        s = dataclasses.replace(st, bootstrap=kw.pop("bootstrap", True))
+        out[label] = hybrid_servo_navigation(robot, mem, camera, s, truth=robot.true_pose, goal_wMc=high,
                                              **kw)
     lost = out["mislabelled"]
     assert not lost.completed and "another scale" in lost.reason, lost.reason
     # one recovery first: back to where the element's task began, its finest level (the same climb)
     assert len(lost.recoveries) == 1 and "finest level" in lost.recoveries[0], lost.recoveries
-    for label in ("labelled", "unchecked"):
+    for label in ("labelled", "unchecked", "plain"):
         assert out[label].completed and out[label].final_position_error < 1e-3, (label, out[label].reason)

@@ -421,7 +421,8 @@ def hybrid_servo_navigation(
             robot and the element's task runs again; the lost check then decides again (logged in
             ``recoveries``).
         altitude_tolerance: the **altitude check** (beyond the thesis; None disables it), with the
-            lost check on, where the task controls vz: the robot's own commands are integrated
+            lost check and ``settings.bootstrap`` on (whose scale range it takes), where the task
+            controls vz: the robot's own commands are integrated
             (:class:`~servonav.robots.Odometry`, never a position in the world) and an element whose
             task, from where the robot was when the element's first task started, moved the camera
             along the optical axis of the mission's start (a nadir view, as the memory's) by more
@@ -461,7 +462,7 @@ def hybrid_servo_navigation(
 
     tap = FrameTap(robot)
     odometry = (Odometry(tap) if altitude_tolerance is not None and lost_ratio is not None
-                and 2 in settings.dof else None)
+                and settings.bootstrap and 2 in settings.dof else None)
     driven = odometry or tap  # what the tasks command
     began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
     budget = max_iterations
