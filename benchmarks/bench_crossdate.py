@@ -21,7 +21,8 @@ pixels (2 x 3.3 m) of the goal.
 (c) Missions (unless ``--no-missions``): bench_outdated's NAIP mission with goals ``--half`` x 2 apart,
     and ``--segments`` - 1 seeded goal pairs as far apart elsewhere on the scene, planned on the model
     with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
-    pyramid MIND), navigated in each world.
+    pyramid MIND), navigated in each world; the final-registration method also in 4 DoF (vx, vy, vz,
+    wz) and 6 DoF at domain_ratio RATIO, and in 4 DoF without the navigation's altitude check.
 (d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there).
