@@ -22,7 +22,8 @@ pixels (2 x 3.3 m) of the goal.
     and ``--segments`` - 1 seeded goal pairs as far apart elsewhere on the scene, planned on the model
     with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
     pyramid MIND), navigated in each world; the final-registration method also in 4 DoF (vx, vy, vz,
-    wz) and 6 DoF at domain_ratio RATIO, and in 4 DoF without the navigation's altitude check.
+    wz) and 6 DoF at domain_ratio RATIO, in 4 DoF without the navigation's altitude check and in 6 DoF
+    without its attitude hold.
 (d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there).
@@ -99,6 +100,7 @@ CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is loca
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
 DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
 NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
+NO_LEVEL = f"{FINAL}, {RATIO_LABEL}, 6 DoF, no attitude hold"  # missions (c): the navigation's hold off
 # servo settings a plan does not depend on
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
@@ -383,12 +385,14 @@ def main() -> None:
     methods = {k: METHODS[k] for k in args.methods.split(",")}
     mission_methods = methods | {f"{k}, {RATIO_LABEL}": METHODS[k] | {"planning": {"domain_ratio": RATIO}}
                                  for k in RATIO_METHODS if k in methods}
-    if FINAL in methods:  # and in 4 and 6 DoF (vx, vy, vz, wz; all), 4 DoF also without the altitude check
+    if FINAL in methods:  # and in 4 and 6 DoF, without the altitude check (4) and the attitude hold (6)
         for dof in (4, 6):
             mission_methods[f"{FINAL}, {RATIO_LABEL}, {dof} DoF"] = (
                 METHODS[FINAL] | {"dof": DOF[dof], "planning": {"domain_ratio": RATIO}})
         mission_methods[NO_ALTITUDE] = mission_methods[f"{FINAL}, {RATIO_LABEL}, 4 DoF"] | {
             "navigation": {"altitude_tolerance": None}}
+        mission_methods[NO_LEVEL] = mission_methods[f"{FINAL}, {RATIO_LABEL}, 6 DoF"] | {
+            "navigation": {"level_px": None}}
     if BOOT in methods:  # and with the tighter ε_v
         mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
                                                              | {"planning": {"domain_ratio": RATIO}})

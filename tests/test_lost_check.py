@@ -226,3 +226,27 @@ def test_a_task_that_converges_at_another_altitude_is_lost(scene, camera):
     assert len(lost.recoveries) == 1 and "finest level" in lost.recoveries[0], lost.recoveries
     for label in ("labelled", "unchecked", "plain"):
         assert out[label].completed and out[label].final_position_error < 1e-3, (label, out[label].reason)
+
+
+def test_a_6dof_task_that_converges_tilted_is_levelled(scene, camera):
+    """6 DoF with the bootstrap: the memory's second image was seen 3° tilted though its pose says
+    nadir (the plan's attitude). The robot matches it, tilted; its own commands say the camera is off
+    the plan's attitude by more than half a pixel's worth: the camera is levelled (position and yaw
+    kept) and the element's task runs again in 4 DoF, logged. Without the hold it ends tilted."""
+    from servonav.geometry import pose_to_matrix
+
+    first = nadir(-0.1, 0.0, 0.25)
+    tilted = nadir(-0.095, 0.0, 0.25) @ pose_to_matrix([0, 0, 0, np.deg2rad(3.0), 0, 0])
+    images = [render(scene, camera, M)[0] for M in (first, tilted)]
+    mem = SensoryMemory([matrix_to_pose(first), matrix_to_pose(nadir(-0.095, 0.0, 0.25))], images, {}, {})
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400, bootstrap=True)
+    out = {}
+    for hold in (True, False):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), first)
+        out[hold] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose,
+                                            level_px=0.5 if hold else None, lost_ratio=0.99)
+    tilt = {h: np.degrees(np.arccos(np.clip(r.final_wMc[2, 2] * -1.0, -1, 1))) for h, r in out.items()}
+    assert tilt[False] > 2.5, tilt
+    assert tilt[True] < 0.2, tilt
+    assert any("levelled" in line for line in out[True].recoveries), out[True].recoveries
+    assert not any("levelled" in line for line in out[False].recoveries)

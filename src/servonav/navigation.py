@@ -36,7 +36,7 @@ import numpy as np
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
 from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
-from .geometry import matrix_to_pose, pose_error, pose_to_matrix
+from .geometry import matrix_to_pose, pose_error, pose_to_matrix, rotation_from_thetau
 from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
@@ -60,6 +60,9 @@ BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch); ρ
 # The altitude check: an element's task may change the depth by the plan's change plus this fraction
 # of the element's depth, the scale range the bootstrap considers (registration.SCALE_HYPOTHESES).
 ALTITUDE_TOLERANCE = max(SCALE_HYPOTHESES) - 1.0
+# The attitude hold (6 DoF): level where the tilt from the plan's attitude moves the view by more than
+# this many pixels (tilt > LEVEL_PX / f).
+LEVEL_PX = 0.5
 
 
 @dataclass
@@ -353,6 +356,7 @@ def hybrid_servo_navigation(
     lost_contrast: float = LOST_CONTRAST,
     floor_patience: int | None = None,
     altitude_tolerance: float | None = ALTITUDE_TOLERANCE,
+    level_px: float | None = LEVEL_PX,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -431,6 +435,16 @@ def hybrid_servo_navigation(
             where an image of the whole region seen from higher up can pass the place test
             (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
             Such an alarm gets the recovery too, but no override.
+        level_px: the **attitude hold** (beyond the thesis; None disables it), where the altitude
+            check's odometry runs and the task controls roll and pitch: across dates the servo's
+            minimum trades tilt for translation (a tilt θ moves the view by about ``Z tan θ``: 1° is
+            4 m at 250 m), which no image test sees; so where an element's task converged with the
+            camera tilted from the plan's attitude (the element's, relative to element 0's, against
+            the odometry since the mission's start, which takes the robot to start in the memory's
+            attitude, as the missions' ``[start]`` poses do; an IMU's gravity would not need it) by
+            more than ``level_px`` pixels' worth (tilt > ``level_px`` / f), the camera is levelled,
+            keeping its position and yaw, and the element's task runs again on its finest level in
+            4 DoF (vx, vy, vz, wz), once per element (logged in ``recoveries``).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -469,6 +483,8 @@ def hybrid_servo_navigation(
     index = start_index
     recovered: set[int] = set()  # elements whose lost alarm has had its recovery
     finest: set[int] = set()  # elements whose task runs again on its finest level only
+    levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, in 4 DoF
+    attitude0 = np.asarray(pose_to_matrix(memory.poses[0]))[:3, :3]
     while True:
         last = index == n - 1
         st = settings
@@ -476,6 +492,9 @@ def hybrid_servo_navigation(
             st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
         if index in finest:  # the altitude check's recovery (below)
             st = dataclasses.replace(st, levels=1, bootstrap=False)
+        if index in levelled:
+            st = dataclasses.replace(st, levels=1, bootstrap=False,
+                                     dof=tuple(d for d in st.dof if d not in (3, 4)))
         if budget is not None:
             if budget <= 0:
                 res.outcome = Outcome.BUDGET
@@ -507,6 +526,13 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
+        if level_px is not None and odometry is not None and index not in levelled:
+            level = _level(odometry, attitude0, memory.poses[index], target(index), st.dof, level_px)
+            if level is not None:  # the attitude hold: levelled, the element's task again in 4 DoF
+                levelled.add(index)
+                res.recoveries.append(f"element {index}: {level[1]}")
+                odometry.go_to(level[0], st.dt)
+                continue
         floor = floors[index] if floors is not None and lost_target is not None else None
         why = scaled = None if odometry is None else _altitude(odometry, began[index], positions, index,
                                                                target(index), altitude_tolerance)
@@ -581,6 +607,26 @@ def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[flo
         return None
 
     return stop
+
+
+def _level(odometry: Odometry, attitude0: np.ndarray, pose, target, dof: tuple[int, ...],
+           level_px: float) -> tuple[np.ndarray, str] | None:
+    """The attitude hold on an element (see :func:`hybrid_servo_navigation`): where the camera (its
+    commands integrated since the mission's start) is tilted from the plan's attitude by more than
+    ``level_px`` pixels' worth, the odometry pose that levels it, keeping its position and yaw, and the
+    log line; else None."""
+    camera = getattr(target, "camera", None)
+    if camera is None or 3 not in dof or 4 not in dof:
+        return None
+    plan = attitude0.T @ np.asarray(pose_to_matrix(pose))[:3, :3]  # the element's, from element 0's
+    rel = plan.T @ odometry.moved[:3, :3]
+    tilt = float(np.arccos(np.clip(rel[2, 2], -1.0, 1.0)))
+    if tilt <= level_px / camera.fx:
+        return None
+    level = odometry.moved.copy()
+    level[:3, :3] = plan @ rotation_from_thetau([0.0, 0.0, float(np.arctan2(rel[1, 0], rel[0, 0]))])
+    return level, (f"tilted {np.degrees(tilt):.2g} deg from the plan's attitude (over {level_px:g} px): "
+                   "levelled, the task again in 4 DoF")
 
 
 def _altitude(odometry: Odometry, began: np.ndarray, positions: np.ndarray, index: int, target,

@@ -34,6 +34,7 @@ from .geometry import matrix_to_pose
 from .memory import SensoryMemory, camera_sensor, feature_info
 from .navigation import (
     ALTITUDE_TOLERANCE,
+    LEVEL_PX,
     MemoryAccess,
     NavigationResult,
     evaluate_arrival,
@@ -221,14 +222,16 @@ def plan_mission_routes(mission, progress=None, cache_dir=None) -> tuple[list[Ro
 def navigate_mission(mission, memory: SensoryMemory, switching: str | None = None,
                      max_iterations: int | None = None, on_iteration=None,
                      wrap_robot: Callable | None = None,
-                     altitude_tolerance: float | None = ALTITUDE_TOLERANCE) -> tuple[NavigationResult, dict]:
+                     altitude_tolerance: float | None = ALTITUDE_TOLERANCE,
+                     level_px: float | None = LEVEL_PX) -> tuple[NavigationResult, dict]:
     """Experiment harness: the robot of ``[world]`` at ``mission.start`` (default: the first goal)
     navigates through ``memory``; returns the result and its navigation.json dictionary.
 
     The harness, not the navigation stage, reads the ground truth (trajectory, final error).
     ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder).
     ``switching`` (default ``[servo] switching``) names the memory access; ``"error"`` takes its
-    threshold from ``[ptr] eps_e``; ``altitude_tolerance``: the navigation's altitude check (None: off)."""
+    threshold from ``[ptr] eps_e``; ``altitude_tolerance``, ``level_px``: the navigation's altitude
+    check and attitude hold (None: off)."""
     access = mission_access(mission, switching)
     world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
@@ -243,7 +246,8 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     with in_file(mission):
         res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
                                       truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
-                                      on_iteration=on_iteration, altitude_tolerance=altitude_tolerance)
+                                      on_iteration=on_iteration, altitude_tolerance=altitude_tolerance,
+                                      level_px=level_px)
     tol = goal_tolerance(st)
     evaluate_arrival(res, tol)
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
