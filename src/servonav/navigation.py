@@ -435,8 +435,9 @@ def hybrid_servo_navigation(
             where an image of the whole region seen from higher up can pass the place test
             (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
             Such an alarm gets the recovery too, but no override.
-        level_px: the **attitude hold** (beyond the thesis; None disables it), where the altitude
-            check's odometry runs and the task controls roll and pitch: across dates the servo's
+        level_px: the **attitude hold** (beyond the thesis; None disables it), with the lost check
+            and ``settings.bootstrap`` on, where the task controls roll and pitch (the altitude
+            check's odometry): across dates the servo's
             minimum trades tilt for translation (a tilt θ moves the view by about ``Z tan θ``: 1° is
             4 m at 250 m), which no image test sees; so where an element's task converged with the
             camera tilted from the plan's attitude (the element's, relative to element 0's, against
@@ -475,8 +476,8 @@ def hybrid_servo_navigation(
         res.trajectory.append(matrix_to_pose(truth()))
 
     tap = FrameTap(robot)
-    odometry = (Odometry(tap) if altitude_tolerance is not None and lost_ratio is not None
-                and settings.bootstrap and 2 in settings.dof else None)
+    odometry = (Odometry(tap) if (altitude_tolerance is not None or level_px is not None)
+                and lost_ratio is not None and settings.bootstrap and 2 in settings.dof else None)
     driven = odometry or tap  # what the tasks command
     began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
     budget = max_iterations
@@ -534,8 +535,8 @@ def hybrid_servo_navigation(
                 odometry.go_to(level[0], st.dt)
                 continue
         floor = floors[index] if floors is not None and lost_target is not None else None
-        why = scaled = None if odometry is None else _altitude(odometry, began[index], positions, index,
-                                                               target(index), altitude_tolerance)
+        why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
+            odometry, began[index], positions, index, target(index), altitude_tolerance))
         if not why:
             why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
                         lost_ratio if access.lost_check else None, lost_contrast, floor)
