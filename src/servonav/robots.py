@@ -49,8 +49,8 @@ class FrameTap(RobotWrapper):
 
 class Odometry(RobotWrapper):
     """Integrates the commands it forwards: ``moved`` is the camera's displacement (4, 4) since the
-    wrapper was made, as commanded (the robot's own odometry over the tens of metres of one task,
-    never a position in the world); :meth:`go_to` commands the robot back to an earlier ``moved``."""
+    wrapper was made, as commanded (the robot's own odometry over one task or one mission, never a
+    position in the world); :meth:`go_to` commands the robot back to an earlier ``moved``."""
 
     def __init__(self, robot) -> None:
         super().__init__(robot)

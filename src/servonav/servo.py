@@ -480,8 +480,9 @@ def positioning_task(
         return _finish(res, truth, goal_wMc, t0)
     ladder = CoarseToFine(target, law, settings)
     restarts = settings.final_registration != "none" and settings.final_registration_restart
-    if restarts:
+    if restarts and not isinstance(robot, Odometry):  # (the navigation's, where it runs one)
         robot = Odometry(robot)  # the commands integrated: the restart's and the guard's odometry
+    began = robot.moved if restarts else None  # where the task started, in the odometry's frame
     d_start: float | None = None
     cost_ref: float | None = None  # the early exit's reference: the level's first cost
     rising, stalled, prev_cost = 0, 0, np.inf
@@ -585,12 +586,12 @@ def positioning_task(
         bound = settings.bootstrap_max
         if bound is None or not restarts:
             continue
-        if not ladder.finest and (away := _distance(robot.moved, np.eye(4))) > bound:
+        if not ladder.finest and (away := _distance(robot.moved, began)) > bound:
             # A coarse level has carried the robot beyond the displacement the plan expects: it is
             # converging on another place. Back to where the task started, on the finest level.
             res.coarse_return = {"iteration": k + 1, "level": ladder.index, "bound_m": bound,
                                  "displacement_m": away}
-            robot.go_to(np.eye(4), settings.dt)
+            robot.go_to(began, settings.dt)
             ladder.finest_only()
             rising, prev_cost, cost_ref = 0, np.inf, None
         elif restart is not None and restart.open and (away := _distance(robot.moved, restart.left)) > bound:
