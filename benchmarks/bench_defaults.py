@@ -25,11 +25,11 @@ import time
 from pathlib import Path
 
 from _results import save
-from bench_missions import HALF, NAIP, missions, write
+from bench_missions import HALF, NAIP, missions, run, write
 
 from servonav.apps.demo import install_demo
 from servonav.mission import load_mission
-from servonav.pns import mission_domain, navigate_mission, plan_mission
+from servonav.pns import mission_domain
 
 VARIANTS = {
     "plain (thesis)": "",
@@ -45,23 +45,6 @@ def demo_file(tmp: Path, servo: str) -> Path:
     text = path.read_text()
     path.write_text(re.sub(r"^\[servo\]\n", lambda m: m.group(0) + servo + "\n", text, count=1, flags=re.M))
     return path
-
-
-def one(path: Path, scale: float) -> dict:
-    """Plan and navigate one mission file; its row (lengths in m, times in s)."""
-    m = load_mission(path)
-    t0 = time.perf_counter()
-    plan, memory = plan_mission(m)
-    plan_s = time.perf_counter() - t0
-    pj = plan.to_json()
-    row = {"d_min_m": pj["d_min_m"], "memory": pj["memory_size"], "edges_rejected": pj["edges_rejected"],
-           "planning_s": plan_s, "dof": len(m.settings.dof), "image": f"{m.camera.width}x{m.camera.height}",
-           "workers": plan.workers, "scale": scale}
-    if memory is None:
-        return row | {"reached": False, "reason": plan.reason, "iterations": 0, "navigation_s": 0.0}
-    res, _ = navigate_mission(m, memory)
-    return row | {"reached": bool(res.reached_goal), "final_error_m": res.final_position_error,
-                  "iterations": res.iterations, "navigation_s": res.seconds, "reason": res.reason}
 
 
 def main() -> None:
@@ -94,13 +77,13 @@ def main() -> None:
             else:
                 scale = kw.get("scale", 1.0)
                 path = write(tmp, name, half, delta, servo=servo, **kw)
-            r = {"variant": variant, "mission": name} | one(path, scale)
+            r = {"variant": variant, "mission": name} | run(path, scale)[0]
             rows.append(r)
             k = 1e3 / scale
             err = "—" if r.get("final_error_m") is None else f"{r['final_error_m'] * k:.3f}"
             print(f"| {variant} | {name} | {r['d_min_m'] * k:.1f} | {r['memory']} | {r['planning_s']:.1f} | "
-                  f"{'yes' if r['reached'] else 'no'} | {err} | {r['iterations']} | "
-                  f"{r['navigation_s']:.1f} |", flush=True)
+                  f"{'yes' if r['reached'] else 'no'} | {err} | {r.get('iterations', 0)} | "
+                  f"{r.get('navigation_s', 0.0):.1f} |", flush=True)
         save_rows(rows, args, time.perf_counter() - t_all)
     print(f"\n{summary(rows)}\ntotal {time.perf_counter() - t_all:.0f} s")
 
@@ -115,13 +98,14 @@ def summary(rows: list[dict]) -> str:
         if not rs:
             continue
         dom = next(r for r in rows if r["variant"] == variant and r["mission"] == "domains")
-        secs = sum(r["planning_s"] + r["navigation_s"] for r in rs) + dom["planning_s"]
+        secs = sum(r["planning_s"] + r.get("navigation_s", 0.0) for r in rs) + dom["planning_s"]
         base = base or secs
         six = [r for r in rs if r["dof"] == 6]
         high = sum(r["planning_s"] for r in rs if r["dof"] > 2)
-        parts.append(f"{variant}: {sum(r['reached'] for r in rs)}/{len(rs)} reached, "
+        its = statistics.median(r.get("iterations", 0) for r in rs)
+        parts.append(f"{variant}: {sum(bool(r['reached']) for r in rs)}/{len(rs)} reached, "
                      f"{sum(r['memory'] for r in rs)} images, {secs:.0f} s ({secs / base:.2f}x; 4 + 6 DoF "
-                     f"planning {high:.1f} s), median {statistics.median(r['iterations'] for r in rs):.0f} "
+                     f"planning {high:.1f} s), median {its:.0f} "
                      f"iterations, d_min 2 DoF {dom['hybrid_d_min_m'] * 1e3:.0f} mm"
                      + (f", 6 DoF {six[0]['d_min_m'] * 1e3:.0f} mm" if six else ""))
     return "; ".join(parts) + f" (160×120 bench missions and the 320×240 demo, {os.cpu_count()} CPUs)"
