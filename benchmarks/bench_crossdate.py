@@ -149,26 +149,29 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
     out = {}
     for off in offsets:
         rng = np.random.default_rng(seed)
-        errs, iters, secs, refused = [], 0, 0.0, 0
+        errs, ends, iters, secs, refused = [], [], 0, 0.0, 0
         for goal in random_goals(m.scene, view, off, n, rng):
             a = rng.uniform(0, 2 * np.pi)
             start = goal.copy()
             start[:2, 3] += off * np.array([np.cos(a), np.sin(a)])
             r = hybrid_task(m, settings, goal, start)
             errs.append(r.position_error)
+            ends.append([float(v) for v in r.final_wMc[:2, 3] - goal[:2, 3]])
             iters += r.iterations
             secs += r.seconds
             refused += bool(r.bootstrap is not None and not r.bootstrap.get("applied"))
         errs = np.asarray(errs)
         out[off] = {"success": float(np.mean(errs < tol)), "success_3px": float(np.mean(errs < 1.5 * tol)),
                     "median_error_m": float(np.median(errs)),
-                    "ms": 1e3 * secs / max(iters, 1), "bootstrap_refused": refused, "tasks": n}
+                    "ms": 1e3 * secs / max(iters, 1), "bootstrap_refused": refused, "tasks": n,
+                    "ends_m": ends}
     return out
 
 
-def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0) -> list[float]:
-    """What the data allows: for the single tasks' goals, the distance (m) from the goal to the
-    minimum of the feature's cost of the world against the model's goal image over a ``reach`` x
+def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0
+            ) -> list[tuple[float, float]]:
+    """What the data allows: for the single tasks' goals, where (dx, dy, m from the goal) the
+    feature's cost of the world against the model's goal image is least over a ``reach`` x
     ``reach`` grid (``step`` m) of positions around it. The two years' content registration and the
     changes between them put it there; no method that minimises this cost ends nearer."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
@@ -189,8 +192,26 @@ def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: 
                 c = float(np.dot(e, e)) / max(int(common.sum()), 1)
                 if c < best:
                     best, where = c, (dx, dy)
-        out.append(float(np.hypot(*where)))
+        out.append((float(where[0]), float(where[1])))
     return out
+
+
+def data_limited(rows: list[dict], method: str, feature: str, tol: float) -> tuple[int, int] | None:
+    """Of ``method``'s single tasks from a quarter of the view (whose goals are the ceiling's) that end
+    beyond ``tol`` of the goal: how many, and how many of them end within ``tol`` of where the
+    ``feature``'s cost is least (:func:`ceiling`), i.e. on the data's own content minimum."""
+    minima = {r["year"]: r["minima_m"] for r in rows if r["part"] == "ceiling" and r["feature"] == feature}
+    fails = near = 0
+    for r in rows:
+        if r["part"] != "single" or r["method"] != method or r["offset_fraction"] != 0.25:
+            continue
+        if r["year"] not in minima:
+            return None
+        for end, low in zip(r["ends_m"], minima[r["year"]], strict=True):
+            if np.hypot(*end) >= tol:
+                fails += 1
+                near += bool(np.hypot(end[0] - low[0], end[1] - low[1]) < tol)
+    return fails, near
 
 
 def polyline(start_xy, heading: float, spacing: float, hops: int, rng) -> list[np.ndarray]:
@@ -475,11 +496,18 @@ def main() -> None:
         dists = []
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
-            d = ceiling(m, FeatureSpec(kind, 1.0), args.tasks, seed=int(year))
+            where = ceiling(m, FeatureSpec(kind, 1.0), args.tasks, seed=int(year))
+            d = [float(np.hypot(*w)) for w in where]
             dists += d
-            rows.append({"part": "ceiling", "feature": kind, "year": year, "distances_m": d})
+            rows.append({"part": "ceiling", "feature": kind, "year": year, "distances_m": d,
+                         "minima_m": [list(w) for w in where]})
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
+    limited = data_limited(rows, FINAL, "cfog", 2 * z / fx)
+    if limited:
+        print(f"\n{FINAL}, single tasks from 1/4 view ending beyond 2 px: {limited[0]}, of which "
+              f"{limited[1]} within 2 px of where the data's CFOG cost is least (the years' content "
+              "there, not the goal's coordinates)", flush=True)
 
     four = {k: methods[k] for k in FOUR_DOF if k in methods}
     if BOOT in methods:
@@ -539,6 +567,8 @@ def main() -> None:
                + f" (within 3 px: {BOOT} {rate(single, BOOT, 'success_3px')}, "
                + f"{FINAL} {rate(single, FINAL, 'success_3px')}; cost minimum within 2 px: "
                + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ceil.items()) + ")"
+               + (f"; {FINAL} single tasks ending beyond 2 px: {limited[0]}, {limited[1]} of them within "
+                  "2 px of the data's CFOG cost minimum" if limited else "")
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
                    f"{k} {reached(mis, k, 'reached_2px')}" for k in mission_names)) if mis else "")
