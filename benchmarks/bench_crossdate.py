@@ -28,7 +28,9 @@ pixels (2 x 3.3 m) of the goal.
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there).
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
-    of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3.
+    of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3; in 6
+    DoF the final-registration method also on a robot with an IMU (gravity to 0.2°, σ per axis) and
+    the task's attitude hold (servo.level_twist).
 (f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
     variants.
 
@@ -63,7 +65,7 @@ from servonav.pns import (
     plan_mission,  # noqa: E402
 )
 from servonav.render import render  # noqa: E402
-from servonav.servo import CoarseToFine, current_error, make_target, positioning_task  # noqa: E402
+from servonav.servo import LEVEL_PX, CoarseToFine, current_error, make_target, positioning_task  # noqa: E402
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
 
 YEARS = "2010,2012,2014,2015,2016,2017,2018,2019,2020"
@@ -101,6 +103,8 @@ FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
 DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
 NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
 NO_LEVEL = f"{FINAL}, {RATIO_LABEL}, 6 DoF, no attitude hold"  # missions (c): the navigation's hold off
+IMU_SIGMA = np.deg2rad(0.2)  # (e), 6 DoF: a robot whose IMU reads gravity to 0.2° (σ per axis) ...
+IMU_HOLD = f"{FINAL}, IMU (0.2°) attitude hold"  # ... and the task's attitude hold
 # servo settings a plan does not depend on
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
@@ -132,13 +136,15 @@ def random_goals(scene, view: tuple[float, float], margin: float, n: int, rng) -
             for _ in range(n)]
 
 
-def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray):
+def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray, imu: float | None = None, seed: int = 0):
     """One hybrid task: the target rendered from the model at ``goal``, the robot in the world from
-    ``start``, to the navigability criterion."""
+    ``start``, to the navigability criterion; with ``imu`` (its σ, rad) the robot has an IMU and the
+    task the attitude hold."""
     cam = m.camera
     target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
-    robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start)
-    return positioning_task(robot, target, settings, "navigability", goal, robot.true_pose, log=False)
+    robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start, imu=imu, imu_seed=seed)
+    return positioning_task(robot, target, settings, "navigability", goal, robot.true_pose, log=False,
+                            level_px=None if imu is None else LEVEL_PX)
 
 
 def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[float, dict]:
@@ -338,9 +344,11 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
 
 
 def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float = 40.0,
-              climb: float = 20.0, yaw_deg: float = 10.0, tilt_deg: float = 3.0) -> list[float]:
+              climb: float = 20.0, yaw_deg: float = 10.0, tilt_deg: float = 3.0,
+              imu: float | None = None) -> list[float]:
     """Final errors (m) of hybrid tasks in ``dof`` (4: vx, vy, vz, wz; 6: all) from ``off`` m away,
-    ``climb`` m higher, up to ±``yaw_deg`` of yaw and, in 6 DoF, ±``tilt_deg`` of roll and pitch."""
+    ``climb`` m higher, up to ±``yaw_deg`` of yaw and, in 6 DoF, ±``tilt_deg`` of roll and pitch;
+    with ``imu`` (σ, rad), the robot's IMU and the task's attitude hold."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     st = dataclasses.replace(settings, dof=dof)
     rng = np.random.default_rng(seed)
@@ -351,7 +359,7 @@ def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float =
         start = goal.copy()
         start[:3, 3] += (off * np.cos(a), off * np.sin(a), climb)
         start = start @ pose_to_matrix([0, 0, 0, tilt[0], tilt[1], yaw])
-        out.append(hybrid_task(m, st, goal, start).position_error)
+        out.append(hybrid_task(m, st, goal, start, imu, seed=len(out)).position_error)
     return out
 
 
@@ -515,17 +523,19 @@ def main() -> None:
     print("\n## (e) 4 and 6 DoF: starts 40 m off, 20 m higher, up to ±10° of yaw (and ±3° of roll and "
           f"pitch in 6 DoF), {args.tasks} tasks per year\n")
     print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
-    for dof in (DOF[4], DOF[6]):
-        for name, kw in four.items():
-            errs = []
-            for year, world in worlds.items():
-                m = load_mission(naip_mission(tmp, model, world, args.half))
-                errs += dof_tasks(m, dataclasses.replace(m.settings, **kw), args.tasks,
-                                  seed=int(year) + 7, dof=dof)
-            rows.append({"part": "dof", "method": name, "dof": len(dof), "errors_m": errs})
-            e = np.asarray(errs)
-            print(f"| {name} | {len(dof)} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
-                  f"{np.median(e):.1f} m |", flush=True)
+    runs = [(dof, name, kw, None) for dof in (DOF[4], DOF[6]) for name, kw in four.items()]
+    if FINAL in methods:  # and a robot with an IMU: the lone task's attitude hold
+        runs.append((DOF[6], IMU_HOLD, METHODS[FINAL], IMU_SIGMA))
+    for dof, name, kw, imu in runs:
+        errs = []
+        for year, world in worlds.items():
+            m = load_mission(naip_mission(tmp, model, world, args.half))
+            errs += dof_tasks(m, dataclasses.replace(m.settings, **kw), args.tasks,
+                              seed=int(year) + 7, dof=dof, imu=imu)
+        rows.append({"part": "dof", "method": name, "dof": len(dof), "errors_m": errs})
+        e = np.asarray(errs)
+        print(f"| {name} | {len(dof)} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
+              f"{np.median(e):.1f} m |", flush=True)
 
     print("\n## (f) ViSP scenario (bench_servo: Klimt, 320 x 240, 6 DoF, λ = 1.2, to 0.5 mm / 0.5 mrad)\n")
     print("| law | converged | iterations | ms/iteration |\n|---|---|---|---|")

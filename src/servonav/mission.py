@@ -132,6 +132,7 @@ class WorldTable(_Strict):
     reach_m: Positive | None = None  # kinematic arm workspace: radius around base
     base: tuple[Finite, Finite, Finite] | None = None
     tilt_limit_rad: Positive | None = None  # kinematic arm wrist range: max optical-axis tilt from nadir
+    imu_std_deg: NonNegative | None = None  # kinematic: an IMU reads gravity to this σ per axis (deg)
     latency_s: NonNegative | None = None
     latency_std_s: NonNegative | None = None
     wind_std: NonNegative | None = None

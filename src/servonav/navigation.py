@@ -36,17 +36,21 @@ import numpy as np
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
 from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
-from .geometry import matrix_to_pose, pose_error, pose_to_matrix, rotation_from_thetau
+from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
 from .robots import FrameTap, Odometry
 from .servo import (
+    GRAVITY,
+    LEVEL_PX,
     Robot,
     ServoSettings,
     ServoTarget,
     Target,
     bootstrap_twist,
+    level_twist,
+    levelled_settings,
     make_target,
     positioning_task,
 )
@@ -60,9 +64,6 @@ BLEND_RATIOS = (0.15, 0.05)  # "blend": α = 0 at ρ_hi, 1 at ρ_lo (switch); ρ
 # The altitude check: an element's task may change the depth by the plan's change plus this fraction
 # of the element's depth, the scale range the bootstrap considers (registration.SCALE_HYPOTHESES).
 ALTITUDE_TOLERANCE = max(SCALE_HYPOTHESES) - 1.0
-# The attitude hold (6 DoF): level where the tilt from the plan's attitude moves the view by more than
-# this many pixels (tilt > LEVEL_PX / f).
-LEVEL_PX = 0.5
 
 
 @dataclass
@@ -435,17 +436,16 @@ def hybrid_servo_navigation(
             where an image of the whole region seen from higher up can pass the place test
             (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
             Such an alarm gets the recovery too, but no override.
-        level_px: the **attitude hold** (beyond the thesis; None disables it), with the lost check
-            and ``settings.bootstrap`` on, where the task controls roll and pitch (the altitude
-            check's odometry): across dates the servo's
-            minimum trades tilt for translation (a tilt θ moves the view by about ``Z tan θ``: 1° is
-            4 m at 250 m), which no image test sees; so where an element's task converged with the
-            camera tilted from the plan's attitude (the element's, relative to element 0's, against
-            the odometry since the mission's start, which takes the robot to start in the memory's
-            attitude, as the missions' ``[start]`` poses do; an IMU's gravity would not need it) by
-            more than ``level_px`` pixels' worth (tilt > ``level_px`` / f), the camera is levelled,
-            keeping its position and yaw, and the element's task runs again on its finest level in
-            4 DoF (vx, vy, vz, wz), once per element (logged in ``recoveries``).
+        level_px: the **attitude hold** (beyond the thesis; None disables it;
+            :func:`~servonav.servo.level_twist`) where the task controls roll and pitch and gravity
+            is known: from the robot's IMU (``gravity_direction()``), else, with the lost check and
+            ``settings.bootstrap`` on, from the altitude check's odometry, which takes the robot to
+            start in the memory's first attitude (as the missions' ``[start]`` poses do). Across dates
+            the servo's minimum trades tilt for translation, which no image test sees; where an
+            element's task converged with the camera tilted from the element's attitude by more
+            than ``level_px`` pixels' worth (tilt > ``level_px`` / f), the camera is levelled, keeping
+            its position and yaw, and the element's task runs again on its finest level in 4 DoF
+            (vx, vy, vz, wz), once per element (logged in ``recoveries``).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -476,7 +476,9 @@ def hybrid_servo_navigation(
         res.trajectory.append(matrix_to_pose(truth()))
 
     tap = FrameTap(robot)
-    odometry = (Odometry(tap) if (altitude_tolerance is not None or level_px is not None)
+    # The robot is taken to start in the memory's first attitude: the odometry carries gravity from it.
+    odometry = (Odometry(tap, np.asarray(pose_to_matrix(memory.poses[0]))[:3, :3].T @ GRAVITY)
+                if (altitude_tolerance is not None or level_px is not None)
                 and lost_ratio is not None and settings.bootstrap and 2 in settings.dof else None)
     driven = odometry or tap  # what the tasks command
     began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
@@ -485,7 +487,6 @@ def hybrid_servo_navigation(
     recovered: set[int] = set()  # elements whose lost alarm has had its recovery
     finest: set[int] = set()  # elements whose task runs again on its finest level only
     levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, in 4 DoF
-    attitude0 = np.asarray(pose_to_matrix(memory.poses[0]))[:3, :3]
     while True:
         last = index == n - 1
         st = settings
@@ -494,8 +495,7 @@ def hybrid_servo_navigation(
         if index in finest:  # the altitude check's recovery (below)
             st = dataclasses.replace(st, levels=1, bootstrap=False)
         if index in levelled:
-            st = dataclasses.replace(st, levels=1, bootstrap=False,
-                                     dof=tuple(d for d in st.dof if d not in (3, 4)))
+            st = levelled_settings(st)
         if budget is not None:
             if budget <= 0:
                 res.outcome = Outcome.BUDGET
@@ -527,13 +527,14 @@ def hybrid_servo_navigation(
         if not r.converged:
             res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
             break
-        if level_px is not None and odometry is not None and index not in levelled:
-            level = _level(odometry, attitude0, memory.poses[index], target(index), st.dof, level_px)
-            if level is not None:  # the attitude hold: levelled, the element's task again in 4 DoF
-                levelled.add(index)
-                res.recoveries.append(f"element {index}: {level[1]}")
-                odometry.go_to(level[0], st.dt)
-                continue
+        level = (None if level_px is None or index in levelled
+                 else level_twist(driven, target(index), st.dof, level_px, st.dt))
+        if level is not None:  # the attitude hold: levelled, the element's task again in 4 DoF
+            levelled.add(index)
+            res.recoveries.append(f"element {index}: {level[1]}")
+            driven.command(level[0], st.dt)
+            res.iterations += 1
+            continue
         floor = floors[index] if floors is not None and lost_target is not None else None
         why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
             odometry, began[index], positions, index, target(index), altitude_tolerance))
@@ -608,26 +609,6 @@ def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[flo
         return None
 
     return stop
-
-
-def _level(odometry: Odometry, attitude0: np.ndarray, pose, target, dof: tuple[int, ...],
-           level_px: float) -> tuple[np.ndarray, str] | None:
-    """The attitude hold on an element (see :func:`hybrid_servo_navigation`): where the camera (its
-    commands integrated since the mission's start) is tilted from the plan's attitude by more than
-    ``level_px`` pixels' worth, the odometry pose that levels it, keeping its position and yaw, and the
-    log line; else None."""
-    camera = getattr(target, "camera", None)
-    if camera is None or 3 not in dof or 4 not in dof:
-        return None
-    plan = attitude0.T @ np.asarray(pose_to_matrix(pose))[:3, :3]  # the element's, from element 0's
-    rel = plan.T @ odometry.moved[:3, :3]
-    tilt = float(np.arccos(np.clip(rel[2, 2], -1.0, 1.0)))
-    if tilt <= level_px / camera.fx:
-        return None
-    level = odometry.moved.copy()
-    level[:3, :3] = plan @ rotation_from_thetau([0.0, 0.0, float(np.arctan2(rel[1, 0], rel[0, 0]))])
-    return level, (f"tilted {np.degrees(tilt):.2g} deg from the plan's attitude (over {level_px:g} px): "
-                   "levelled, the task again in 4 DoF")
 
 
 def _altitude(odometry: Odometry, began: np.ndarray, positions: np.ndarray, index: int, target,

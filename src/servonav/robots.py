@@ -2,7 +2,8 @@
 
 A robot is anything with ``image() -> (image, mask) | None``, ``command(twist, dt)`` (a camera-frame
 twist ``(6,)`` in m/s and rad/s held for ``dt`` seconds) and optionally ``fault`` (a str once it cannot
-go on); see :class:`servonav.servo.Robot`. A wrapper forwards all three and changes one; it has no
+go on) and ``gravity_direction() -> (3,) | None`` (an IMU's: the unit direction of gravity in the
+camera frame); see :class:`servonav.servo.Robot`. A wrapper forwards them and changes one; it has no
 ``true_pose``, so code that only holds a wrapper cannot read the ground truth.
 """
 
@@ -30,6 +31,15 @@ class RobotWrapper:
     def command(self, twist: np.ndarray, dt: float) -> None:
         self.robot.command(twist, dt)
 
+    def gravity_direction(self) -> np.ndarray | None:
+        return gravity_direction(self.robot)
+
+
+def gravity_direction(robot) -> np.ndarray | None:
+    """``robot.gravity_direction()`` (unit, in the camera frame: an IMU's), or None: no IMU."""
+    measure = getattr(robot, "gravity_direction", None)
+    return None if measure is None else measure()
+
 
 class FrameTap(RobotWrapper):
     """Remembers the last frame the robot gave (``frame``: ``(image (H, W) float32, mask (H, W)
@@ -50,11 +60,22 @@ class FrameTap(RobotWrapper):
 class Odometry(RobotWrapper):
     """Integrates the commands it forwards: ``moved`` is the camera's displacement (4, 4) since the
     wrapper was made, as commanded (the robot's own odometry over one task or one mission, never a
-    position in the world); :meth:`go_to` commands the robot back to an earlier ``moved``."""
+    position in the world); :meth:`go_to` commands the robot back to an earlier ``moved``.
 
-    def __init__(self, robot) -> None:
+    ``gravity``: the direction of gravity (3,) in the camera frame where the wrapper was made, if
+    known (e.g. the memory's first image was taken there); :meth:`gravity_direction` then carries it
+    along the commands, where the robot has no IMU of its own (an IMU's is preferred)."""
+
+    def __init__(self, robot, gravity: np.ndarray | None = None) -> None:
         super().__init__(robot)
         self.moved = np.eye(4)
+        self.start_gravity = None if gravity is None else np.asarray(gravity, dtype=float)
+
+    def gravity_direction(self) -> np.ndarray | None:
+        measured = super().gravity_direction()
+        if measured is not None or self.start_gravity is None:
+            return measured
+        return self.moved[:3, :3].T @ self.start_gravity
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         self.robot.command(twist, dt)

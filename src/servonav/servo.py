@@ -74,6 +74,7 @@ bound and no restart, + final registration with its restart 13 -> 14).
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -94,10 +95,17 @@ from .features import (
     pyramid_levels,
     zn_interaction,
 )
-from .geometry import matrix_to_pose, plane_inverse_depth, pose_error
+from .geometry import (
+    homogeneous,
+    matrix_to_pose,
+    plane_inverse_depth,
+    pose_error,
+    pose_to_matrix,
+    rotation_from_thetau,
+)
 from .outcome import Outcome
-from .registration import bootstrap
-from .robots import Odometry
+from .registration import bootstrap, displacement_twist
+from .robots import Odometry, gravity_direction
 
 
 class Robot(Protocol):
@@ -418,6 +426,7 @@ class ServoResult:
     final_registration: dict | None = None  # the final registration's, when it ran
     restarts: list = field(default_factory=list)  # final registrations beyond its bound that restarted
     coarse_return: dict | None = None  # where the coarse levels went beyond bootstrap_max (module doc)
+    levelled: str | None = None  # the attitude hold's log line, where it levelled the camera
 
     @property
     def ms_per_iteration(self) -> float:
@@ -447,6 +456,7 @@ class ServoResult:
             "final_registration": self.final_registration,
             "restarts": self.restarts,
             "coarse_return": self.coarse_return,
+            "levelled": self.levelled,
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -463,6 +473,7 @@ def positioning_task(
     law: ControlLaw | None = None,
     on_iteration: Callable[[int, float, np.ndarray], None] | None = None,
     stop: Callable[[int, float, np.ndarray], str | None] | None = None,
+    level_px: float | None = None,
 ) -> ServoResult:
     """Servo ``robot`` to ``target`` until ``criterion`` holds or the task fails (see module doc).
 
@@ -471,7 +482,81 @@ def positioning_task(
     it returns the reason (a str) or None; the command ``u`` of that iteration is still executed (the
     navigation stage uses it to switch memory elements without stopping the robot); the outcome is
     then :attr:`~servonav.outcome.Outcome.SWITCHED`. ``ServoResult.outcome`` says how the task ended.
+    ``level_px``: the attitude hold (:func:`level_twist`; None: off): a task that converged on
+    ‖u‖ < ε_v tilted from the target's attitude is levelled and runs again in 4 DoF on its finest
+    level, without ``law`` and ``stop`` if they were given (logged in ``ServoResult.levelled``).
     """
+    res = _task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop)
+    if level_px is None or criterion != "navigability" or res.outcome != Outcome.CONVERGED:
+        return res
+    turn = level_twist(robot, target, settings.dof, level_px, settings.dt)
+    if turn is None:
+        return res
+    robot.command(turn[0], settings.dt)
+    again = _task(robot, target, levelled_settings(settings), criterion, goal_wMc, truth, log, None,
+                  on_iteration, None)
+    again.levelled = turn[1]
+    again.iterations += res.iterations + 1
+    again.seconds += res.seconds
+    again.costs, again.velocities, again.poses = (res.costs + again.costs, res.velocities + again.velocities,
+                                                  res.poses + again.poses)
+    again.level_switches = res.level_switches
+    again.bootstrap, again.restarts = res.bootstrap, res.restarts + again.restarts
+    again.coarse_return = res.coarse_return
+    return again
+
+
+def levelled_settings(settings: ServoSettings) -> ServoSettings:
+    """The attitude hold's retry: the task's DoF less roll and pitch, its finest level, no bootstrap."""
+    return dataclasses.replace(settings, levels=1, bootstrap=False,
+                               dof=tuple(d for d in settings.dof if d not in (3, 4)))
+
+
+#: The attitude hold: level where the tilt from the target's attitude moves the view by more than
+#: this many pixels (tilt > LEVEL_PX / f).
+LEVEL_PX = 0.5
+GRAVITY = np.array([0.0, 0.0, -1.0])  # in the world (model) frame: Z is up
+
+
+def level_twist(robot, target: ServoTarget, dof: Sequence[int], level_px: float, dt: float
+                ) -> tuple[np.ndarray, str] | None:
+    """The **attitude hold** (beyond the thesis), where the task controls roll and pitch, the target's
+    pose is known and the robot says where gravity is (:func:`~servonav.robots.gravity_direction`: an
+    IMU, or the navigation's odometry from a known start): across dates the servo's minimum trades
+    tilt for translation (a tilt θ moves the view by about ``Z tan θ``: 1° is 4 m at 250 m), which no
+    image test sees. Where the camera is tilted from the target's attitude by more than ``level_px``
+    pixels' worth (tilt > ``level_px`` / f), the twist (held ``dt``) that levels it, keeping its
+    position and, as nearly as the smallest rotation does, its yaw; and the log line. Else None."""
+    camera, pose = getattr(target, "camera", None), getattr(target, "pose", None)
+    if camera is None or pose is None or 3 not in dof or 4 not in dof:
+        return None
+    g = gravity_direction(robot)
+    if g is None:
+        return None
+    g = np.asarray(g, dtype=float) / np.linalg.norm(g)
+    want = pose_to_matrix(pose)[:3, :3].T @ GRAVITY  # where gravity is in the target's camera frame
+    tilt = float(np.arccos(np.clip(g @ want, -1.0, 1.0)))
+    if tilt <= level_px / camera.fx:
+        return None
+    axis = np.cross(want, g)  # the rotation taking ``want`` to ``g``: the camera's, from here
+    turn = homogeneous(rotation_from_thetau(axis / np.linalg.norm(axis) * tilt), np.zeros(3))
+    return displacement_twist(turn, dt), (f"tilted {np.degrees(tilt):.2g} deg from the target's attitude "
+                                          f"(over {level_px:g} px): levelled, the task again in 4 DoF")
+
+
+def _task(
+    robot: Robot,
+    target: ServoTarget,
+    settings: ServoSettings,
+    criterion: str,
+    goal_wMc: np.ndarray | None,
+    truth: Callable[[], np.ndarray] | None,
+    log: bool,
+    law: ControlLaw | None,
+    on_iteration: Callable[[int, float, np.ndarray], None] | None,
+    stop: Callable[[int, float, np.ndarray], str | None] | None,
+) -> ServoResult:
+    """The one servo loop (:func:`positioning_task` without its attitude hold)."""
     if criterion not in ("evaluation", "navigability"):
         raise ValueError(f"unknown criterion {criterion!r}")
     if criterion == "evaluation" and (goal_wMc is None or truth is None):

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..geometry import integrate
+from ..geometry import integrate, rotation_from_thetau
 from .world import PoseHistory
 
 View = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -30,6 +30,10 @@ class KinematicRobot:
     limit): ``reach`` (metres from ``base``), ``z_range`` and ``tilt_limit`` (rad, the wrist's range
     as the largest angle of the optical axis from the nadir). A command that would leave the workspace
     is not executed and sets ``fault`` (the positioning task then ends with that reason).
+
+    ``imu``: the robot has an IMU whose :meth:`gravity_direction` (the direction of gravity in the camera
+    frame) is off by a seeded Gaussian tilt of ``imu`` radians (σ, per axis, each reading); None: no
+    IMU.
     """
 
     def __init__(
@@ -43,6 +47,8 @@ class KinematicRobot:
         sense: Sense | None = None,
         latency: PoseHistory | None = None,
         tilt_limit: float | None = None,
+        imu: float | None = None,
+        imu_seed: int = 0,
     ) -> None:
         self.view, self.sense, self.latency = view, sense, latency
         self.wMc = np.array(wMc, dtype=float)
@@ -52,6 +58,8 @@ class KinematicRobot:
         self.tilt_limit = tilt_limit
         self.fault: str | None = None
         self.time = 0.0
+        self.imu = imu
+        self._imu_rng = np.random.default_rng(imu_seed)
         if latency is not None:
             latency.record(0.0, self.wMc)
 
@@ -60,6 +68,15 @@ class KinematicRobot:
         if self.sense is not None:
             return self.sense(seen, self.time)
         return self.view(seen)
+
+    def gravity_direction(self) -> np.ndarray | None:
+        """The IMU's direction of gravity in the camera frame (None without one)."""
+        if self.imu is None:
+            return None
+        g = self.wMc[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+        if self.imu > 0:
+            g = rotation_from_thetau(np.append(self._imu_rng.normal(0.0, self.imu, 2), 0.0)) @ g
+        return g
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         new = integrate(self.wMc, twist, dt)

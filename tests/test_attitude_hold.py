@@ -1,0 +1,102 @@
+"""The attitude hold: where gravity is (an IMU, or odometry from a known start) and how a 6-DoF task
+that converged tilted from its target's attitude is levelled."""
+
+import numpy as np
+import pytest
+
+from servonav.features import FeatureSpec
+from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix
+from servonav.memory import SensoryMemory
+from servonav.navigation import hybrid_servo_navigation
+from servonav.render import render
+from servonav.robots import Odometry, gravity_direction
+from servonav.servo import LEVEL_PX, ServoSettings, make_target, positioning_task
+from servonav.worlds.kinematic import KinematicRobot
+
+
+def _tilt_deg(wMc: np.ndarray) -> float:
+    return float(np.degrees(np.arccos(np.clip(-wMc[2, 2], -1.0, 1.0))))
+
+
+def test_gravity_from_an_imu_and_from_odometry():
+    """A nadir camera sees gravity along its optical axis; the IMU's reading is off by its seeded
+    noise, the same for the same seed; odometry carries a known start's gravity along its commands;
+    a robot without either has none."""
+    M = nadir(0.0, 0.0, 0.25)
+    exact = KinematicRobot(lambda M: None, M, imu=0.0)
+    assert np.allclose(exact.gravity_direction(), [0.0, 0.0, 1.0])
+    noisy = [KinematicRobot(lambda M: None, M, imu=np.deg2rad(0.2), imu_seed=5) for _ in range(2)]
+    a, b = (r.gravity_direction() for r in noisy)
+    assert np.allclose(a, b) and 0.01 < np.degrees(np.arccos(a[2])) < 1.0
+    assert gravity_direction(KinematicRobot(lambda M: None, M)) is None
+    odo = Odometry(KinematicRobot(lambda M: None, M), gravity=[0.0, 0.0, 1.0])
+    odo.command(np.array([0, 0, 0, np.deg2rad(2.0), 0, 0]), 1.0)  # rolls 2° about the camera's x
+    assert abs(np.degrees(np.arccos(odo.gravity_direction()[2])) - 2.0) < 1e-6
+    imu = Odometry(KinematicRobot(lambda M: None, M, imu=0.0), gravity=[1.0, 0.0, 0.0])
+    assert np.allclose(imu.gravity_direction(), [0.0, 0.0, 1.0])  # the IMU's reading wins
+
+
+def _tilted_target(scene, camera):
+    """A target image seen 3° tilted though its pose says nadir, and a start 5 mm from it."""
+    goal = nadir(-0.1, 0.0, 0.25)
+    seen = goal @ pose_to_matrix([0, 0, 0, np.deg2rad(3.0), 0, 0])
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    target = make_target(st, camera, *render(scene, camera, seen), goal)
+    return target, st, nadir(-0.095, 0.0, 0.25)
+
+
+def test_a_lone_6dof_task_with_an_imu_is_levelled(scene, camera):
+    """The task matches the tilted image, tilted; with an IMU and the hold the camera is levelled
+    and the task runs again in 4 DoF (logged); without the hold, or without an IMU, it ends tilted."""
+    target, st, start = _tilted_target(scene, camera)
+    out = {}
+    for name, imu, level in (("hold", 0.0, LEVEL_PX), ("no hold", 0.0, None), ("no imu", None, LEVEL_PX)):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), start, imu=imu)
+        out[name] = positioning_task(robot, target, st, "navigability", log=False, level_px=level)
+        out[name].final_wMc = robot.true_pose()
+    assert all(r.converged for r in out.values()), {k: r.reason for k, r in out.items()}
+    assert _tilt_deg(out["hold"].final_wMc) < 0.2 and "levelled" in out["hold"].levelled
+    assert out["hold"].to_json()["levelled"] == out["hold"].levelled
+    for name in ("no hold", "no imu"):
+        assert _tilt_deg(out[name].final_wMc) > 2.5 and out[name].levelled is None, name
+
+
+def test_an_imu_levels_a_mission_that_starts_tilted(scene, camera):
+    """A robot that starts 3° tilted (a memory of nadir images, 6 DoF, the bootstrap and the lost
+    check on): the odometry takes the start to be in the memory's attitude and holds the robot at
+    its starting tilt; an IMU's gravity levels it."""
+    first, second = nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.25)
+    mem = SensoryMemory([matrix_to_pose(first), matrix_to_pose(second)],
+                        [render(scene, camera, M)[0] for M in (first, second)], {}, {})
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400, bootstrap=True)
+    start = first @ pose_to_matrix([0, 0, 0, 0, np.deg2rad(3.0), 0])
+    out = {}
+    for imu in (None, 0.0):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), start, imu=imu)
+        out[imu] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, lost_ratio=0.99)
+    assert out[0.0].completed and _tilt_deg(out[0.0].final_wMc) < 0.2, out[0.0].reason
+    assert _tilt_deg(out[None].final_wMc) > 2.0
+
+
+def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):
+    from importlib.resources import files
+
+    from servonav.mission import MissionError, load_mission
+    from servonav.pns import mission_robot, mission_world
+
+    tex = files("servonav") / "data"
+    text = ((tex / "demo_quick.toml").read_text()
+            .replace('texture = "demo.png"', f'texture = "{tex / "demo.png"}"')
+            .replace('texture = "demo_newer.png"', f'texture = "{tex / "demo_newer.png"}"'))
+    p = tmp_path / "m.toml"
+    for key, has in (("", False), ("imu_std_deg = 0.2\n", True)):
+        p.write_text(text.replace("[world]\n", "[world]\n" + key))
+        m = load_mission(p)
+        robot = mission_robot(m, mission_world(m), m.start)
+        g = gravity_direction(robot)
+        assert (g is not None) == has
+        if has:
+            assert np.degrees(np.arccos(np.clip(g @ (m.start[:3, :3].T @ [0, 0, -1.0]), -1, 1))) < 1.5
+    p.write_text(text.replace("[world]\n", "[world]\nimu_std_deg = -1\n"))
+    with pytest.raises(MissionError, match="world.imu_std_deg"):
+        load_mission(p)
