@@ -328,6 +328,7 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                 t1 = time.perf_counter()
                 res, _ = navigate_mission(wm, memory, **navigation)
                 err = res.final_position_error
+                off = res.final_wMc[:3, 3] - wm.goals[-1][:3, 3]  # horizontally and vertically
                 tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
                 rows.append({"method": name, "segment": seg, "year": year, "planned": True,
                              "d_min_m": plan.d_min, "images": len(memory),
@@ -335,6 +336,8 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                              "plan_s": plan_s, "completed": res.completed, "reached_2px": bool(err < tol),
                              "false_completion": bool(res.completed and err >= tol),
                              "lost": "lost" in res.reason, "final_error_m": err,
+                             "final_error_xy_m": float(np.hypot(off[0], off[1])),
+                             "final_error_z_m": float(off[2]),
                              "ms": 1e3 * (time.perf_counter() - t1) / max(res.iterations, 1),
                              "reason": res.reason})
                 r = rows[-1]
@@ -553,6 +556,9 @@ def main() -> None:
 
     on = [r for r in chain + mis if not r["method"].endswith("no lost check")]
     late = [r["final_error_m"] for r in on if r.get("false_completion")]
+    # the recommended configurations' (FINAL at domain_ratio RATIO, 2, 4 and 6 DoF): where they are off
+    kept = [r for r in mis if r["method"].startswith(f"{FINAL}, {RATIO_LABEL}") and r.get("false_completion")
+            and r["method"] not in (NO_ALTITUDE, NO_LEVEL)]
     off = [r["final_error_m"] for r in chain if r["method"].endswith("no lost check")
            and r.get("false_completion")]
     plans: dict[str, dict[int, tuple[float, int]]] = {}
@@ -589,6 +595,9 @@ def main() -> None:
                + f" ({FINAL} and its variants: "
                + f"{sum(r['method'].startswith(FINAL) and bool(r.get('false_completion')) for r in on)})"
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
+               + f"; those of {FINAL}, {RATIO_LABEL} in 2, 4 and 6 DoF: "
+               + (", ".join(f"{r['final_error_m']:.1f} m ({r['final_error_xy_m']:.1f} m horizontally, "
+                            f"{r['final_error_z_m']:+.1f} m vertically)" for r in kept) or "none")
                + "".join(f"; {r['dof']} DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
                          f"{len(r['errors_m'])}" for r in rows if r["part"] == "dof")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp
