@@ -129,8 +129,8 @@ def test_navigation_records_the_last_elements_final_registration(shipped_scene, 
 def test_a_final_registration_beyond_its_bound_restarts_the_task(shipped_scene, changed_shipped_world):
     """A task that ends 15 px from its goal (a false minimum, here an ε_v that stops it at once):
     the final registration finds the goal beyond final_registration_px, the robot moves there and
-    the task runs again; the restart is logged. Without the key, or beyond bootstrap_max, the far
-    peak is refused: the robot moves at most final_registration_px (to the highest local peak there)."""
+    the task runs again; the restart is logged. Without the key, or beyond bootstrap_max, the robot
+    stays."""
     goal = nadir(-0.15, -0.1, 0.25)
     start = goal.copy()
     start[:2, 3] += (12 * PX, -9 * PX)  # 15 px off
@@ -141,9 +141,8 @@ def test_a_final_registration_beyond_its_bound_restarts_the_task(shipped_scene, 
     for kw in ({"final_registration_restart": False}, {"bootstrap_max": 5 * PX}):
         off = _stopped_early(shipped_scene, changed_shipped_world, start, goal, final_registration="cfog",
                              **kw)
-        assert off.converged and not off.restarts and off.position_error > 10 * PX
-        dec = off.final_registration
-        assert dec["displacement_m"] <= 5 * PX + 1e-9 and "refused" in dec["reason"], dec
+        assert off.converged and not off.restarts and off.position_error > 14 * PX
+        assert not off.final_registration["applied"] and "beyond" in off.final_registration["reason"]
 
 
 def test_a_weak_restart_that_ends_on_a_higher_cost_goes_back(shipped_scene, changed_shipped_world):
@@ -166,9 +165,8 @@ def test_a_weak_restart_that_ends_on_a_higher_cost_goes_back(shipped_scene, chan
     assert res.converged and len(res.restarts) == 1
     r = res.restarts[0]
     assert not r["kept"] and "gone back" in r["reason"] and r["cost_there"] >= r["cost_left"]
-    # back where it stopped; the far peak refused there (no second restart), the near one at most 5 px
-    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 5 * PX + 1e-9
-    assert "refused" in res.final_registration["reason"] and not res.final_registration.get("restart")
+    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it stopped
+    assert not res.final_registration["applied"]  # and no second restart
 
 
 def test_navigation_logs_an_elements_restart(shipped_scene, changed_shipped_world):
@@ -218,6 +216,5 @@ def test_a_restart_whose_servo_carries_the_robot_beyond_bootstrap_max_goes_back(
     assert res.converged and len(res.restarts) == 1, res.reason
     r = res.restarts[0]
     assert not r["kept"] and "took the robot" in r["reason"], r
-    # back where it had stopped, the far peak refused there: at most final_registration_px from it
-    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 5 * PX + 1e-9
-    assert "refused" in res.final_registration["reason"] and not res.final_registration.get("restart")
+    assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it had stopped
+    assert not res.final_registration["applied"]

@@ -2,7 +2,6 @@
 
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pytest
 
@@ -54,20 +53,6 @@ def test_feature_search_finds_the_shift_through_a_contrast_inversion(shipped_sce
     assert np.hypot(zn.shift[0] - want[0], zn.shift[1] - want[1]) > 2 or zn.peak < 0.2
     with pytest.raises(ValueError):
         feature_search(desired, desired[:, :100], FeatureSpec("zn"))
-
-
-def test_feature_search_within_takes_the_near_peak_beside_a_stronger_far_one():
-    """Two copies of a texture, 3 px and 15 px away, the far one stronger: the search over every
-    shift finds the far one; ``within`` 5 px the near one; within 1 px, where no local peak lies,
-    the far one again."""
-    rng = np.random.default_rng(3)
-    a = cv2.GaussianBlur(rng.random((120, 160)).astype(np.float32), (0, 0), 1.5)
-    moving = 0.6 * np.roll(a, 3, axis=1) + np.roll(a, 15, axis=1)
-    spec = FeatureSpec("zn")
-    assert feature_search(a, moving, spec).shift == pytest.approx((15, 0), abs=0.3)
-    near = feature_search(a, moving, spec, within=5)
-    assert near.shift == pytest.approx((3, 0), abs=0.3) and near.peak < feature_search(a, moving, spec).peak
-    assert feature_search(a, moving, spec, within=1).shift == pytest.approx((15, 0), abs=0.3)
 
 
 @pytest.mark.parametrize("offset", [

@@ -157,8 +157,7 @@ MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smal
 
 
 def feature_search(
-    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP,
-    within: float | None = None,
+    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP
 ) -> PhaseCorrelation:
     """Translation that maximises the correlation of the servo's own feature, over every shift.
 
@@ -173,9 +172,6 @@ def feature_search(
     min_overlap : float, optional
         Least fraction of the smaller of the two images' valid areas the views must share at a
         shift.
-    within : float, optional
-        Pixels: the highest *local* maximum of the surface at most this far from zero shift rather
-        than the highest over every shift (that one where no local maximum lies so near).
 
     Returns
     -------
@@ -200,10 +196,10 @@ def feature_search(
     reference, moving = np.asarray(reference), np.asarray(moving)
     if reference.shape != moving.shape or reference.ndim != 2:
         raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    return _search(_spectra(spec, reference), _spectra(spec, moving), min_overlap, within)
+    return _search(_spectra(spec, reference), _spectra(spec, moving), min_overlap)
 
 
-def _search(A: _Spectra, B: _Spectra, min_overlap: float, within: float | None = None) -> PhaseCorrelation:
+def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
     """:func:`feature_search` on the two images' spectra (reference ``A``, moving ``B``)."""
     h, w = A.shape
     n_ch, padded = len(A.channels), (2 * h, 2 * w)
@@ -224,10 +220,6 @@ def _search(A: _Spectra, B: _Spectra, min_overlap: float, within: float | None =
     spread = float(rho[valid].std())
     rho = np.where(valid, rho, -np.inf)
     iy, ix = np.unravel_index(int(np.argmax(rho)), rho.shape)
-    if within is not None:
-        near = _local_maxima(rho) & (_radius(h, w) <= within)
-        if near.any():
-            iy, ix = np.unravel_index(int(np.argmax(np.where(near, rho, -np.inf))), rho.shape)
     peak = float(rho[iy, ix])
     dy = np.minimum(np.abs(np.arange(2 * h) - iy), 2 * h - np.abs(np.arange(2 * h) - iy))
     dx = np.minimum(np.abs(np.arange(2 * w) - ix), 2 * w - np.abs(np.arange(2 * w) - ix))
@@ -244,23 +236,6 @@ def _search(A: _Spectra, B: _Spectra, min_overlap: float, within: float | None =
     du = (ix if ix < w else ix - 2 * w) + sx
     dv = (iy if iy < h else iy - 2 * h) + sy
     return PhaseCorrelation((float(du), float(dv)), psr, peak, here, spread)
-
-
-def _radius(h: int, w: int) -> np.ndarray:
-    """Distance (px) of each shift of a (2h, 2w) correlation surface (zero shift at [0, 0]) from zero."""
-    dv = np.minimum(np.arange(2 * h), 2 * h - np.arange(2 * h))
-    du = np.minimum(np.arange(2 * w), 2 * w - np.arange(2 * w))
-    return np.hypot(dv[:, None], du[None, :])
-
-
-def _local_maxima(rho: np.ndarray) -> np.ndarray:
-    """Where the (cyclic) surface is finite and at least each of its 8 neighbours."""
-    out = np.isfinite(rho)
-    for dv in (-1, 0, 1):
-        for du in (-1, 0, 1):
-            if dv or du:
-                out &= rho >= np.roll(rho, (dv, du), (0, 1))
-    return out
 
 
 @dataclass(frozen=True)
@@ -367,11 +342,10 @@ def similarity_registration(
     center: tuple[float, float],
     rotation_and_scale: bool = False,
     spec: FeatureSpec | None = None,
-    within: float | None = None,
 ) -> Similarity:
     """Similarity (translation; with ``rotation_and_scale``, yaw and scale too) of ``moving`` w.r.t.
     ``reference`` about ``center`` (pixels). The translation is :func:`feature_search` of the
-    feature ``spec`` (default ZN; translation only: its peak ``within`` pixels, if given).
+    feature ``spec`` (default ZN).
 
     Yaw and scale: hypotheses, each scored by the correlation peak of ``moving`` against
     ``reference`` warped by it (on a pyramid level at most :data:`HYPOTHESIS_WIDTH` pixels wide,
@@ -384,7 +358,7 @@ def similarity_registration(
     """
     spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:
-        pc = feature_search(reference, moving, spec, within=within)
+        pc = feature_search(reference, moving, spec)
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
     angle, scale = rotation_scale(reference, moving)
     hypotheses = [(angle, scale), (angle + np.pi, scale)]
@@ -469,7 +443,6 @@ def bootstrap(
     max_displacement: float | None,
     dt: float = 1.0,
     check_cost: bool = True,
-    within: float | None = None,
 ) -> tuple[np.ndarray | None, BootstrapDecision]:
     """One-shot registration of ``current`` to ``desired`` turned into a twist, and its gate.
 
@@ -496,9 +469,6 @@ def bootstrap(
         by construction, is its own check: the warped image's interpolation and lost border make the
         cost of a small shift noisier than the gain it measures (NAIP 2012, a robot 3.6 m from its
         element: the right 1.2 px shift at psr 4.5 refused on 1.12 against 1.06).
-    within : float, optional
-        Translation only: register to the highest local correlation peak at most this many pixels
-        from zero shift (:func:`feature_search`).
 
     Returns
     -------
@@ -517,7 +487,7 @@ def bootstrap(
     """
     h, w = desired.shape
     center = (float(camera.cx), float(camera.cy))
-    sim = similarity_registration(desired, current, center, rotation_and_scale, spec, within)
+    sim = similarity_registration(desired, current, center, rotation_and_scale, spec)
     cMd = similarity_displacement(sim, camera, depth)
     dist = float(np.linalg.norm(cMd[:3, 3]))
     dec = BootstrapDecision(False, "", sim.shift, sim.angle, sim.scale, sim.psr, dist,

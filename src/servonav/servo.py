@@ -43,15 +43,10 @@ The restart is on trial until the task converges again: it fails when the servo 
 further than ``bootstrap_max`` from where it left, or, for a peak weaker than the bootstrap's gate
 (``bootstrap_psr``), when the servo's cost does not end lower than where the task had converged; a
 failed restart sends the robot back there (its own commands, integrated:
-:class:`~servonav.robots.Odometry`). Each restart and its outcome is logged in
-:attr:`ServoResult.restarts`. NAIP cross-date, single tasks from a quarter of the view within 2
-pixels: 89.7 -> 91.7 % of 360 (bench_crossdate's 90: 89 -> 90 %, within 3 pixels 94 -> 96 %);
-chains 13 -> 14 of 18. Where the highest peak is
-beyond ``final_registration_px`` and no restart goes there (after a restart, beyond
-``bootstrap_max``, or with the restart off), the final registration takes the highest *local* peak
-of the correlation within ``final_registration_px`` instead, and refuses only where there is none: a
-false peak elsewhere no longer hides the near one (NAIP chains, bench_crossdate: 14 -> 15 of 18
-reached, the one completion beyond 2 pixels, 16.7 m, now 4.5 m; single tasks unchanged).
+:class:`~servonav.robots.Odometry`), where the final registration then refuses the shift as
+before. Each restart and its outcome is logged in :attr:`ServoResult.restarts`. NAIP cross-date,
+single tasks from a quarter of the view within 2 pixels: 89.7 -> 91.7 % of 360 (bench_crossdate's
+90: 89 -> 90 %, within 3 pixels 94 -> 96 %); chains 13 -> 14 of 18.
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
@@ -804,38 +799,29 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
     """The final registration's translation twist from ``frame`` to ``target`` and its decision (a
     dict). Within ``final_registration_px`` it is applied; beyond, with ``restart``, it is applied
     when it is within ``bootstrap_max`` (if set), the decision then saying ``restart`` (the task
-    servoes again from there, module doc); else the highest local peak within
-    ``final_registration_px`` is (None if there is none: refused)."""
+    servoes again from there, module doc); else None (refused)."""
     spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
     if target.camera is None or target.depth is None:
         return _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
     bound = settings.final_registration_px * target.depth / target.camera.fx
-    twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
+    twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0,
+                                     None if restart else bound, check_cost=False)
     if twist is None or dec["displacement_m"] <= bound:
         return twist, dec
-    far = dec["displacement_m"]
-    if restart and (settings.bootstrap_max is None or far <= settings.bootstrap_max):
+    if settings.bootstrap_max is None or dec["displacement_m"] <= settings.bootstrap_max:
         dec["restart"] = True
-        dec["reason"] = (f"restart: {far:.3g} m beyond the {bound:.3g} m of a final registration, "
-                         f"psr {dec['psr']:.1f}")
+        dec["reason"] = (f"restart: {dec['displacement_m']:.3g} m beyond the {bound:.3g} m of a final "
+                         f"registration, psr {dec['psr']:.1f}")
         return twist, dec
-    # The highest peak is too far and no restart goes there: the highest local one within the bound.
-    near, dn = _registration_twist(target, frame, settings, spec, False, 0.0, bound, check_cost=False,
-                                   within=settings.final_registration_px)
-    if near is not None:
-        dn["reason"] += (f", the highest local peak within {bound:.3g} m (the highest, {far:.3g} m off, "
-                         "refused)")
-        return near, dn
     dec["applied"], dec["max_displacement_m"] = False, bound
-    dec["reason"] = (f"refused: displacement {far:.3g} m beyond the {bound:.3g} m expected, and no "
-                     f"restart (psr {dec['psr']:.1f}, bound {settings.bootstrap_max})")
+    dec["reason"] = (f"refused: displacement {dec['displacement_m']:.3g} m beyond the {bound:.3g} m "
+                     f"expected, and no restart (psr {dec['psr']:.1f}, bound {settings.bootstrap_max})")
     return None, dec
 
 
 def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,
                         rotation_and_scale: bool, min_psr: float, max_displacement: float | None,
-                        check_cost: bool = True, within: float | None = None
-                        ) -> tuple[np.ndarray | None, dict]:
+                        check_cost: bool = True) -> tuple[np.ndarray | None, dict]:
     """:func:`~servonav.registration.bootstrap` of ``frame`` to ``target`` as a twist in the task's
     DoF (None if refused) and its decision (a dict, for the log)."""
     if target.image is None or target.camera is None or target.depth is None:
@@ -844,8 +830,7 @@ def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spe
     current = np.where(mask, img, np.nan).astype(np.float32)
     twist, dec = bootstrap(target.image, current, target.camera, target.depth,
                            rotation_and_scale=rotation_and_scale, spec=spec, min_psr=min_psr,
-                           max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost,
-                           within=within)
+                           max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost)
     if twist is not None:
         twist = np.where(np.isin(np.arange(6), settings.dof), twist, 0.0)
     return twist, dec.to_json()
