@@ -218,3 +218,27 @@ def test_a_restart_whose_servo_carries_the_robot_beyond_bootstrap_max_goes_back(
     assert not r["kept"] and "took the robot" in r["reason"], r
     assert np.hypot(*(robot.true_pose()[:2, 3] - start[:2, 3])) < 0.1 * PX  # back where it had stopped
     assert not res.final_registration["applied"]
+
+
+def test_a_refused_final_registration_at_the_goal_is_not_an_arrival(shipped_scene, changed_shipped_world,
+                                                                    monkeypatch):
+    """The last element's task ends 12 px off (an ε_v that stops it at once) and its final
+    registration finds the goal beyond final_registration_px with no restart to go there: the robot
+    is not at the goal, the navigation says lost, naming the registration (the arrival gap test,
+    which would also see this, disabled); with the restart it completes at the goal."""
+    import servonav.navigation as nav
+
+    monkeypatch.setattr(nav, "ARRIVAL_GAP", np.inf)
+    goal = nadir(-0.15 + 12 * PX, -0.1, 0.25)
+    spec = FeatureSpec("mind", 1.0)
+    mem = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, CAM, goal)[0]], camera_sensor(CAM),
+                        feature_info(spec))
+    out = {}
+    for restart in (False, True):
+        robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), nadir(-0.15, -0.1, 0.25))
+        st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog",
+                                final_registration_restart=restart)
+        out[restart] = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=goal)
+    assert not out[False].completed and "registers" in out[False].reason, out[False].reason
+    assert out[False].final_position_error > 10 * PX
+    assert out[True].completed and out[True].final_position_error < 0.5 * PX, out[True].reason

@@ -413,7 +413,10 @@ def hybrid_servo_navigation(
             :data:`ARRIVAL_GAP` standard deviations of the correlation surface better elsewhere
             than where the robot stands. The place test compares coarse images at zero shift, so a
             robot a quarter of the view off the goal can still pass it; a robot at the goal is the
-            surface's peak (gap 0).
+            surface's peak (gap 0). Where the last task's final registration (``final_registration``)
+            found the goal image beyond ``final_registration_px`` and no restart took the robot there
+            (refused), the robot is not at the goal either (NAIP cross-date, bench_crossdate's
+            chains and 2-, 4- and 6-DoF missions: 1 of 95 completions, the one 16.7 m off).
             Any of these alarms is **overruled** when the element's image is registered where the
             robot stands (:func:`_found_here`: the search of the arrival check, its more significant
             peak within :data:`HERE_PX` of zero shift at a peak-to-sidelobe ratio of at least
@@ -545,7 +548,7 @@ def hybrid_servo_navigation(
                 res.lost_overrides.append(f"element {index}: {why}; but {here}")
                 why = None
         if not why and last and access.lost_check and lost_ratio is not None:
-            why = _arrival(tap.frame, target(index), st.feature, res)
+            why = _arrival(tap.frame, target(index), st.feature, res) or _refused(r.final_registration)
         if scaled and index not in recovered:
             # The element's coarse stages took the robot to another scale: back to where its task
             # began, and the task again on its finest level.
@@ -729,6 +732,16 @@ def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult)
         return (f"lost (the goal image aligns {pc.gap:.1f} standard deviations better "
                 f"{float(np.hypot(*pc.shift)):.0f} px away than here: a false minimum, not the goal)")
     return None
+
+
+def _refused(decision: dict | None) -> str | None:
+    """The arrival check's reading of the last task's final registration (see
+    :func:`hybrid_servo_navigation`): why the robot is not at the goal, or None."""
+    if not decision or decision.get("applied") or decision.get("max_displacement_m") is None:
+        return None
+    return (f"lost (the goal image registers {decision['displacement_m']:.3g} m away, beyond the final "
+            f"registration's {decision['max_displacement_m']:.3g} m, and no restart took the robot "
+            "there: not the goal)")
 
 
 def neighbour_index(index: int, n: int) -> int:
