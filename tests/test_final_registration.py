@@ -169,20 +169,27 @@ def test_a_weak_restart_that_ends_on_a_higher_cost_goes_back(shipped_scene, chan
     assert not res.final_registration["applied"]  # and no second restart
 
 
+def _one_image_navigation(model, world) -> dict:
+    """A one-image memory, the robot 12 px from it, an ε_v that ends its task on the first image:
+    the navigation with the final registration's restart off (False) and on (True)."""
+    goal = nadir(-0.15 + 12 * PX, -0.1, 0.25)
+    spec = FeatureSpec("mind", 1.0)
+    mem = SensoryMemory([matrix_to_pose(goal)], [render(model, CAM, goal)[0]], camera_sensor(CAM),
+                        feature_info(spec))
+    out = {}
+    for restart in (False, True):
+        robot = KinematicRobot(lambda M: render(world, CAM, M), nadir(-0.15, -0.1, 0.25))
+        st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog",
+                                final_registration_restart=restart)
+        out[restart] = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=goal)
+    return out
+
+
 def test_navigation_logs_an_elements_restart(shipped_scene, changed_shipped_world):
     """A one-image memory, the robot 12 px from it and an ε_v that ends the task on its first image:
     with the restart the final registration moves the robot there, the task runs again and the
     navigation result logs it; without it the robot ends where it stopped."""
-    goal = nadir(-0.15 + 12 * PX, -0.1, 0.25)
-    spec = FeatureSpec("mind", 1.0)
-    mem = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, CAM, goal)[0]], camera_sensor(CAM),
-                        feature_info(spec))
-    out = {}
-    for restart in (False, True):
-        robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), nadir(-0.15, -0.1, 0.25))
-        st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog",
-                                final_registration_restart=restart)
-        out[restart] = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=goal)
+    out = _one_image_navigation(shipped_scene, changed_shipped_world)
     assert out[False].final_position_error > 10 * PX and not out[False].restarts
     moved = out[True]
     assert moved.completed and moved.final_position_error < 0.5 * PX, moved.reason
@@ -229,16 +236,7 @@ def test_a_refused_final_registration_at_the_goal_is_not_an_arrival(shipped_scen
     import servonav.navigation as nav
 
     monkeypatch.setattr(nav, "ARRIVAL_GAP", np.inf)
-    goal = nadir(-0.15 + 12 * PX, -0.1, 0.25)
-    spec = FeatureSpec("mind", 1.0)
-    mem = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, CAM, goal)[0]], camera_sensor(CAM),
-                        feature_info(spec))
-    out = {}
-    for restart in (False, True):
-        robot = KinematicRobot(lambda M: render(changed_shipped_world, CAM, M), nadir(-0.15, -0.1, 0.25))
-        st = ServoSettings.make(dof=2, feature=spec, eps_v=1e3, final_registration="cfog",
-                                final_registration_restart=restart)
-        out[restart] = hybrid_servo_navigation(robot, mem, CAM, st, truth=robot.true_pose, goal_wMc=goal)
+    out = _one_image_navigation(shipped_scene, changed_shipped_world)
     assert not out[False].completed and "registers" in out[False].reason, out[False].reason
     assert out[False].final_position_error > 10 * PX
     assert out[True].completed and out[True].final_position_error < 0.5 * PX, out[True].reason
