@@ -104,7 +104,9 @@ from .robots import Odometry, gravity_direction
 
 
 class Robot(Protocol):
-    """What a positioning task drives: a camera that gives images and takes camera-frame twists."""
+    """What a positioning task drives: a camera that gives images and takes camera-frame twists.
+    Optionally ``fault`` (why it cannot go on) and ``gravity_direction()`` (an IMU's: unit gravity in
+    the camera frame, for the attitude hold, :func:`level_twist`)."""
 
     def image(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The current measurement (an image (H, W) float32, NaN = no data) and its valid mask (H, W)
