@@ -23,7 +23,8 @@ pixels (2 x 3.3 m) of the goal.
     with each method's law (virtual domain; and with ``planning.domain_ratio`` = RATIO for ZN and
     pyramid MIND), navigated in each world; the final-registration method also in 4 DoF (vx, vy, vz,
     wz) and 6 DoF at domain_ratio RATIO, in 4 DoF without the navigation's altitude check and in 6 DoF
-    without its attitude hold.
+    without its attitude hold, and in 6 DoF from a start rolled by TILTED_DEG, with the robot's
+    odometry only and with an IMU (the attitude hold's two sources of gravity).
 (d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there).
@@ -103,6 +104,11 @@ FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
 DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
 NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
 NO_LEVEL = f"{FINAL}, {RATIO_LABEL}, 6 DoF, no attitude hold"  # missions (c): the navigation's hold off
+# missions (c), 6 DoF: the robot starts rolled by TILTED_DEG, with its odometry only (the hold takes the
+# start to be in the memory's attitude) and with an IMU
+TILTED_DEG = 2.0
+TILTED = f"{FINAL}, {RATIO_LABEL}, 6 DoF, start {TILTED_DEG:g}° rolled"
+TILTED_IMU = f"{TILTED}, IMU (0.2°)"
 IMU_SIGMA = np.deg2rad(0.2)  # (e), 6 DoF: a robot whose IMU reads gravity to 0.2° (σ per axis) ...
 IMU_HOLD = f"{FINAL}, IMU (0.2°) attitude hold"  # ... and the task's attitude hold
 # servo settings a plan does not depend on
@@ -280,18 +286,20 @@ def segments(n: int, half: float, seed: int = 7) -> list[tuple[tuple[float, floa
     return out
 
 
-def segment_mission(base: Path, a: tuple[float, float], b: tuple[float, float], planning: dict) -> Path:
+def segment_mission(base: Path, a: tuple[float, float], b: tuple[float, float], planning: dict,
+                    start_roll_deg: float = 0.0, world: dict | None = None) -> Path:
     """bench_outdated's NAIP mission file with its goals at ``a`` -> ``b`` (start 3 m, 2 m off ``a``,
-    as there) and ``planning`` keys added."""
+    as there, rolled by ``start_roll_deg``) and ``planning`` and ``world`` keys added."""
     z = 0.25 * NAIP_SCALE
     text = base.read_text()
     head, _, _ = text.partition("[[goals]]")
     extra = "".join(f"{k} = {v}\n" for k, v in planning.items())
     head = head.replace("[planning]\n", "[planning]\n" + extra)
-    pose = "pose = [{:.3f}, {:.3f}, " + f"{z}, 3.141592653589793, 0.0, 0.0]\n"
-    body = ("[[goals]]\n" + pose.format(*a) + "[[goals]]\n" + pose.format(*b)
-            + "[start]\n" + pose.format(a[0] + 3.0, a[1] + 2.0))
-    tag = abs(hash((a, b, tuple(planning.items()))))
+    head = head.replace("[world]\n", "[world]\n" + "".join(f"{k} = {v}\n" for k, v in (world or {}).items()))
+    pose = "pose = [{:.3f}, {:.3f}, " + f"{z}, {{:.12f}}, 0.0, 0.0]\n"
+    body = ("[[goals]]\n" + pose.format(*a, np.pi) + "[[goals]]\n" + pose.format(*b, np.pi)
+            + "[start]\n" + pose.format(a[0] + 3.0, a[1] + 2.0, np.pi + np.deg2rad(start_roll_deg)))
+    tag = abs(hash((a, b, tuple(planning.items()), start_roll_deg, tuple((world or {}).items()))))
     out = base.with_name(f"{base.stem}_{tag}.toml")
     out.write_text(head + body)
     return out
@@ -306,6 +314,7 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
     for name, kw in methods.items():
         kw = dict(kw)
         planning, navigation = kw.pop("planning", {}), kw.pop("navigation", {})
+        roll, world_keys = kw.pop("start_roll_deg", 0.0), kw.pop("world", {})  # navigation only
         for seg, (a, b) in enumerate(segments(n_segments, half)):
             m = load_mission(segment_mission(naip_mission(tmp, model, first, half), a, b, planning))
             m.settings = dataclasses.replace(m.settings, **kw)
@@ -319,7 +328,8 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                   f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
                   f"rejected", flush=True)
             for year, world in worlds.items():
-                wm = load_mission(segment_mission(naip_mission(tmp, model, world, half), a, b, planning))
+                wm = load_mission(segment_mission(naip_mission(tmp, model, world, half), a, b, planning,
+                                                  roll, world_keys))
                 wm.settings = m.settings
                 if memory is None:
                     rows.append({"method": name, "segment": seg, "year": year, "planned": False,
@@ -425,6 +435,9 @@ def main() -> None:
             "navigation": {"altitude_tolerance": None}}
         mission_methods[NO_LEVEL] = mission_methods[f"{FINAL}, {RATIO_LABEL}, 6 DoF"] | {
             "navigation": {"level_px": None}}
+        mission_methods[TILTED] = (mission_methods[f"{FINAL}, {RATIO_LABEL}, 6 DoF"]
+                                   | {"start_roll_deg": TILTED_DEG})
+        mission_methods[TILTED_IMU] = mission_methods[TILTED] | {"world": {"imu_std_deg": 0.2}}
     if BOOT in methods:  # and with the tighter ε_v
         mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
                                                              | {"planning": {"domain_ratio": RATIO}})
@@ -558,7 +571,7 @@ def main() -> None:
     late = [r["final_error_m"] for r in on if r.get("false_completion")]
     # the recommended configurations' (FINAL at domain_ratio RATIO, 2, 4 and 6 DoF): where they are off
     kept = [r for r in mis if r["method"].startswith(f"{FINAL}, {RATIO_LABEL}") and r.get("false_completion")
-            and r["method"] not in (NO_ALTITUDE, NO_LEVEL)]
+            and r["method"] not in (NO_ALTITUDE, NO_LEVEL, TILTED)]
     off = [r["final_error_m"] for r in chain if r["method"].endswith("no lost check")
            and r.get("false_completion")]
     plans: dict[str, dict[int, tuple[float, int]]] = {}
