@@ -108,9 +108,9 @@ NO_LEVEL = f"{FINAL}, {RATIO_LABEL}, 6 DoF, no attitude hold"  # missions (c): t
 # start to be in the memory's attitude) and with an IMU
 TILTED_DEG = 2.0
 TILTED = f"{FINAL}, {RATIO_LABEL}, 6 DoF, start {TILTED_DEG:g}° rolled"
-TILTED_IMU = f"{TILTED}, IMU (0.2°)"
-IMU_SIGMA = np.deg2rad(0.2)  # (e), 6 DoF: a robot whose IMU reads gravity to 0.2° (σ per axis) ...
-IMU_HOLD = f"{FINAL}, IMU (0.2°) attitude hold"  # ... and the task's attitude hold
+IMU_DEG = 0.2  # (c) and (e), 6 DoF: a robot whose IMU reads gravity to this σ per axis (degrees)
+TILTED_IMU = f"{TILTED}, IMU ({IMU_DEG:g}°)"
+IMU_HOLD = f"{FINAL}, IMU ({IMU_DEG:g}°) attitude hold"  # (e): and the task's attitude hold
 # servo settings a plan does not depend on
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
@@ -437,7 +437,7 @@ def main() -> None:
             "navigation": {"level_px": None}}
         mission_methods[TILTED] = (mission_methods[f"{FINAL}, {RATIO_LABEL}, 6 DoF"]
                                    | {"start_roll_deg": TILTED_DEG})
-        mission_methods[TILTED_IMU] = mission_methods[TILTED] | {"world": {"imu_std_deg": 0.2}}
+        mission_methods[TILTED_IMU] = mission_methods[TILTED] | {"world": {"imu_std_deg": IMU_DEG}}
     if BOOT in methods:  # and with the tighter ε_v
         mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
                                                              | {"planning": {"domain_ratio": RATIO}})
@@ -541,7 +541,7 @@ def main() -> None:
     print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
     runs = [(dof, name, kw, None) for dof in (DOF[4], DOF[6]) for name, kw in four.items()]
     if FINAL in methods:  # and a robot with an IMU: the lone task's attitude hold
-        runs.append((DOF[6], IMU_HOLD, METHODS[FINAL], IMU_SIGMA))
+        runs.append((DOF[6], IMU_HOLD, METHODS[FINAL], np.deg2rad(IMU_DEG)))
     for dof, name, kw, imu in runs:
         errs = []
         for year, world in worlds.items():

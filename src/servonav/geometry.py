@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 _EPS = 1e-12
+GRAVITY = np.array([0.0, 0.0, -1.0])  # its direction in the world (model) frame: Z is up
 
 
 def skew(w: np.ndarray) -> np.ndarray:

@@ -91,6 +91,7 @@ from .features import (
     zn_interaction,
 )
 from .geometry import (
+    GRAVITY,
     homogeneous,
     matrix_to_pose,
     plane_inverse_depth,
@@ -512,7 +513,6 @@ def levelled_settings(settings: ServoSettings) -> ServoSettings:
 #: The attitude hold: level where the tilt from the target's attitude moves the view by more than
 #: this many pixels (tilt > LEVEL_PX / f).
 LEVEL_PX = 0.5
-GRAVITY = np.array([0.0, 0.0, -1.0])  # in the world (model) frame: Z is up
 
 
 def level_twist(robot, target: ServoTarget, dof: Sequence[int], level_px: float, dt: float

@@ -6,7 +6,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..geometry import integrate, rotation_from_thetau
+from ..geometry import GRAVITY, integrate, rotation_from_thetau
 from .world import PoseHistory
 
 View = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -73,7 +73,7 @@ class KinematicRobot:
         """The IMU's direction of gravity in the camera frame (None without one)."""
         if self.imu is None:
             return None
-        g = self.wMc[:3, :3].T @ np.array([0.0, 0.0, -1.0])
+        g = self.wMc[:3, :3].T @ GRAVITY
         if self.imu > 0:
             g = rotation_from_thetau(np.append(self._imu_rng.normal(0.0, self.imu, 2), 0.0)) @ g
         return g
