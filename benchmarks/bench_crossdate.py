@@ -24,14 +24,16 @@ pixels (2 x 3.3 m) of the goal.
     pyramid MIND), navigated in each world; the final-registration method also in 4 DoF (vx, vy, vz,
     wz) and 6 DoF at domain_ratio RATIO, in 4 DoF without the navigation's altitude check and in 6 DoF
     without its attitude hold, and in 6 DoF from a start rolled by TILTED_DEG, with the robot's
-    odometry only and with an IMU (the attitude hold's two sources of gravity).
+    odometry only and with an IMU (the attitude hold's two sources of gravity); in 4 and 6 DoF with
+    an altimeter (ALT_M, σ), and in 6 DoF with an IMU and an altimeter (the altitude hold).
 (d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there).
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
     of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3; in 6
     DoF the final-registration method also on a robot with an IMU (gravity to 0.2°, σ per axis) and
-    the task's attitude hold (servo.level_twist).
+    the task's attitude hold (servo.level_twist); in 4 DoF on a robot with an altimeter (ALT_M, σ)
+    and in 6 DoF with both, and the task's altitude hold (servo.altitude_hold).
 (f) The ViSP scenario of bench_servo (6 DoF): iterations of GN beside its coarse-to-fine and bootstrap
     variants.
 
@@ -111,6 +113,14 @@ TILTED = f"{FINAL}, {RATIO_LABEL}, 6 DoF, start {TILTED_DEG:g}° rolled"
 IMU_DEG = 0.2  # (c) and (e), 6 DoF: a robot whose IMU reads gravity to this σ per axis (degrees)
 TILTED_IMU = f"{TILTED}, IMU ({IMU_DEG:g}°)"
 IMU_HOLD = f"{FINAL}, IMU ({IMU_DEG:g}°) attitude hold"  # (e): and the task's attitude hold
+# (c) and (e), 4 and 6 DoF: a robot whose altimeter reads the height to this σ (metres): the altitude hold
+ALT_M = 0.5
+ALTIMETER = f"altimeter ({ALT_M:g} m)"
+ALT4 = f"{FINAL}, {RATIO_LABEL}, 4 DoF, {ALTIMETER}"
+ALT6 = f"{FINAL}, {RATIO_LABEL}, 6 DoF, {ALTIMETER}"
+IMU_ALT6 = f"{FINAL}, {RATIO_LABEL}, 6 DoF, IMU ({IMU_DEG:g}°) + {ALTIMETER}"
+ALT_HOLD = f"{FINAL}, {ALTIMETER} altitude hold"  # (e), 4 DoF
+IMU_ALT_HOLD = f"{FINAL}, IMU ({IMU_DEG:g}°) + {ALTIMETER} holds"  # (e), 6 DoF
 # servo settings a plan does not depend on
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
@@ -142,15 +152,17 @@ def random_goals(scene, view: tuple[float, float], margin: float, n: int, rng) -
             for _ in range(n)]
 
 
-def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray, imu: float | None = None, seed: int = 0):
+def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray, imu: float | None = None, seed: int = 0,
+                altimeter: float | None = None):
     """One hybrid task: the target rendered from the model at ``goal``, the robot in the world from
-    ``start``, to the navigability criterion; with ``imu`` (its σ, rad) the robot has an IMU and the
-    task the attitude hold."""
+    ``start``, to the navigability criterion; with ``imu`` (its σ, rad) or ``altimeter`` (σ, m) the
+    robot has an IMU or an altimeter and the task the attitude and altitude holds."""
     cam = m.camera
     target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
-    robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start, imu=imu, imu_seed=seed)
+    robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start, imu=imu, imu_seed=seed,
+                           altimeter=altimeter)
     return positioning_task(robot, target, settings, "navigability", goal, robot.true_pose, log=False,
-                            level_px=None if imu is None else LEVEL_PX)
+                            level_px=None if imu is None and altimeter is None else LEVEL_PX)
 
 
 def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[float, dict]:
@@ -358,10 +370,10 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
 
 def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float = 40.0,
               climb: float = 20.0, yaw_deg: float = 10.0, tilt_deg: float = 3.0,
-              imu: float | None = None) -> list[float]:
+              imu: float | None = None, altimeter: float | None = None) -> list[float]:
     """Final errors (m) of hybrid tasks in ``dof`` (4: vx, vy, vz, wz; 6: all) from ``off`` m away,
     ``climb`` m higher, up to ±``yaw_deg`` of yaw and, in 6 DoF, ±``tilt_deg`` of roll and pitch;
-    with ``imu`` (σ, rad), the robot's IMU and the task's attitude hold."""
+    with ``imu`` (σ, rad) or ``altimeter`` (σ, m), the robot's IMU or altimeter and the task's holds."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     st = dataclasses.replace(settings, dof=dof)
     rng = np.random.default_rng(seed)
@@ -372,7 +384,7 @@ def dof_tasks(m, settings, n: int, seed: int, dof: tuple[int, ...], off: float =
         start = goal.copy()
         start[:3, 3] += (off * np.cos(a), off * np.sin(a), climb)
         start = start @ pose_to_matrix([0, 0, 0, tilt[0], tilt[1], yaw])
-        out.append(hybrid_task(m, st, goal, start, imu, seed=len(out)).position_error)
+        out.append(hybrid_task(m, st, goal, start, imu, seed=len(out), altimeter=altimeter).position_error)
     return out
 
 
@@ -438,6 +450,9 @@ def main() -> None:
         mission_methods[TILTED] = (mission_methods[f"{FINAL}, {RATIO_LABEL}, 6 DoF"]
                                    | {"start_roll_deg": TILTED_DEG})
         mission_methods[TILTED_IMU] = mission_methods[TILTED] | {"world": {"imu_std_deg": IMU_DEG}}
+        for name, dof, world in ((ALT4, 4, {"altimeter_std_m": ALT_M}), (ALT6, 6, {"altimeter_std_m": ALT_M}),
+                                 (IMU_ALT6, 6, {"altimeter_std_m": ALT_M, "imu_std_deg": IMU_DEG})):
+            mission_methods[name] = mission_methods[f"{FINAL}, {RATIO_LABEL}, {dof} DoF"] | {"world": world}
     if BOOT in methods:  # and with the tighter ε_v
         mission_methods[f"{BOOT}, {RATIO_LABEL}, {TIGHT}"] = (METHODS[BOOT] | {"eps_v": EPS_V_TIGHT}
                                                              | {"planning": {"domain_ratio": RATIO}})
@@ -539,15 +554,17 @@ def main() -> None:
     print("\n## (e) 4 and 6 DoF: starts 40 m off, 20 m higher, up to ±10° of yaw (and ±3° of roll and "
           f"pitch in 6 DoF), {args.tasks} tasks per year\n")
     print("| method | DoF | within 2 px | within 11 m | median final error |\n|---|---|---|---|---|")
-    runs = [(dof, name, kw, None) for dof in (DOF[4], DOF[6]) for name, kw in four.items()]
-    if FINAL in methods:  # and a robot with an IMU: the lone task's attitude hold
-        runs.append((DOF[6], IMU_HOLD, METHODS[FINAL], np.deg2rad(IMU_DEG)))
-    for dof, name, kw, imu in runs:
+    runs = [(dof, name, kw, None, None) for dof in (DOF[4], DOF[6]) for name, kw in four.items()]
+    if FINAL in methods:  # and a robot with an IMU or an altimeter: the lone task's holds
+        runs += [(DOF[6], IMU_HOLD, METHODS[FINAL], np.deg2rad(IMU_DEG), None),
+                 (DOF[4], ALT_HOLD, METHODS[FINAL], None, ALT_M),
+                 (DOF[6], IMU_ALT_HOLD, METHODS[FINAL], np.deg2rad(IMU_DEG), ALT_M)]
+    for dof, name, kw, imu, alt in runs:
         errs = []
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
             errs += dof_tasks(m, dataclasses.replace(m.settings, **kw), args.tasks,
-                              seed=int(year) + 7, dof=dof, imu=imu)
+                              seed=int(year) + 7, dof=dof, imu=imu, altimeter=alt)
         rows.append({"part": "dof", "method": name, "dof": len(dof), "errors_m": errs})
         e = np.asarray(errs)
         print(f"| {name} | {len(dof)} | {np.sum(e < 2 * z / fx)}/{e.size} | {np.sum(e < 11)}/{e.size} | "
@@ -608,9 +625,11 @@ def main() -> None:
                + f" ({FINAL} and its variants: "
                + f"{sum(r['method'].startswith(FINAL) and bool(r.get('false_completion')) for r in on)})"
                + f", without it: {len(off)}" + (f" ({min(off):.0f}-{max(off):.0f} m)" if off else "")
-               + f"; those of {FINAL}, {RATIO_LABEL} in 2, 4 and 6 DoF: "
+               + f"; those of {FINAL}, {RATIO_LABEL} (2, 4 and 6 DoF, and with the robot's sensors): "
                + (", ".join(f"{r['final_error_m']:.1f} m ({r['final_error_xy_m']:.1f} m horizontally, "
-                            f"{r['final_error_z_m']:+.1f} m vertically)" for r in kept) or "none")
+                            f"{r['final_error_z_m']:+.1f} m vertically; "
+                            f"{r['method'].removeprefix(f'{FINAL}, {RATIO_LABEL}').lstrip(', ') or '2 DoF'})"
+                            for r in kept) or "none")
                + "".join(f"; {r['dof']} DoF {r['method']}: {sum(e < 2 * z / fx for e in r['errors_m'])}/"
                          f"{len(r['errors_m'])}" for r in rows if r["part"] == "dof")
                + "".join(f"; ViSP 6 DoF {r['method']}: {r['iterations']} it." for r in visp

@@ -1,5 +1,6 @@
-"""The attitude hold: where gravity is (an IMU, or odometry from a known start) and how a 6-DoF task
-that converged tilted from its target's attitude is levelled."""
+"""The attitude and altitude holds: where gravity is (an IMU, or odometry from a known start) and how a
+6-DoF task that converged tilted from its target's attitude is levelled; an altimeter's height and how
+a task that converged off its target's height is brought to it."""
 
 import numpy as np
 import pytest
@@ -9,7 +10,7 @@ from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix
 from servonav.memory import SensoryMemory
 from servonav.navigation import hybrid_servo_navigation
 from servonav.render import render
-from servonav.robots import Odometry, gravity_direction
+from servonav.robots import Odometry, altitude, gravity_direction
 from servonav.servo import LEVEL_PX, ServoSettings, make_target, positioning_task
 from servonav.worlds.kinematic import KinematicRobot
 
@@ -37,17 +38,18 @@ def test_gravity_from_an_imu_and_from_odometry():
 
 
 def _tilted_target(scene, camera):
-    """A target image seen 3° tilted though its pose says nadir, and a start 5 mm from it."""
+    """A target image seen 3° tilted though its pose says nadir, and a start 5 mm from it, pitched 1°."""
     goal = nadir(-0.1, 0.0, 0.25)
     seen = goal @ pose_to_matrix([0, 0, 0, np.deg2rad(3.0), 0, 0])
     st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
     target = make_target(st, camera, *render(scene, camera, seen), goal)
-    return target, st, nadir(-0.095, 0.0, 0.25)
+    return target, st, nadir(-0.095, 0.0, 0.25) @ pose_to_matrix([0, 0, 0, 0, np.deg2rad(1.0), 0])
 
 
 def test_a_lone_6dof_task_with_an_imu_is_levelled(scene, camera):
     """The task matches the tilted image, tilted; with an IMU and the hold the camera is levelled
-    and the task runs again in 4 DoF (logged); without the hold, or without an IMU, it ends tilted."""
+    and the task runs again without roll and pitch (logged); without the hold, or without an IMU,
+    it ends tilted."""
     target, st, start = _tilted_target(scene, camera)
     out = {}
     for name, imu, level in (("hold", 0.0, LEVEL_PX), ("no hold", 0.0, None), ("no imu", None, LEVEL_PX)):
@@ -55,8 +57,9 @@ def test_a_lone_6dof_task_with_an_imu_is_levelled(scene, camera):
         out[name] = positioning_task(robot, target, st, "navigability", log=False, level_px=level)
         out[name].final_wMc = robot.true_pose()
     assert all(r.converged for r in out.values()), {k: r.reason for k, r in out.items()}
-    assert _tilt_deg(out["hold"].final_wMc) < 0.2 and "levelled" in out["hold"].levelled
-    assert out["hold"].to_json()["levelled"] == out["hold"].levelled
+    assert _tilt_deg(out["hold"].final_wMc) < 0.2 and out["hold"].levelled.endswith(
+        "levelled, the task again without roll and pitch")
+    assert out["hold"].to_json()["levelled"] == out["hold"].levelled and out["hold"].dof == (0, 1, 2, 5)
     for name in ("no hold", "no imu"):
         assert _tilt_deg(out[name].final_wMc) > 2.5 and out[name].levelled is None, name
 
@@ -89,14 +92,82 @@ def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):
             .replace('texture = "demo.png"', f'texture = "{tex / "demo.png"}"')
             .replace('texture = "demo_newer.png"', f'texture = "{tex / "demo_newer.png"}"'))
     p = tmp_path / "m.toml"
-    for key, has in (("", False), ("imu_std_deg = 0.2\n", True)):
+    for key, has in (("", False), ("imu_std_deg = 0.2\naltimeter_std_m = 0.1\n", True)):
         p.write_text(text.replace("[world]\n", "[world]\n" + key))
         m = load_mission(p)
         robot = mission_robot(m, mission_world(m), m.start)
         g = gravity_direction(robot)
         assert (g is not None) == has
+        assert (altitude(robot) is not None) == has
         if has:
             assert np.degrees(np.arccos(np.clip(g @ (m.start[:3, :3].T @ [0, 0, -1.0]), -1, 1))) < 1.5
-    p.write_text(text.replace("[world]\n", "[world]\nimu_std_deg = -1\n"))
-    with pytest.raises(MissionError, match="world.imu_std_deg"):
-        load_mission(p)
+            assert abs(altitude(robot) - m.start[2, 3]) < 0.5
+    for key in ("imu_std_deg", "altimeter_std_m"):
+        p.write_text(text.replace("[world]\n", f"[world]\n{key} = -1\n"))
+        with pytest.raises(MissionError, match=f"world.{key}"):
+            load_mission(p)
+
+
+def test_the_altimeter_reads_the_height_with_seeded_noise():
+    M = nadir(0.0, 0.0, 0.25)
+    assert KinematicRobot(lambda M: None, M, altimeter=0.0).altitude() == pytest.approx(0.25)
+    a, b = (KinematicRobot(lambda M: None, M, altimeter=0.01, imu_seed=3).altitude() for _ in range(2))
+    assert a == b and 0.0 < abs(a - 0.25) < 0.05
+    assert altitude(KinematicRobot(lambda M: None, M)) is None
+    assert altitude(Odometry(KinematicRobot(lambda M: None, M, altimeter=0.0))) == pytest.approx(0.25)
+
+
+def _high_target(scene, camera, dof):
+    """A target image seen 1 cm higher (4 %) than its pose says, and a start 5 mm from it, 2 cm higher
+    (in 6 DoF pitched 1°)."""
+    goal = nadir(-0.1, 0.0, 0.25)
+    st = ServoSettings.make(dof=dof, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    target = make_target(st, camera, *render(scene, camera, nadir(-0.1, 0.0, 0.26)), goal)
+    pitch = np.deg2rad(1.0) if dof == 6 else 0.0
+    return target, st, nadir(-0.095, 0.0, 0.27) @ pose_to_matrix([0, 0, 0, 0, pitch, 0])
+
+
+@pytest.mark.parametrize("dof,imu", [(4, None), (6, 0.0), (6, None)])
+def test_a_task_with_an_altimeter_is_brought_to_its_targets_height(scene, camera, dof, imu):
+    """The task matches the image seen from higher up, higher up; with an altimeter and the hold the
+    camera is brought to the target's height and the task runs without vz (logged); without the hold,
+    or without an altimeter, it ends high. In 6 DoF with an IMU too the task is levelled first and
+    servoes x, y and yaw only; without one, the 6-DoF task that converged off its height runs again,
+    held."""
+    target, st, start = _high_target(scene, camera, dof)
+    out = {}
+    runs = (("hold", 0.0, LEVEL_PX), ("no hold", 0.0, None), ("no altimeter", None, LEVEL_PX))
+    for name, alt, level in runs:
+        robot = KinematicRobot(lambda M: render(scene, camera, M), start, altimeter=alt, imu=imu)
+        out[name] = positioning_task(robot, target, st, "navigability", log=False, level_px=level)
+        out[name].final_wMc = robot.true_pose()
+    assert all(r.converged for r in out.values()), {k: r.reason for k, r in out.items()}
+    held = out["hold"]
+    assert abs(held.final_wMc[2, 3] - 0.25) < 1e-3
+    assert (held.levelled is not None and "levelled by the IMU" in held.levelled) == (imu is not None)
+    assert "above the target's height: descended" in held.held_height
+    assert held.to_json()["held_height"] == held.held_height and held.dof == (0, 1, 5)
+    assert np.hypot(*(held.final_wMc[:2, 3] - [-0.1, 0.0])) < 2e-3 and _tilt_deg(held.final_wMc) < 0.2
+    for name in ("no hold", "no altimeter"):
+        assert 0.258 < out[name].final_wMc[2, 3] < 0.262 and out[name].held_height is None, name
+
+
+def test_a_mission_with_an_altimeter_ends_at_the_goals_height(scene, camera):
+    """Two memory images seen from 1 cm higher than their poses say (4 DoF), a start 2 cm higher: the
+    navigation's hold brings the robot to the elements' height where it has an altimeter; without one
+    it ends high."""
+    first, second = nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.25)
+    seen = [M.copy() for M in (first, second)]
+    for M in seen:
+        M[2, 3] = 0.26
+    mem = SensoryMemory([matrix_to_pose(first), matrix_to_pose(second)],
+                        [render(scene, camera, M)[0] for M in seen], {}, {})
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    out = {}
+    for alt in (None, 0.0):
+        robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(-0.1, 0.0, 0.27), altimeter=alt)
+        out[alt] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, lost_ratio=None)
+    assert out[0.0].completed and abs(out[0.0].final_wMc[2, 3] - 0.25) < 1e-3, out[0.0].reason
+    assert [r for r in out[0.0].recoveries if "above the target's height" in r] == [
+        "element 0: 0.02 m above the target's height: descended to it by the altimeter, the task without vz"]
+    assert out[None].completed and 0.258 < out[None].final_wMc[2, 3] < 0.262

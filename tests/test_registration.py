@@ -73,6 +73,22 @@ def test_registration_recovers_translation_yaw_scale(shipped_scene, offset):
     assert abs(got[5] - want[5]) < 0.01
 
 
+def test_registration_of_yaw_alone_keeps_the_scale(shipped_scene):
+    """With the height known (``scale=False``: the altitude hold) the yaw and translation are
+    registered and the scale is 1 exactly, no vertical displacement; with the scale free, the same
+    views at one height still register near 1."""
+    start = GOAL @ pose_to_matrix([0.03, -0.02, 0, 0, 0, 0.25])
+    desired, _ = render(shipped_scene, CAM, GOAL)
+    current, _ = render(shipped_scene, CAM, start)
+    want = matrix_to_pose(inverse(start) @ GOAL)
+    sim = similarity_registration(desired, current, (CAM.cx, CAM.cy), True, scale=False)
+    got = matrix_to_pose(similarity_displacement(sim, CAM, 0.25))
+    assert sim.scale == 1.0 and got[2] == pytest.approx(0.0, abs=1e-12)
+    assert np.linalg.norm(got[:2] - want[:2]) < 0.004 and abs(got[5] - want[5]) < 0.01
+    free = similarity_registration(desired, current, (CAM.cx, CAM.cy), True)
+    assert abs(free.scale - 1.0) < 0.02
+
+
 @pytest.mark.parametrize("offset", [[0.03, -0.02, 0.02, 0, 0, 0.2], [-0.02, 0.03, -0.02, 0, 0, -0.25]])
 def test_yaw_and_scale_hypotheses_register_a_changed_view(shipped_scene, changed_shipped_world, monkeypatch,
                                                         offset):

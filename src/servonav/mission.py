@@ -133,6 +133,7 @@ class WorldTable(_Strict):
     base: tuple[Finite, Finite, Finite] | None = None
     tilt_limit_rad: Positive | None = None  # kinematic arm wrist range: max optical-axis tilt from nadir
     imu_std_deg: NonNegative | None = None  # kinematic: an IMU reads gravity to this σ per axis (deg)
+    altimeter_std_m: NonNegative | None = None  # kinematic: an altimeter reads the height to this σ (m)
     latency_s: NonNegative | None = None
     latency_std_s: NonNegative | None = None
     wind_std: NonNegative | None = None

@@ -40,7 +40,7 @@ from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
-from .robots import FrameTap, Odometry
+from .robots import FrameTap, Odometry, gravity_direction
 from .servo import (
     GRAVITY,
     LEVEL_PX,
@@ -52,7 +52,9 @@ from .servo import (
     level_twist,
     levelled_settings,
     make_target,
+    off_height,
     positioning_task,
+    sensor_holds,
 )
 
 SWITCHING = ("velocity", "error", "cost", "blend")
@@ -439,16 +441,22 @@ def hybrid_servo_navigation(
             where an image of the whole region seen from higher up can pass the place test
             (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
             Such an alarm gets the recovery too, but no override.
-        level_px: the **attitude hold** (beyond the thesis; None disables it;
-            :func:`~servonav.servo.level_twist`) where the task controls roll and pitch and gravity
-            is known: from the robot's IMU (``gravity_direction()``), else, with the lost check and
-            ``settings.bootstrap`` on, from the altitude check's odometry, which takes the robot to
-            start in the memory's first attitude (as the missions' ``[start]`` poses do). Across dates
-            the servo's minimum trades tilt for translation, which no image test sees; where an
-            element's task converged with the camera tilted from the element's attitude by more
-            than ``level_px`` pixels' worth (tilt > ``level_px`` / f), the camera is levelled, keeping
-            its position and yaw, and the element's task runs again on its finest level in 4 DoF
-            (vx, vy, vz, wz), once per element (logged in ``recoveries``).
+        level_px: the robot's **sensor holds** (beyond the thesis; None disables them;
+            :func:`~servonav.servo.sensor_holds`): where the robot has an IMU
+            (``gravity_direction()``) each element's task starts levelled to the element's attitude
+            and servoes without roll and pitch; where it has an altimeter (``altitude()``) a task
+            without roll and pitch starts at the element's height and servoes without vz (moves
+            beyond ``level_px`` pixels' worth logged in ``recoveries``). Across dates a 6-DoF task
+            trades tilt for translation and its height is weakly observable, which no image test
+            sees. Without an IMU the **attitude hold** (:func:`~servonav.servo.level_twist`) takes
+            gravity, with the lost check and ``settings.bootstrap`` on, from the altitude check's
+            odometry, which takes the robot to start in the memory's first attitude (as the
+            missions' ``[start]`` poses do): where an element's task converged with the camera tilted
+            from the element's attitude by more than ``level_px`` pixels' worth (tilt > ``level_px``
+            / f), or (with an altimeter) off the element's height, the camera is levelled, keeping
+            its position and yaw, and the element's task runs again on its finest level without roll
+            and pitch (4 DoF, vx vy vz wz; under the altitude hold with an altimeter), once per
+            element (logged in ``recoveries``).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -489,7 +497,7 @@ def hybrid_servo_navigation(
     index = start_index
     recovered: set[int] = set()  # elements whose lost alarm has had its recovery
     finest: set[int] = set()  # elements whose task runs again on its finest level only
-    levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, in 4 DoF
+    levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, without roll and pitch
     while True:
         last = index == n - 1
         st = settings
@@ -505,6 +513,12 @@ def hybrid_servo_navigation(
                 res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
                 break
             st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
+        if level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
+            held = sensor_holds(driven, target(index), st, level_px, gravity_direction(tap) is not None)
+            st = held.settings
+            res.iterations += held.commands
+            res.recoveries += [f"element {index}: {line}" for line in (held.levelled, held.height)
+                               if line is not None and held.commands]
         law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
 
         def log(k, c, u, index=index):
@@ -532,11 +546,15 @@ def hybrid_servo_navigation(
             break
         level = (None if level_px is None or index in levelled
                  else level_twist(driven, target(index), st.dof, level_px, st.dt))
-        if level is not None:  # the attitude hold: levelled, the element's task again in 4 DoF
+        if level is not None or (level_px is not None and index not in levelled
+                                 and off_height(driven, target(index), st.dof, level_px)):
+            # the attitude hold: levelled (or off its height), the element's task again without
+            # roll and pitch
             levelled.add(index)
-            res.recoveries.append(f"element {index}: {level[1]}")
-            driven.command(level[0], st.dt)
-            res.iterations += 1
+            if level is not None:
+                res.recoveries.append(f"element {index}: {level[1]}, the task again without roll and pitch")
+                driven.command(level[0], st.dt)
+                res.iterations += 1
             continue
         floor = floors[index] if floors is not None and lost_target is not None else None
         why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(

@@ -342,10 +342,11 @@ def similarity_registration(
     center: tuple[float, float],
     rotation_and_scale: bool = False,
     spec: FeatureSpec | None = None,
+    scale: bool = True,
 ) -> Similarity:
-    """Similarity (translation; with ``rotation_and_scale``, yaw and scale too) of ``moving`` w.r.t.
-    ``reference`` about ``center`` (pixels). The translation is :func:`feature_search` of the
-    feature ``spec`` (default ZN).
+    """Similarity (translation; with ``rotation_and_scale``, yaw and scale too, or yaw only with
+    ``scale`` false: the height known) of ``moving`` w.r.t. ``reference`` about ``center`` (pixels).
+    The translation is :func:`feature_search` of the feature ``spec`` (default ZN).
 
     Yaw and scale: hypotheses, each scored by the correlation peak of ``moving`` against
     ``reference`` warped by it (on a pyramid level at most :data:`HYPOTHESIS_WIDTH` pixels wide,
@@ -360,9 +361,10 @@ def similarity_registration(
     if not rotation_and_scale:
         pc = feature_search(reference, moving, spec)
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
-    angle, scale = rotation_scale(reference, moving)
-    hypotheses = [(angle, scale), (angle + np.pi, scale)]
-    hypotheses += [(float(a), s) for a in YAW_HYPOTHESES for s in SCALE_HYPOTHESES]
+    angle, ratio = rotation_scale(reference, moving)
+    ratio, scales = (ratio, SCALE_HYPOTHESES) if scale else (1.0, (1.0,))
+    hypotheses = [(angle, ratio), (angle + np.pi, ratio)]
+    hypotheses += [(float(a), s) for a in YAW_HYPOTHESES for s in scales]
     small_ref, small_mov = reduced(reference, HYPOTHESIS_WIDTH), reduced(moving, HYPOTHESIS_WIDTH)
     k = small_ref.shape[1] / np.shape(reference)[1]
     small_c = (center[0] * k, center[1] * k)
@@ -443,6 +445,7 @@ def bootstrap(
     max_displacement: float | None,
     dt: float = 1.0,
     check_cost: bool = True,
+    scale: bool = True,
 ) -> tuple[np.ndarray | None, BootstrapDecision]:
     """One-shot registration of ``current`` to ``desired`` turned into a twist, and its gate.
 
@@ -456,6 +459,8 @@ def bootstrap(
         Scene depth (m) at the image centre at the desired pose.
     rotation_and_scale : bool
         Estimate yaw and scale too (4 and 6 DoF), else only the translation.
+    scale : bool
+        With ``rotation_and_scale``: false estimates yaw only (a task whose height an altimeter holds).
     spec : FeatureSpec
         The servo's feature; the registered and unregistered images are compared by its cost.
     min_psr : float
@@ -487,7 +492,7 @@ def bootstrap(
     """
     h, w = desired.shape
     center = (float(camera.cx), float(camera.cy))
-    sim = similarity_registration(desired, current, center, rotation_and_scale, spec)
+    sim = similarity_registration(desired, current, center, rotation_and_scale, spec, scale)
     cMd = similarity_displacement(sim, camera, depth)
     dist = float(np.linalg.norm(cMd[:3, 3]))
     dec = BootstrapDecision(False, "", sim.shift, sim.angle, sim.scale, sim.psr, dist,

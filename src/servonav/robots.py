@@ -2,9 +2,11 @@
 
 A robot is anything with ``image() -> (image, mask) | None``, ``command(twist, dt)`` (a camera-frame
 twist ``(6,)`` in m/s and rad/s held for ``dt`` seconds) and optionally ``fault`` (a str once it cannot
-go on) and ``gravity_direction() -> (3,) | None`` (an IMU's: the unit direction of gravity in the
-camera frame); see :class:`servonav.servo.Robot`. A wrapper forwards them and changes one; it has no
-``true_pose``, so code that only holds a wrapper cannot read the ground truth.
+go on), ``gravity_direction() -> (3,) | None`` (an IMU's: the unit direction of gravity in the
+camera frame) and ``altitude() -> float | None`` (an altimeter's: the camera's height over the
+model's datum, metres; a barometer referenced to it, or a rangefinder over flat ground); see
+:class:`servonav.servo.Robot`. A wrapper forwards them and changes one; it has no ``true_pose``, so
+code that only holds a wrapper cannot read the ground truth.
 """
 
 from __future__ import annotations
@@ -34,10 +36,19 @@ class RobotWrapper:
     def gravity_direction(self) -> np.ndarray | None:
         return gravity_direction(self.robot)
 
+    def altitude(self) -> float | None:
+        return altitude(self.robot)
+
 
 def gravity_direction(robot) -> np.ndarray | None:
     """``robot.gravity_direction()`` (unit, in the camera frame: an IMU's), or None: no IMU."""
     measure = getattr(robot, "gravity_direction", None)
+    return None if measure is None else measure()
+
+
+def altitude(robot) -> float | None:
+    """``robot.altitude()`` (the camera's height over the model's datum, m: an altimeter's), or None."""
+    measure = getattr(robot, "altitude", None)
     return None if measure is None else measure()
 
 

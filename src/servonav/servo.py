@@ -101,7 +101,7 @@ from .geometry import (
 )
 from .outcome import Outcome
 from .registration import bootstrap, displacement_twist
-from .robots import Odometry, gravity_direction
+from .robots import Odometry, altitude, gravity_direction
 
 
 class Robot(Protocol):
@@ -425,6 +425,8 @@ class ServoResult:
     restarts: list = field(default_factory=list)  # final registrations beyond its bound that restarted
     coarse_return: dict | None = None  # where the coarse levels went beyond bootstrap_max (module doc)
     levelled: str | None = None  # the attitude hold's log line, where it levelled the camera
+    held_height: str | None = None  # the altitude hold's log line, where an altimeter held the height
+    dof: tuple[int, ...] = ()  # the DoF the task servoed (the robot's sensors took the others)
 
     @property
     def ms_per_iteration(self) -> float:
@@ -455,6 +457,8 @@ class ServoResult:
             "restarts": self.restarts,
             "coarse_return": self.coarse_return,
             "levelled": self.levelled,
+            "held_height": self.held_height,
+            "dof": list(self.dof),
             "costs": [float(c) for c in self.costs],
             "velocities": [np.asarray(v).tolist() for v in self.velocities],
         }
@@ -480,21 +484,32 @@ def positioning_task(
     it returns the reason (a str) or None; the command ``u`` of that iteration is still executed (the
     navigation stage uses it to switch memory elements without stopping the robot); the outcome is
     then :attr:`~servonav.outcome.Outcome.SWITCHED`. ``ServoResult.outcome`` says how the task ended.
-    ``level_px``: the attitude hold (:func:`level_twist`; None: off): a task that converged on
-    ‖u‖ < ε_v tilted from the target's attitude is levelled and runs again in 4 DoF on its finest
-    level, without ``law`` and ``stop`` if they were given (logged in ``ServoResult.levelled``).
+    ``level_px``: the holds (None: off; beyond the thesis). Where no ``law`` is given the robot's
+    own sensors first take the DoF they measure (:func:`sensor_holds`): an IMU levels the camera to
+    the target's attitude and the task runs without roll and pitch (logged in
+    ``ServoResult.levelled``), an altimeter brings it to the target's height and the task runs
+    without vz (:func:`altitude_hold`, logged in ``ServoResult.held_height``); ``ServoResult.dof``
+    says what the task servoed. A task that converged on ‖u‖ < ε_v still tilted from the target's
+    attitude where gravity is known (:func:`level_twist`; a ``law`` given), or in 6 DoF off the
+    target's height as an altimeter reads it (:func:`off_height`), is levelled and runs again
+    without roll and pitch on its finest level, under the altitude hold, without ``law`` and
+    ``stop`` if they were given.
     """
-    res = _task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop)
-    if level_px is None or criterion != "navigability" or res.outcome != Outcome.CONVERGED:
+    holds = level_px is not None and criterion == "navigability"
+    res = _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop,
+                     level_px if holds and law is None else None, gravity_direction(robot) is not None)
+    if not holds or res.outcome != Outcome.CONVERGED:
         return res
-    turn = level_twist(robot, target, settings.dof, level_px, settings.dt)
-    if turn is None:
+    turn = level_twist(robot, target, res.dof, level_px, settings.dt)
+    if turn is None and not off_height(robot, target, res.dof, level_px):
         return res
-    robot.command(turn[0], settings.dt)
-    again = _task(robot, target, levelled_settings(settings), criterion, goal_wMc, truth, log, None,
-                  on_iteration, None)
-    again.levelled = turn[1]
-    again.iterations += res.iterations + 1
+    if turn is not None:
+        robot.command(turn[0], settings.dt)
+    again = _held_task(robot, target, levelled_settings(settings), criterion, goal_wMc, truth, log, None,
+                       on_iteration, None, level_px, False)
+    again.levelled = None if turn is None else f"{turn[1]}, the task again without roll and pitch"
+    again.held_height = again.held_height or res.held_height
+    again.iterations += res.iterations + (turn is not None)
     again.seconds += res.seconds
     again.costs, again.velocities, again.poses = (res.costs + again.costs, res.velocities + again.velocities,
                                                   res.poses + again.poses)
@@ -504,15 +519,122 @@ def positioning_task(
     return again
 
 
+def _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop,
+               level_px: float | None, level: bool) -> ServoResult:
+    """:func:`_task` after :func:`sensor_holds` (``level_px`` None: without them)."""
+    held = None if level_px is None else sensor_holds(robot, target, settings, level_px, level)
+    res = _task(robot, target, settings if held is None else held.settings, criterion, goal_wMc, truth,
+                log, law, on_iteration, stop)
+    res.dof = tuple(settings.dof if held is None else held.settings.dof)
+    if held is not None:
+        res.iterations += held.commands
+        res.levelled, res.held_height = held.levelled, held.height
+    return res
+
+
+@dataclass
+class Held:
+    """What :func:`sensor_holds` did: the task's ``settings``, the log lines where the camera was
+    levelled and of the altitude hold, and how many commands it sent."""
+
+    settings: ServoSettings
+    levelled: str | None = None
+    height: str | None = None
+    commands: int = 0
+
+
+def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: float, level: bool) -> Held:
+    """Before a task, the DoF the robot measures are taken from the servo (beyond the thesis): where
+    it measures both its tilt (``level``: an IMU, :func:`~servonav.robots.gravity_direction`) and its
+    height (an altimeter, :func:`~servonav.robots.altitude`), a task controlling roll, pitch and vz
+    starts levelled to its target's attitude (:func:`level_twist`, where tilted by more than
+    ``level_px`` pixels' worth) and runs without roll and pitch; then the altitude hold
+    (:func:`altitude_hold`): the task servoes x, y and yaw only. Across dates a 6-DoF task's coarse
+    levels trade tilt for translation and height for content and wander (NAIP, bench_crossdate: 19°
+    and 48 m off on the way), which the robot's own sensors need not let them do. With an IMU alone
+    the task keeps roll and pitch and is levelled once it converged (:func:`level_twist`): levelled
+    first, it is a 4-DoF task whose height the servo sets, weakly observable across dates
+    (bench_crossdate, 6-DoF missions from a start rolled 2°: 2 of 27 completed off, one 30 m and 27 m
+    low, against 1 of 27, 7.8 m, levelled after the task)."""
+    held = Held(settings)
+    if (level and {2, 3, 4} <= set(settings.dof) and getattr(target, "pose", None) is not None
+            and altitude(robot) is not None):
+        turn = level_twist(robot, target, settings.dof, level_px, settings.dt)
+        if turn is not None:
+            robot.command(turn[0], settings.dt)
+            held.levelled, held.commands = f"{turn[1]} by the IMU, the task without roll and pitch", 1
+        held.settings = dataclasses.replace(settings, dof=without_tilt(settings.dof))
+    height = altitude_hold(robot, target, held.settings.dof, level_px, settings.dt)
+    if height is not None:
+        held.settings, held.height = height_held(held.settings), height[1]
+        if height[0] is not None:
+            robot.command(height[0], settings.dt)
+            held.commands += 1
+    return held
+
+
 def levelled_settings(settings: ServoSettings) -> ServoSettings:
     """The attitude hold's retry: the task's DoF less roll and pitch, its finest level, no bootstrap."""
-    return dataclasses.replace(settings, levels=1, bootstrap=False,
-                               dof=tuple(d for d in settings.dof if d not in (3, 4)))
+    return dataclasses.replace(settings, levels=1, bootstrap=False, dof=without_tilt(settings.dof))
 
 
-#: The attitude hold: level where the tilt from the target's attitude moves the view by more than
-#: this many pixels (tilt > LEVEL_PX / f).
+#: The attitude and altitude holds: act where the tilt from the target's attitude moves the view by
+#: more than this many pixels (tilt > LEVEL_PX / f), or the height error scales it by as many at the
+#: image's side (|Δh| / h x W / 2 > LEVEL_PX).
 LEVEL_PX = 0.5
+
+
+def altitude_hold(robot, target: ServoTarget, dof: Sequence[int], level_px: float, dt: float
+                  ) -> tuple[np.ndarray | None, str] | None:
+    """The **altitude hold** (beyond the thesis), where the task controls vz, the target's pose is
+    known and the robot has an altimeter (:func:`~servonav.robots.altitude`: the camera's height over
+    the model's datum, as the target's pose gives it): across dates the servo's cost along the
+    optical axis is least metres off the target's height (NAIP, 250 m: 7 m low; scale is weakly
+    observable between two dates), and a coarse level or a scale hypothesis can take the robot
+    tens of metres off it, which no image test sees. The robot measures its height, so the task
+    does not servo it: it starts at the target's height and runs without vz (:func:`height_held`;
+    its bootstrap registers yaw without scale). Only for a task without roll and pitch (4 DoF, or a
+    6-DoF task's levelled retry, :func:`off_height`): with a held height the images' remaining
+    scale difference drives a 6-DoF task along its tilt-translation coupling (it diverges).
+    Returns the twist (held ``dt``) along gravity (the optical axis where gravity is unknown) to the
+    target's height where the altimeter reads it off by more than ``level_px`` pixels' worth
+    (|Δh| / h x W / 2, the scale error at the image's side), else None, and the log line; None
+    where the hold does not apply."""
+    camera, pose = getattr(target, "camera", None), getattr(target, "pose", None)
+    if camera is None or pose is None or 2 not in dof or 3 in dof or 4 in dof:
+        return None
+    height = altitude(robot)
+    if height is None:
+        return None
+    off, want = float(height) - float(pose[2]), abs(float(pose[2]))
+    if abs(off) / max(want, 1e-12) * camera.width / 2 <= level_px:
+        return None, f"held at the target's height by the altimeter ({off:+.2g} m), the task without vz"
+    g = gravity_direction(robot)
+    down = np.array([0.0, 0.0, 1.0]) if g is None else np.asarray(g, dtype=float) / np.linalg.norm(g)
+    move = homogeneous(np.eye(3), down * off)
+    return displacement_twist(move, dt), (f"{abs(off):.2g} m {'above' if off > 0 else 'below'} the "
+                                          f"target's height: {'descended' if off > 0 else 'climbed'} "
+                                          "to it by the altimeter, the task without vz")
+
+
+def off_height(robot, target: ServoTarget, dof: Sequence[int], level_px: float) -> bool:
+    """A 6-DoF task (roll and pitch in ``dof``) whose robot's altimeter reads it off the target's
+    height by more than ``level_px`` pixels' worth (:func:`altitude_hold`): its levelled retry
+    corrects it."""
+    if 3 not in dof or 4 not in dof:
+        return False
+    held = altitude_hold(robot, target, without_tilt(dof), level_px, 1.0)
+    return held is not None and held[0] is not None
+
+
+def without_tilt(dof: Sequence[int]) -> tuple[int, ...]:
+    """``dof`` less roll and pitch."""
+    return tuple(d for d in dof if d not in (3, 4))
+
+
+def height_held(settings: ServoSettings) -> ServoSettings:
+    """The altitude hold's task: the DoF less vz."""
+    return dataclasses.replace(settings, dof=tuple(d for d in settings.dof if d != 2))
 
 
 def level_twist(robot, target: ServoTarget, dof: Sequence[int], level_px: float, dt: float
@@ -538,7 +660,7 @@ def level_twist(robot, target: ServoTarget, dof: Sequence[int], level_px: float,
     axis = np.cross(want, g)  # the rotation taking ``want`` to ``g``: the camera's, from here
     turn = homogeneous(rotation_from_thetau(axis / np.linalg.norm(axis) * tilt), np.zeros(3))
     return displacement_twist(turn, dt), (f"tilted {np.degrees(tilt):.2g} deg from the target's attitude "
-                                          f"(over {level_px:g} px): levelled, the task again in 4 DoF")
+                                          f"(over {level_px:g} px): levelled")
 
 
 def _task(
@@ -788,9 +910,10 @@ class CoarseToFine:
 def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
     """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
     ``settings`` (None if refused) and its decision (a dict, for the log)."""
-    similarity = 2 in settings.dof and 5 in settings.dof  # vz and wz: yaw and scale too
+    similarity = 5 in settings.dof  # wz: yaw too, and scale where the task controls vz
     return _registration_twist(target, frame, settings, settings.feature, similarity,
-                               settings.bootstrap_psr, settings.bootstrap_max, check_cost=similarity)
+                               settings.bootstrap_psr, settings.bootstrap_max, check_cost=similarity,
+                               scale=2 in settings.dof)
 
 
 FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its descriptor's scale)
@@ -823,7 +946,7 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
 
 def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,
                         rotation_and_scale: bool, min_psr: float, max_displacement: float | None,
-                        check_cost: bool = True) -> tuple[np.ndarray | None, dict]:
+                        check_cost: bool = True, scale: bool = True) -> tuple[np.ndarray | None, dict]:
     """:func:`~servonav.registration.bootstrap` of ``frame`` to ``target`` as a twist in the task's
     DoF (None if refused) and its decision (a dict, for the log)."""
     if target.image is None or target.camera is None or target.depth is None:
@@ -832,7 +955,8 @@ def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spe
     current = np.where(mask, img, np.nan).astype(np.float32)
     twist, dec = bootstrap(target.image, current, target.camera, target.depth,
                            rotation_and_scale=rotation_and_scale, spec=spec, min_psr=min_psr,
-                           max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost)
+                           max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost,
+                           scale=scale)
     if twist is not None:
         twist = np.where(np.isin(np.arange(6), settings.dof), twist, 0.0)
     return twist, dec.to_json()

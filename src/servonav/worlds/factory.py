@@ -46,7 +46,8 @@ def make_robot(table: WorldTable, world: World, wMc: np.ndarray, goals: Sequence
             latency = PoseHistory(w.latency_s, w.latency_std_s or 0.0, world.rng)
         imu = None if w.imu_std_deg is None else float(np.deg2rad(w.imu_std_deg))
         return KinematicRobot(world.view, wMc, reach=w.reach_m, base=base, sense=world.frame,
-                              latency=latency, tilt_limit=w.tilt_limit_rad, imu=imu, imu_seed=w.seed)
+                              latency=latency, tilt_limit=w.tilt_limit_rad, imu=imu, imu_seed=w.seed,
+                              altimeter=w.altimeter_std_m)
     if w.robot == "quadrotor":
         lat = LATENCY_S if w.latency_s is None else w.latency_s
         std = (LATENCY_STD_S if w.latency_s is None else 0.0) if w.latency_std_s is None else w.latency_std_s

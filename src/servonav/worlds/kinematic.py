@@ -33,7 +33,9 @@ class KinematicRobot:
 
     ``imu``: the robot has an IMU whose :meth:`gravity_direction` (the direction of gravity in the camera
     frame) is off by a seeded Gaussian tilt of ``imu`` radians (σ, per axis, each reading); None: no
-    IMU.
+    IMU. ``altimeter``: the robot has an altimeter whose :meth:`altitude` (the camera's height over the
+    model's datum, z = 0) is off by seeded Gaussian noise of ``altimeter`` metres (σ, each reading,
+    seeded by ``imu_seed`` too); None: no altimeter.
     """
 
     def __init__(
@@ -49,6 +51,7 @@ class KinematicRobot:
         tilt_limit: float | None = None,
         imu: float | None = None,
         imu_seed: int = 0,
+        altimeter: float | None = None,
     ) -> None:
         self.view, self.sense, self.latency = view, sense, latency
         self.wMc = np.array(wMc, dtype=float)
@@ -60,6 +63,8 @@ class KinematicRobot:
         self.time = 0.0
         self.imu = imu
         self._imu_rng = np.random.default_rng(imu_seed)
+        self.altimeter = altimeter
+        self._altimeter_rng = np.random.default_rng((imu_seed, 1))
         if latency is not None:
             latency.record(0.0, self.wMc)
 
@@ -77,6 +82,13 @@ class KinematicRobot:
         if self.imu > 0:
             g = rotation_from_thetau(np.append(self._imu_rng.normal(0.0, self.imu, 2), 0.0)) @ g
         return g
+
+    def altitude(self) -> float | None:
+        """The altimeter's height of the camera over the datum (m; None without one)."""
+        if self.altimeter is None:
+            return None
+        noise = self._altimeter_rng.normal(0.0, self.altimeter) if self.altimeter > 0 else 0.0
+        return float(self.wMc[2, 3] + noise)
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         new = integrate(self.wMc, twist, dt)
