@@ -109,10 +109,17 @@ def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):
 
 
 def test_the_altimeter_reads_the_height_with_seeded_noise():
+    """The altimeter's reading: the height, off by seeded noise drawn once per instant (read again
+    before the robot moves on, the same: the noise does not depend on how often the code asks)."""
     M = nadir(0.0, 0.0, 0.25)
     assert KinematicRobot(lambda M: None, M, altimeter=0.0).altitude() == pytest.approx(0.25)
     a, b = (KinematicRobot(lambda M: None, M, altimeter=0.01, imu_seed=3).altitude() for _ in range(2))
     assert a == b and 0.0 < abs(a - 0.25) < 0.05
+    robot = KinematicRobot(lambda M: None, M, altimeter=0.01, imu=0.01, imu_seed=3)
+    first = (robot.altitude(), robot.gravity_direction())
+    assert robot.altitude() == first[0] and np.array_equal(robot.gravity_direction(), first[1])  # one instant
+    robot.command(np.zeros(6), 0.1)
+    assert robot.altitude() != first[0] and not np.array_equal(robot.gravity_direction(), first[1])
     assert altitude(KinematicRobot(lambda M: None, M)) is None
     assert altitude(Odometry(KinematicRobot(lambda M: None, M, altimeter=0.0))) == pytest.approx(0.25)
 
