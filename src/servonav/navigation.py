@@ -442,21 +442,21 @@ def hybrid_servo_navigation(
             (NAIP cross-date, 4 DoF: a mission completed 237 m off its goal, 146 m above it).
             Such an alarm gets the recovery too, but no override.
         level_px: the robot's **sensor holds** (beyond the thesis; None disables them;
-            :func:`~servonav.servo.sensor_holds`): where the robot has an IMU
-            (``gravity_direction()``) each element's task starts levelled to the element's attitude
-            and servoes without roll and pitch; where it has an altimeter (``altitude()``) a task
-            without roll and pitch starts at the element's height and servoes without vz (moves
-            beyond ``level_px`` pixels' worth logged in ``recoveries``). Across dates a 6-DoF task
-            trades tilt for translation and its height is weakly observable, which no image test
-            sees. Without an IMU the **attitude hold** (:func:`~servonav.servo.level_twist`) takes
-            gravity, with the lost check and ``settings.bootstrap`` on, from the altitude check's
-            odometry, which takes the robot to start in the memory's first attitude (as the
-            missions' ``[start]`` poses do): where an element's task converged with the camera tilted
-            from the element's attitude by more than ``level_px`` pixels' worth (tilt > ``level_px``
-            / f), or (with an altimeter) off the element's height, the camera is levelled, keeping
-            its position and yaw, and the element's task runs again on its finest level without roll
-            and pitch (4 DoF, vx vy vz wz; under the altitude hold with an altimeter), once per
-            element (logged in ``recoveries``).
+            :func:`~servonav.servo.sensor_holds`): where the robot has an altimeter
+            (``altitude()``) a task without roll and pitch starts at the element's height and
+            servoes without vz; where it has an IMU (``gravity_direction()``) too, each 6-DoF
+            element's task starts levelled to the element's attitude and servoes x, y and yaw only
+            (moves beyond ``level_px`` pixels' worth logged in ``recoveries``). Across dates a
+            6-DoF task trades tilt for translation and its height is weakly observable, which no
+            image test sees. Otherwise the **attitude hold** (:func:`~servonav.servo.level_twist`)
+            takes gravity from the IMU, else, with the lost check and ``settings.bootstrap`` on,
+            from the altitude check's odometry, which takes the robot to start in the memory's first
+            attitude (as the missions' ``[start]`` poses do): where an element's task converged with
+            the camera tilted from the element's attitude by more than ``level_px`` pixels' worth
+            (tilt > ``level_px`` / f), or (with an altimeter) off the element's height, the camera
+            is levelled, keeping its position and yaw, and the element's task runs again on its
+            finest level without roll and pitch (4 DoF, vx vy vz wz; under the altitude hold with an
+            altimeter), once per element (logged in ``recoveries``).
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -517,8 +517,8 @@ def hybrid_servo_navigation(
             held = sensor_holds(driven, target(index), st, level_px, gravity_direction(tap) is not None)
             st = held.settings
             res.iterations += held.commands
-            res.recoveries += [f"element {index}: {line}" for line in (held.levelled, held.height)
-                               if line is not None and held.commands]
+            res.recoveries += [f"element {index}: {line}" for line in
+                               (held.levelled, held.height if held.moved_height else None) if line]
         law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
 
         def log(k, c, u, index=index):

@@ -535,12 +535,13 @@ def _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on
 @dataclass
 class Held:
     """What :func:`sensor_holds` did: the task's ``settings``, the log lines where the camera was
-    levelled and of the altitude hold, and how many commands it sent."""
+    levelled and of the altitude hold, how many commands it sent and whether one changed the height."""
 
     settings: ServoSettings
     levelled: str | None = None
     height: str | None = None
     commands: int = 0
+    moved_height: bool = False  # the altitude hold moved the robot (else it holds it where it is)
 
 
 def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: float, level: bool) -> Held:
@@ -569,7 +570,7 @@ def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: 
         held.settings, held.height = height_held(held.settings), height[1]
         if height[0] is not None:
             robot.command(height[0], settings.dt)
-            held.commands += 1
+            held.commands, held.moved_height = held.commands + 1, True
     return held
 
 
