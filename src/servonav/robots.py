@@ -42,13 +42,17 @@ class RobotWrapper:
 
 def gravity_direction(robot) -> np.ndarray | None:
     """``robot.gravity_direction()`` (unit, in the camera frame: an IMU's), or None: no IMU."""
-    measure = getattr(robot, "gravity_direction", None)
-    return None if measure is None else measure()
+    return _read(robot, "gravity_direction")
 
 
 def altitude(robot) -> float | None:
     """``robot.altitude()`` (the camera's height over the model's datum, m: an altimeter's), or None."""
-    measure = getattr(robot, "altitude", None)
+    return _read(robot, "altitude")
+
+
+def _read(robot, sensor: str):
+    """``robot.<sensor>()``, or None where the robot has no such sensor."""
+    measure = getattr(robot, sensor, None)
     return None if measure is None else measure()
 
 

@@ -106,8 +106,9 @@ from .robots import Odometry, altitude, gravity_direction
 
 class Robot(Protocol):
     """What a positioning task drives: a camera that gives images and takes camera-frame twists.
-    Optionally ``fault`` (why it cannot go on) and ``gravity_direction()`` (an IMU's: unit gravity in
-    the camera frame, for the attitude hold, :func:`level_twist`)."""
+    Optionally ``fault`` (why it cannot go on), ``gravity_direction()`` (an IMU's: unit gravity in
+    the camera frame) and ``altitude()`` (an altimeter's: the camera's height over the model's datum),
+    for the holds (:func:`sensor_holds`, :func:`level_twist`)."""
 
     def image(self) -> tuple[np.ndarray, np.ndarray] | None:
         """The current measurement (an image (H, W) float32, NaN = no data) and its valid mask (H, W)
@@ -540,8 +541,12 @@ class Held:
     settings: ServoSettings
     levelled: str | None = None
     height: str | None = None
-    commands: int = 0
     moved_height: bool = False  # the altitude hold moved the robot (else it holds it where it is)
+
+    @property
+    def commands(self) -> int:
+        """How many commands the holds sent: the level's and the height's."""
+        return (self.levelled is not None) + self.moved_height
 
 
 def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: float, level: bool) -> Held:
@@ -563,14 +568,14 @@ def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: 
         turn = level_twist(robot, target, settings.dof, level_px, settings.dt)
         if turn is not None:
             robot.command(turn[0], settings.dt)
-            held.levelled, held.commands = f"{turn[1]} by the IMU, the task without roll and pitch", 1
+            held.levelled = f"{turn[1]} by the IMU, the task without roll and pitch"
         held.settings = dataclasses.replace(settings, dof=without_tilt(settings.dof))
     height = altitude_hold(robot, target, held.settings.dof, level_px, settings.dt)
     if height is not None:
         held.settings, held.height = height_held(held.settings), height[1]
         if height[0] is not None:
             robot.command(height[0], settings.dt)
-            held.commands, held.moved_height = held.commands + 1, True
+            held.moved_height = True
     return held
 
 
