@@ -109,7 +109,8 @@ def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
     goals = ("[[goals]]\neasting = 620090.0\nnorthing = 3350080.0\naltitude_m = 50.0\n"
              "[[goals]]\neasting = 620102.0\nnorthing = 3350080.0\naltitude_m = 50.0\n"
              "[start]\neasting = 620091.0\nnorthing = 3350079.0\naltitude_m = 50.0\n")
-    (tmp_path / "m.toml").write_text(MISSION.format(world="", goals=goals))
+    world = "[world]\naltimeter_std_m = 0.0\n"  # the vehicle's autopilot streams its height
+    (tmp_path / "m.toml").write_text(MISSION.format(world=world, goals=goals))
     assert main(["plan", str(tmp_path / "m.toml"), "--out", str(tmp_path / "plan")]) == 0
     mav, img = _free_port(socket.SOCK_DGRAM), _free_port(socket.SOCK_STREAM)
     codes = {}
@@ -120,13 +121,15 @@ def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
     time.sleep(0.3)
     codes["f"] = main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
                        "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", f"127.0.0.1:{img}",
-                       "--timeout", "5", "--out", str(tmp_path / "fly")])
+                       "--timeout", "5", "--altimeter", "--out", str(tmp_path / "fly")])
     vehicle.join(40)
     assert codes == {"f": 0, "v": 0}
     fly = json.loads((tmp_path / "fly" / "navigation.json").read_text())
     veh = json.loads((tmp_path / "veh" / "vehicle.json").read_text())
     assert fly["completed"], fly["reason"]
     assert fly["ground_truth"] is False and fly["link"]["fault"] is None
+    assert fly["link"]["altimeter"] is True and fly["link"]["telemetry"]["GLOBAL_POSITION_INT"] > 0
+    assert fly["link"]["imu"] is False and fly["link"]["telemetry"]["ATTITUDE"] == 0  # no IMU in [world]
     goal = np.array(fly["memory_poses"][-1][:3])
     assert np.linalg.norm(np.array(veh["final_pose"][:3]) - goal) < 0.5  # metres at 50 m
     assert veh["setpoints"] >= 0.9 * fly["link"]["commands"]
@@ -134,3 +137,72 @@ def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
                  "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", "127.0.0.1:x",
                  "--out", str(tmp_path / "f2")]) == 2
     assert "--images" in capsys.readouterr().err
+    assert main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
+                 "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", f"127.0.0.1:{img}",
+                 "--altimeter", "--home-height", "nan", "--out", str(tmp_path / "f3")]) == 2
+    assert "--home-height" in capsys.readouterr().err
+
+
+def test_attitude_to_gravity_under_the_camera_mount():
+    from servonav.link import attitude_to_gravity, gravity_to_attitude
+
+    level = attitude_to_gravity(0.0, 0.0)
+    np.testing.assert_allclose(level, [0.0, 0.0, 1.0], atol=1e-12)  # level: along the optical axis
+    assert attitude_to_gravity(0.0, 0.1)[1] > 0  # nose up: gravity towards the body's back, image down
+    assert attitude_to_gravity(0.1, 0.0)[0] > 0  # right wing down: gravity towards the body's right
+    for roll, pitch in ((0.1, -0.05), (-0.3, 0.2)):
+        np.testing.assert_allclose(gravity_to_attitude(attitude_to_gravity(roll, pitch)), (roll, pitch))
+
+
+def _high_memory(scene, camera):
+    """Two memory images seen from 1 cm higher than their poses say (4 DoF: a height error the servo
+    keeps): test_attitude_hold's mission."""
+    from servonav.geometry import matrix_to_pose
+    from servonav.memory import SensoryMemory
+    from servonav.render import render
+
+    poses = [nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.25)]
+    seen = [M.copy() for M in poses]
+    for M in seen:
+        M[2, 3] = 0.26
+    return SensoryMemory([matrix_to_pose(M) for M in poses], [render(scene, camera, M)[0] for M in seen],
+                         {}, {})
+
+
+@pytest.mark.parametrize("sensors", ["altimeter", "imu + altimeter", "none asked", "none sent"])
+def test_the_vehicles_telemetry_is_the_navigations_altimeter(scene, camera, sensors):
+    """A kinematic vehicle behind the link whose autopilot streams its height (and attitude), a start
+    2 cm above memory images seen from 1 cm higher than their poses: asked to, the ground reads the
+    height from GLOBAL_POSITION_INT and the navigation's hold brings the vehicle to the elements'
+    height; not asked to, or with a vehicle that sends no altitude, it ends high."""
+    from servonav.render import render
+    from servonav.worlds.kinematic import KinematicRobot
+
+    mem = _high_memory(scene, camera)
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    sent = sensors != "none sent"
+    robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(-0.1, 0.0, 0.27),
+                           altimeter=0.0 if sent else None, imu=0.0 if sent else None)
+    sim = VehicleSim(robot, st.dt, 400.0).start()
+    asked = sensors != "none asked"
+    link = LinkRobot(sim.mavlink_address, sim.image_address, camera.shape, timeout_s=5.0,
+                     altimeter=asked, home_height_m=0.0, imu=sensors == "imu + altimeter")
+    try:
+        res = hybrid_servo_navigation(link, mem, camera, st, lost_ratio=None, max_iterations=400)
+        reading, gravity = link.altitude(), link.gravity_direction()
+    finally:
+        sim.stop()
+        sim.join(5.0)
+        link.close()
+    z = robot.true_pose()[2, 3]
+    assert res.completed, res.reason
+    assert (link.telemetry["GLOBAL_POSITION_INT"] > 0) == sent
+    if asked and sent:
+        assert abs(z - 0.25) < 1e-3 and reading == pytest.approx(z, abs=1e-3)
+        assert any("descended to it by the altimeter" in r for r in res.recoveries), res.recoveries
+    else:
+        assert 0.258 < z < 0.262 and reading is None and not res.recoveries
+    if sensors == "imu + altimeter":
+        np.testing.assert_allclose(gravity, robot.gravity_direction(), atol=1e-6)
+    else:
+        assert gravity is None

@@ -105,6 +105,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:14540")
     p.add_argument("--images", required=True, help="HOST:PORT of the vehicle's framed image stream (TCP)")
     p.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame = link lost")
+    p.add_argument("--altimeter", action="store_true",
+                   help="the vehicle's relative altitude (GLOBAL_POSITION_INT) as the altimeter of the "
+                   "navigation's altitude hold")
+    p.add_argument("--home-height", type=float, default=0.0,
+                   help="with --altimeter: height of the vehicle's home over the model's plane (m)")
+    p.add_argument("--imu", action="store_true",
+                   help="the vehicle's roll and pitch (ATTITUDE) as the IMU of the navigation's holds "
+                   "(a camera fixed nadir on the body)")
     _mcap_arg(p)
 
     p = add("vehicle", "vehicle.json")

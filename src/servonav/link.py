@@ -19,9 +19,20 @@ body's back (image top = forward), so ``v_body = (-v_cy, v_cx, v_cz)`` and ``yaw
 down = optical axis): :func:`camera_to_body`. A missing frame for ``timeout_s`` (or a closed socket)
 sets ``fault`` to a stated reason and the navigation ends there: never a hang.
 
+* **telemetry** (optional, vehicle to ground on the same MAVLink link) — the autopilot's own estimates
+  as the robot's sensors for the navigation's holds (:func:`servonav.servo.sensor_holds`):
+  ``GLOBAL_POSITION_INT.relative_alt`` (mm above home; PX4 and ArduPilot both stream it) plus the
+  home's height over the model's datum is the altimeter (``altitude()``), ``ATTITUDE`` roll and pitch
+  under the camera mount above is the IMU (``gravity_direction()``). Each is opt-in on the ground side
+  (a relative altitude means the model's height only when the user says where home is), and a reading
+  older than ``timeout_s`` counts as none.
+
 :class:`VehicleSim` is the other end for tests and dry runs: a simulated robot (the quadrotor of
 :mod:`servonav.worlds.quadrotor`) that listens on both sockets, runs at the camera rate, applies each
-setpoint for one camera period (a period without a new setpoint hovers) and streams its frames.
+setpoint for one camera period (a period without a new setpoint hovers) and streams its frames, with
+the telemetry of the robot's own sensors where it has them (its IMU's gravity as ``ATTITUDE``, yaw
+NaN: the robot has no compass; its altimeter as ``GLOBAL_POSITION_INT``, home on the datum, latitude
+and longitude 0).
 """
 
 from __future__ import annotations
@@ -33,6 +44,8 @@ import threading
 import time
 
 import numpy as np
+
+from .robots import altitude, gravity_direction
 
 HEADER = struct.Struct("<4sIdHHB7x")
 MAGIC = b"SNIM"
@@ -50,6 +63,20 @@ def camera_to_body(u: np.ndarray) -> tuple[float, float, float, float]:
 def body_to_camera(vx: float, vy: float, vz: float, yaw_rate: float) -> np.ndarray:
     """Inverse of :func:`camera_to_body` (roll and pitch rates 0)."""
     return np.array([vy, -vx, vz, 0.0, 0.0, yaw_rate])
+
+
+def attitude_to_gravity(roll: float, pitch: float) -> np.ndarray:
+    """Direction of gravity in the camera frame from the body's roll and pitch (rad, FRD body, NED
+    world) under the module's camera mount (image x = body right, image y = body back)."""
+    gb = np.array([-np.sin(pitch), np.sin(roll) * np.cos(pitch), np.cos(roll) * np.cos(pitch)])
+    return np.array([gb[1], -gb[0], gb[2]])
+
+
+def gravity_to_attitude(g: np.ndarray) -> tuple[float, float]:
+    """Inverse of :func:`attitude_to_gravity`: ``(roll, pitch)`` (rad) of a camera-frame gravity."""
+    g = np.asarray(g, dtype=float) / np.linalg.norm(g)
+    gb = (-g[1], g[0], g[2])
+    return float(np.arctan2(gb[1], gb[2])), float(-np.arcsin(np.clip(gb[0], -1.0, 1.0)))
 
 
 def pack_frame(seq: int, t: float, img: np.ndarray, encoding: int = FLOAT32) -> bytes:
@@ -105,17 +132,26 @@ class LinkRobot:
 
     ``mavlink`` is a pymavlink connection string (``udpout:127.0.0.1:14540``), ``images`` the
     ``(host, port)`` of the vehicle's image stream; ``timeout_s`` bounds every wait for a frame and
-    ``connect_timeout_s`` the attempts to reach the image stream (refused connections are retried)."""
+    the age of a telemetry reading, ``connect_timeout_s`` the attempts to reach the image stream
+    (refused connections are retried). ``altimeter``: the vehicle's relative altitude plus
+    ``home_height_m`` (home's height over the model's datum, m) is the robot's altitude; ``imu``: its
+    attitude's roll and pitch give gravity (module doc). ``telemetry`` counts what was received."""
+
+    TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE")
 
     def __init__(self, mavlink: str, images: tuple[str, int], shape: tuple[int, int],
                  timeout_s: float = 2.0, target_system: int = 1, target_component: int = 1,
-                 connect_timeout_s: float = 10.0) -> None:
+                 connect_timeout_s: float = 10.0, altimeter: bool = False, home_height_m: float = 0.0,
+                 imu: bool = False) -> None:
         from pymavlink import mavutil
 
         self.mavutil, self.shape, self.timeout = mavutil, shape, float(timeout_s)
         self.target = (target_system, target_component)
         self.fault: str | None = None
         self.frames = self.commands = self.skipped = 0
+        self.use_altimeter, self.home_height, self.use_imu = altimeter, float(home_height_m), imu
+        self.telemetry = dict.fromkeys(self.TELEMETRY, 0)
+        self._latest: dict[str, tuple[float, object]] = {}  # type -> (receipt time, message)
         self.t0 = time.monotonic()
         self._beat = -1.0
         self.mav = mavutil.mavlink_connection(mavlink, source_system=255, source_component=190)
@@ -146,7 +182,35 @@ class LinkRobot:
             self.fault = f"image of {img.shape[1]}x{img.shape[0]} px, camera is {w}x{h}"
             return None
         self.frames += 1
+        self._poll()
         return img, np.isfinite(img)
+
+    def altitude(self) -> float | None:
+        """The camera's height over the model's datum from the vehicle's relative altitude (m), or
+        None: not asked for, or no reading within ``timeout_s``."""
+        msg = self._fresh("GLOBAL_POSITION_INT") if self.use_altimeter else None
+        return None if msg is None else msg.relative_alt / 1e3 + self.home_height
+
+    def gravity_direction(self) -> np.ndarray | None:
+        """Gravity in the camera frame from the vehicle's roll and pitch, or None: not asked for, or
+        no reading within ``timeout_s``."""
+        msg = self._fresh("ATTITUDE") if self.use_imu else None
+        return None if msg is None else attitude_to_gravity(msg.roll, msg.pitch)
+
+    def _poll(self) -> None:
+        """Keep the newest telemetry message of each kind the vehicle sent."""
+        try:
+            while (msg := self.mav.recv_match(type=list(self.TELEMETRY), blocking=False)) is not None:
+                kind = msg.get_type()
+                self._latest[kind] = (time.monotonic(), msg)
+                self.telemetry[kind] += 1
+        except OSError:
+            pass  # the frames' socket reports a lost link; telemetry just ages out
+
+    def _fresh(self, kind: str):
+        self._poll()
+        got = self._latest.get(kind)
+        return None if got is None or time.monotonic() - got[0] > self.timeout else got[1]
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         if self.fault:
@@ -225,6 +289,17 @@ class VehicleSim:
                 u = body_to_camera(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
                 self.setpoints += 1
 
+    def _send_telemetry(self, t: float) -> None:
+        """The robot's IMU and altimeter, where it has them, as the autopilot would stream them."""
+        ms = int(t * 1e3) & 0xFFFFFFFF
+        g = gravity_direction(self.robot)
+        if g is not None:
+            self.mav.mav.attitude_send(ms, *gravity_to_attitude(g), float("nan"), 0.0, 0.0, 0.0)
+        h = altitude(self.robot)
+        if h is not None:
+            mm = int(round(h * 1e3))
+            self.mav.mav.global_position_int_send(ms, 0, 0, mm, mm, 0, 0, 0, 65535)
+
     def _run(self) -> None:
         try:
             conn, _ = self.server.accept()
@@ -243,6 +318,7 @@ class VehicleSim:
                 if frame is not None:
                     conn.sendall(pack_frame(seq, t, frame[0]))
                     self.frames_sent += 1
+                    self._send_telemetry(t)
                 seq += 1
                 nxt += self.period
                 time.sleep(max(0.0, nxt - time.monotonic()))

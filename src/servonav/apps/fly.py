@@ -2,11 +2,15 @@
 navigation stage driving a vehicle over the robot link (:mod:`servonav.link`): frames in over TCP,
 MAVLink body-frame velocity setpoints out. No ground truth: ``navigation.json`` says whether memory
 access completed the memory (``reached_goal`` = ``completed``, ``ground_truth`` false) and why it
-ended (a lost link is a stated reason after ``--timeout`` seconds, never a hang)."""
+ended (a lost link is a stated reason after ``--timeout`` seconds, never a hang). With ``--altimeter``
+(and ``--home-height``) or ``--imu`` the vehicle's telemetry is the robot's altimeter or IMU for the
+navigation's holds (:mod:`servonav.link`)."""
 
 from __future__ import annotations
 
 from pathlib import Path
+
+import numpy as np
 
 from ..geometry import matrix_to_pose
 from ..gis import write_geojson
@@ -31,9 +35,12 @@ def run(args) -> int:
     m = load_mission(args.mission, need="mission")
     memory = mission_memory(m, args.memory)
     images = parse_address(args.images, "--images")
+    if not np.isfinite(args.home_height):
+        raise MissionError("--home-height", "", f"expected a finite height in metres, got {args.home_height}")
     rec = open_recorder(args.mcap)
     try:
-        link = LinkRobot(args.mavlink, images, m.camera.shape, timeout_s=args.timeout)
+        link = LinkRobot(args.mavlink, images, m.camera.shape, timeout_s=args.timeout,
+                         altimeter=args.altimeter, home_height_m=args.home_height, imu=args.imu)
     except (OSError, ValueError) as exc:
         raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
     robot = link if rec is None else rec.wrap(link)
@@ -51,7 +58,8 @@ def run(args) -> int:
         "memory_size": len(memory),
         "link": {"mavlink": args.mavlink, "images": args.images, "frames": link.frames,
                  "frames_skipped": link.skipped, "commands": link.commands, "frames_per_s": rate,
-                 "fault": link.fault},
+                 "fault": link.fault, "altimeter": args.altimeter, "home_height_m": args.home_height,
+                 "imu": args.imu, "telemetry": link.telemetry},
     }
     out = Path(args.out)
     write_json(out / "navigation.json", data)
@@ -61,5 +69,10 @@ def run(args) -> int:
     print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "
           f"{link.frames} frames, {link.commands} setpoints"
           + (f", {rate:.1f} frames/s" if rate else ""))
+    for asked, kind, name in ((args.altimeter, "GLOBAL_POSITION_INT", "altimeter"),
+                              (args.imu, "ATTITUDE", "IMU")):
+        if asked and not link.telemetry[kind]:
+            print(f"warning: --{name.lower()} asked for, but the vehicle sent no {kind}: the navigation ran "
+                  f"without its {name}")
     print(f"wrote {out / 'navigation.json'}")
     return 0
