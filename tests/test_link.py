@@ -206,3 +206,25 @@ def test_the_vehicles_telemetry_is_the_navigations_altimeter(scene, camera, sens
         np.testing.assert_allclose(gravity, robot.gravity_direction(), atol=1e-6)
     else:
         assert gravity is None
+
+
+def test_telemetry_older_than_the_timeout_counts_as_none(scene, camera):
+    from servonav.render import render
+    from servonav.worlds.kinematic import KinematicRobot
+
+    robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(0.0, 0.0, 0.25), altimeter=0.0)
+    sim = VehicleSim(robot, 0.1, 100.0).start()
+    link = LinkRobot(sim.mavlink_address, sim.image_address, camera.shape, timeout_s=0.3, altimeter=True)
+    try:
+        for _ in range(5):
+            assert link.image() is not None
+            link.command(np.zeros(6), 0.1)
+        time.sleep(0.05)
+        assert link.altitude() == pytest.approx(0.25, abs=1e-3)
+        sim.stop()
+        sim.join(5.0)
+        time.sleep(0.4)
+        assert link.altitude() is None  # the vehicle went silent: no reading, not the last one
+    finally:
+        sim.stop()
+        link.close()
