@@ -17,7 +17,7 @@ of the view (hybrid configuration, the task ends on ‖u‖ < ε_v); (b) mission
 pairs 800 m apart, planned on the model (virtual domain x ``domain_ratio`` 0.5), navigated in every
 world: reached within 2 px, completed off the goal, lost. Methods: ZN and bootstrap + pyramid MIND +
 final registration (the README's keys for a model from another date), 2 DoF; the latter also in 4 DoF
-(vx, vy, vz, wz) with an altimeter (σ 0.5 m).
+(vx, vy, vz, wz) with an altimeter (σ 0.5 m) and in 6 DoF with an IMU (σ 0.2°) and the altimeter.
 
     python benchmarks/bench_appearance.py [--tasks 10] [--segments 3]
 """
@@ -41,6 +41,7 @@ from bench_crossdate import (  # noqa: E402
     ALT_M,
     DOF,
     FINAL,
+    IMU_DEG,
     METHODS,
     RATIO,
     missions,
@@ -55,8 +56,11 @@ WORLDS = (("NIR", "2016"), ("NIR", "2020"), ("coarse", "2016"), ("inverted", "20
 ZN = "ZN"
 RECOMMENDED = "bootstrap + pyramid MIND + final registration"
 ALT4 = f"{RECOMMENDED}, 4 DoF, altimeter ({ALT_M:g} m)"
+IMU_ALT6 = f"{RECOMMENDED}, 6 DoF, IMU ({IMU_DEG:g}°) + altimeter ({ALT_M:g} m)"
 RUNS = {ZN: METHODS["ZN"], RECOMMENDED: METHODS[FINAL],
-        ALT4: METHODS[FINAL] | {"dof": DOF[4], "world": {"altimeter_std_m": ALT_M}}}
+        ALT4: METHODS[FINAL] | {"dof": DOF[4], "world": {"altimeter_std_m": ALT_M}},
+        IMU_ALT6: METHODS[FINAL] | {"dof": DOF[6],
+                                    "world": {"altimeter_std_m": ALT_M, "imu_std_deg": IMU_DEG}}}
 
 
 def derived_world(kind: str, source: Path, folder: Path) -> Path:

@@ -82,15 +82,10 @@ def test_an_imu_levels_a_mission_that_starts_tilted(scene, camera):
 
 
 def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):
-    from importlib.resources import files
-
     from servonav.mission import MissionError, load_mission
     from servonav.pns import mission_robot, mission_world
 
-    tex = files("servonav") / "data"
-    text = ((tex / "demo_quick.toml").read_text()
-            .replace('texture = "demo.png"', f'texture = "{tex / "demo.png"}"')
-            .replace('texture = "demo_newer.png"', f'texture = "{tex / "demo_newer.png"}"'))
+    text = _demo_mission_text()
     p = tmp_path / "m.toml"
     for key, has in (("", False), ("imu_std_deg = 0.2\naltimeter_std_m = 0.1\n", True)):
         p.write_text(text.replace("[world]\n", "[world]\n" + key))
@@ -178,3 +173,73 @@ def test_a_mission_with_an_altimeter_ends_at_the_goals_height(scene, camera):
     assert [r for r in out[0.0].recoveries if "above the target's height" in r] == [
         "element 0: 0.02 m above the target's height: descended to it by the altimeter, the task without vz"]
     assert out[None].completed and 0.258 < out[None].final_wMc[2, 3] < 0.262
+
+
+def test_the_quadrotors_altimeter_brings_it_to_the_elements_height():
+    """The Bebop-like quadrotor (184 ms late images, gusts) with an altimeter: three memory images seen
+    from 4 cm higher than their poses say (4 DoF, 1 m altitude), a start 8 cm high. The hold brings it
+    to the elements' height, which its velocity lag and drift then leave by millimetres; without the
+    altimeter it ends at the images' height, 4 cm high."""
+    from servonav.camera import Camera
+    from servonav.scene import PlanarScene
+    from servonav.synth import aerial_texture
+    from servonav.worlds.quadrotor import QuadrotorRobot
+    from servonav.worlds.world import World
+
+    scene = PlanarScene(aerial_texture(1024, 768, seed=5), (4.0, 3.0))
+    camera = Camera(160, 120, 200.0, 200.0)
+    poses = [nadir(-0.3 + 0.03 * k, 0.0, 1.0) for k in range(3)]
+    seen = [M.copy() for M in poses]
+    for M in seen:
+        M[2, 3] = 1.04
+    mem = SensoryMemory([matrix_to_pose(M) for M in poses], [render(scene, camera, M)[0] for M in seen],
+                        {}, {})
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("gzn", 1.0), dt=1 / 30, eps_v=2e-3, eps_t=1500)
+    start = poses[0].copy()
+    start[2, 3] = 1.08
+    z = {}
+    for alt in (None, 0.0):
+        robot = QuadrotorRobot(World(scene, camera, seed=2), start, wind_std=0.005, altimeter=alt)
+        res = hybrid_servo_navigation(robot, mem, camera, st, switching="cost", truth=robot.true_pose,
+                                      max_iterations=3000)
+        assert res.completed, res.reason
+        z[alt] = robot.true_pose()[2, 3]
+        assert bool(res.recoveries) == (alt is not None)
+    assert abs(z[0.0] - 1.0) < 0.015 and z[None] > 1.035
+
+
+@pytest.mark.parametrize("robot, key, value", [
+    ("kinematic", "wind_std", "0.01"), ("quadrotor", "reach_m", "0.5"),
+    ("quadrotor", "tilt_limit_rad", "0.1"), ("mujoco-arm", "altimeter_std_m", "0.1"),
+    ("mujoco-arm", "imu_std_deg", "0.2"),
+    ("kinematic", "gimbal", "false"), ("quadrotor", "lighting", "{ambient = 0.5}")])
+def test_a_world_key_the_robot_does_not_read_is_refused(tmp_path, robot, key, value):
+    """A [world] key that the chosen robot would ignore is an error naming it, not silently nothing."""
+    from servonav.mission import MissionError, load_mission
+
+    p = tmp_path / "m.toml"
+    p.write_text(_demo_mission_text().replace("[world]\n", f'[world]\nrobot = "{robot}"\n{key} = {value}\n'))
+    with pytest.raises(MissionError, match=rf"world\.{key}.*does not read it"):
+        load_mission(p)
+
+
+def _demo_mission_text() -> str:
+    from importlib.resources import files
+
+    tex = files("servonav") / "data"
+    return ((tex / "demo_quick.toml").read_text()
+            .replace('texture = "demo.png"', f'texture = "{tex / "demo.png"}"')
+            .replace('texture = "demo_newer.png"', f'texture = "{tex / "demo_newer.png"}"'))
+
+
+def test_the_quadrotor_mission_keys_give_it_an_imu_and_an_altimeter(tmp_path):
+    from servonav.mission import load_mission
+    from servonav.pns import mission_robot, mission_world
+
+    p = tmp_path / "m.toml"
+    p.write_text(_demo_mission_text().replace(
+        "[world]\n", '[world]\nrobot = "quadrotor"\nimu_std_deg = 0.0\naltimeter_std_m = 0.0\n'))
+    m = load_mission(p)
+    robot = mission_robot(m, mission_world(m), m.start)
+    assert altitude(robot) == pytest.approx(m.start[2, 3])
+    np.testing.assert_allclose(gravity_direction(robot), [0.0, 0.0, 1.0], atol=1e-9)  # stabilised nadir

@@ -132,8 +132,8 @@ class WorldTable(_Strict):
     reach_m: Positive | None = None  # kinematic arm workspace: radius around base
     base: tuple[Finite, Finite, Finite] | None = None
     tilt_limit_rad: Positive | None = None  # kinematic arm wrist range: max optical-axis tilt from nadir
-    imu_std_deg: NonNegative | None = None  # kinematic: an IMU reads gravity to this σ per axis (deg)
-    altimeter_std_m: NonNegative | None = None  # kinematic: an altimeter reads the height to this σ (m)
+    imu_std_deg: NonNegative | None = None  # an IMU reads gravity to this σ per axis (deg)
+    altimeter_std_m: NonNegative | None = None  # an altimeter reads the height to this σ (m)
     latency_s: NonNegative | None = None
     latency_std_s: NonNegative | None = None
     wind_std: NonNegative | None = None
@@ -151,6 +151,24 @@ class WorldTable(_Strict):
         if v not in known:
             raise ValueError(f"unknown robot {v!r}; expected one of {', '.join(known)}")
         return v
+
+    @model_validator(mode="after")
+    def _robot_keys(self):
+        for key, robots in ROBOT_KEYS.items():
+            if key in self.model_fields_set and self.robot not in robots:
+                raise ValueError(f"{SUBKEY}{key}{SUBKEY} the {self.robot} robot does not read it (only "
+                                 f"{', '.join(robots)}): remove it or choose one of those robots")
+        return self
+
+
+FLYING = ("kinematic", "quadrotor", "mujoco-drone")
+# [world] keys that only some robots read: given for another robot they would do nothing, so refused.
+ROBOT_KEYS = {"reach_m": ("kinematic",), "tilt_limit_rad": ("kinematic",),
+              "base": ("kinematic", "mujoco-arm"), "imu_std_deg": FLYING, "altimeter_std_m": FLYING,
+              "latency_s": FLYING,
+              "latency_std_s": ("kinematic", "quadrotor"), "wind_std": ("quadrotor",),
+              "lighting": ("mujoco-arm", "mujoco-drone"), "joint_limits": ("mujoco-arm",),
+              "gimbal": ("mujoco-drone",), "derotate": ("mujoco-drone",)}
 
 
 class CameraTable(_Strict):

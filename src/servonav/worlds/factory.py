@@ -44,17 +44,22 @@ def make_robot(table: WorldTable, world: World, wMc: np.ndarray, goals: Sequence
         latency = None
         if w.latency_s:
             latency = PoseHistory(w.latency_s, w.latency_std_s or 0.0, world.rng)
-        imu = None if w.imu_std_deg is None else float(np.deg2rad(w.imu_std_deg))
         return KinematicRobot(world.view, wMc, reach=w.reach_m, base=base, sense=world.frame,
-                              latency=latency, tilt_limit=w.tilt_limit_rad, imu=imu, imu_seed=w.seed,
+                              latency=latency, tilt_limit=w.tilt_limit_rad, imu=_imu(w), imu_seed=w.seed,
                               altimeter=w.altimeter_std_m)
     if w.robot == "quadrotor":
         lat = LATENCY_S if w.latency_s is None else w.latency_s
         std = (LATENCY_STD_S if w.latency_s is None else 0.0) if w.latency_std_s is None else w.latency_std_s
-        return QuadrotorRobot(world, wMc, latency_s=lat, latency_std_s=std, wind_std=w.wind_std or 0.0)
+        return QuadrotorRobot(world, wMc, latency_s=lat, latency_std_s=std, wind_std=w.wind_std or 0.0,
+                              imu=_imu(w), altimeter=w.altimeter_std_m, sensor_seed=w.seed)
     if w.robot in ("mujoco-arm", "mujoco-drone"):
         return _mujoco_robot(w, world, wMc, goals)
     raise InputError("world.robot", f"robot {w.robot!r} is not available in this build")
+
+
+def _imu(w: WorldTable) -> float | None:
+    """``[world] imu_std_deg`` in radians (None: no IMU)."""
+    return None if w.imu_std_deg is None else float(np.deg2rad(w.imu_std_deg))
 
 
 def _mujoco_robot(w: WorldTable, world: World, wMc: np.ndarray, goals: Sequence[np.ndarray]) -> Any:
@@ -78,7 +83,8 @@ def _mujoco_robot(w: WorldTable, world: World, wMc: np.ndarray, goals: Sequence[
         from .mujoco_drone import MujocoDrone
 
         return MujocoDrone(world.scene, world.camera, wMc, lighting=lighting, gimbal=w.gimbal,
-                           derotate=w.derotate, latency_s=w.latency_s or 0.0, world=world)
+                           derotate=w.derotate, latency_s=w.latency_s or 0.0, world=world, imu=_imu(w),
+                           altimeter=w.altimeter_std_m, sensor_seed=w.seed)
     except ValueError as exc:
         raise InputError("world.base" if w.robot == "mujoco-arm" else "start", str(exc)) from None
     except RuntimeError as exc:  # no robot model installed

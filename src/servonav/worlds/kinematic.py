@@ -6,7 +6,8 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..geometry import GRAVITY, integrate, rotation_from_thetau
+from ..geometry import integrate
+from .onboard import Onboard, OnboardSensors
 from .world import PoseHistory
 
 View = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -18,7 +19,7 @@ def nadir_tilt(wMc: np.ndarray) -> float:
     return float(np.arccos(np.clip(-wMc[2, 2], -1.0, 1.0)))
 
 
-class KinematicRobot:
+class KinematicRobot(OnboardSensors):
     """A camera at ``wMc`` whose images come from ``view(wMc)``.
 
     With ``view`` rendering the model this is the virtual configuration; rendering a world, the
@@ -31,12 +32,9 @@ class KinematicRobot:
     as the largest angle of the optical axis from the nadir). A command that would leave the workspace
     is not executed and sets ``fault`` (the positioning task then ends with that reason).
 
-    ``imu``: the robot has an IMU whose :meth:`gravity_direction` (the direction of gravity in the
-    camera frame) is off by a seeded Gaussian tilt of ``imu`` radians (σ, per axis, each instant:
-    read twice before a command, the same); None: no IMU. ``altimeter``: the robot has an altimeter
-    whose :meth:`altitude` (the camera's height over the model's datum, z = 0) is off by seeded
-    Gaussian noise of ``altimeter`` metres (σ, each instant, seeded by ``imu_seed`` too); None: no
-    altimeter.
+    ``imu`` (σ, rad) and ``altimeter`` (σ, m), seeded by ``imu_seed``: the robot's IMU and altimeter
+    (:class:`~servonav.worlds.onboard.Onboard`; None: none), read by :meth:`gravity_direction` and
+    :meth:`altitude`.
     """
 
     def __init__(
@@ -62,11 +60,7 @@ class KinematicRobot:
         self.tilt_limit = tilt_limit
         self.fault: str | None = None
         self.time = 0.0
-        self.imu = imu
-        self._imu_rng = np.random.default_rng(imu_seed)
-        self.altimeter = altimeter
-        self._altimeter_rng = np.random.default_rng((imu_seed, 1))
-        self._samples: dict[str, tuple[float, object]] = {}
+        self.onboard = Onboard(imu, altimeter, imu_seed)
         if latency is not None:
             latency.record(0.0, self.wMc)
 
@@ -75,32 +69,6 @@ class KinematicRobot:
         if self.sense is not None:
             return self.sense(seen, self.time)
         return self.view(seen)
-
-    def gravity_direction(self) -> np.ndarray | None:
-        """The IMU's direction of gravity in the camera frame (None without one)."""
-        if self.imu is None:
-            return None
-        g = self.wMc[:3, :3].T @ GRAVITY
-        if self.imu > 0:
-            tilt = self._sample("imu", lambda: self._imu_rng.normal(0.0, self.imu, 2))
-            g = rotation_from_thetau(np.append(tilt, 0.0)) @ g
-        return g
-
-    def altitude(self) -> float | None:
-        """The altimeter's height of the camera over the datum (m; None without one)."""
-        if self.altimeter is None:
-            return None
-        noise = self._sample("altimeter", lambda: self._altimeter_rng.normal(0.0, self.altimeter)
-                             if self.altimeter > 0 else 0.0)
-        return float(self.wMc[2, 3] + noise)
-
-    def _sample(self, sensor: str, draw: Callable[[], object]):
-        """A sensor's noise, one draw per instant: read again before the robot moved on, the same
-        (the noise sequence does not depend on how often the code asks)."""
-        last = self._samples.get(sensor)
-        if last is None or last[0] != self.time:
-            last = self._samples[sensor] = (self.time, draw())
-        return last[1]
 
     def command(self, twist: np.ndarray, dt: float) -> None:
         new = integrate(self.wMc, twist, dt)

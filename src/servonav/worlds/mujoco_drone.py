@@ -43,6 +43,7 @@ from .mujoco_common import (
     set_camera_intrinsics,
     set_clip,
 )
+from .onboard import Onboard, OnboardSensors
 from .world import World
 
 # Camera axes in the body frame (body: x forward, y left, z up): image right = -y, image down = -x
@@ -102,7 +103,7 @@ def _rz(psi: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-class MujocoDrone:
+class MujocoDrone(OnboardSensors):
     """A quadrotor over ``scene`` whose camera starts at ``wMc`` (4x4, must look down).
 
     Args:
@@ -116,6 +117,8 @@ class MujocoDrone:
         max_speed: horizontal/vertical speed set-point bound (m/s); max_tilt: radians.
         world: the world whose effects (:meth:`~servonav.worlds.world.World.drop`, ``occlude``,
             ``sensor_effects``) each frame gets, as its own renderer's do; None: none.
+        imu, altimeter, sensor_seed: its IMU (σ, rad) and altimeter (σ, m) and their seed
+            (:class:`~servonav.worlds.onboard.Onboard`; None: none), read at the camera's pose now.
     """
 
     def __init__(
@@ -131,8 +134,12 @@ class MujocoDrone:
         max_speed: float = 3.0,
         max_tilt: float = 0.35,
         world: World | None = None,
+        imu: float | None = None,
+        altimeter: float | None = None,
+        sensor_seed: int = 0,
     ) -> None:
         mujoco = self.mujoco = import_mujoco()
+        self.onboard = Onboard(imu, altimeter, sensor_seed)
         self.scene, self.camera, self.gimbal = scene, camera, gimbal
         self.derotate = bool(derotate) and not gimbal
         self.latency_s, self.max_speed, self.max_tilt = float(latency_s), max_speed, max_tilt

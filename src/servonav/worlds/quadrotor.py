@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..geometry import nadir
+from .onboard import Onboard, OnboardSensors
 from .world import PoseHistory, World
 
 G = 9.8  # m/s²
@@ -33,12 +34,14 @@ MASS = 0.497  # kg, Bebop 2
 LATENCY_S, LATENCY_STD_S = 0.1839, 0.01126  # thesis 3.5
 
 
-class QuadrotorRobot:
+class QuadrotorRobot(OnboardSensors):
     """Simulated quadrotor carrying a stabilised nadir camera in ``world``.
 
     ``command(u (6,), dt)`` applies the camera-frame twist for ``dt`` seconds (wx, wy ignored);
     ``image()`` returns the (late, possibly dropped) frame at the current time. ``true_pose()`` is
-    for the logger only. ``fault`` is set on a crash (altitude below ``min_altitude``).
+    for the logger only. ``fault`` is set on a crash (altitude below ``min_altitude``). ``imu`` (σ,
+    rad) and ``altimeter`` (σ, m), seeded by ``sensor_seed``: its IMU and altimeter
+    (:class:`~servonav.worlds.onboard.Onboard`; None: none), read now, not late like the images.
     """
 
     def __init__(
@@ -55,8 +58,12 @@ class QuadrotorRobot:
         max_tilt: float = np.radians(35.0),
         substep: float = 0.005,
         min_altitude: float = 0.02,
+        imu: float | None = None,
+        altimeter: float | None = None,
+        sensor_seed: int = 0,
     ) -> None:
         self.world = world
+        self.onboard = Onboard(imu, altimeter, sensor_seed)
         p = np.asarray(wMc, dtype=float)[:3, 3]
         # the camera's heading: image x axis direction in the world
         x_axis = np.asarray(wMc, dtype=float)[:3, 0]
