@@ -331,10 +331,13 @@ fx = 200.0\nfy = 200.0\n[[goals]]\npose = [-0.1, 0.0, 0.15, 3.141592653589793, 0
     assert img.shape == (120, 160) and mask.all()
     assert robot.gimbal and not robot.derotate
     fixed = tmp_path / "fixed.toml"
-    fixed.write_text(base + '[world]\nrobot = "mujoco-drone"\ngimbal = false\nderotate = true\n')
+    fixed.write_text(base + '[world]\nrobot = "mujoco-drone"\ngimbal = false\nderotate = true\n'
+                     'imu_std_deg = 0.0\naltimeter_std_m = 0.0\n')
     m = load_mission(fixed)
     robot = mission_robot(m, mission_world(m), m.goals[0])
     assert not robot.gimbal and robot.derotate and robot.image()[1].all()  # level in hover
+    assert robot.altitude() == pytest.approx(0.15, abs=1e-3)  # its altimeter: the camera's height
+    assert np.degrees(np.arccos(np.clip(robot.gravity_direction()[2], -1, 1))) < 1.0  # and IMU: hover
     bad = tmp_path / "bad.toml"
     bad.write_text(base + '[world]\nrobot = "mujoco-drone"\nlighting = {shine = 1.0}\n')
     with pytest.raises(MissionError, match="world.lighting.shine"):  # refused before any work
