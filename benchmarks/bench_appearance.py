@@ -18,6 +18,9 @@ pairs 800 m apart, planned on the model (virtual domain x ``domain_ratio`` 0.5),
 world: reached within 2 px, completed off the goal, lost. Methods: ZN and bootstrap + pyramid MIND +
 final registration (the README's keys for a model from another date), 2 DoF; the latter also in 4 DoF
 (vx, vy, vz, wz) with an altimeter (σ 0.5 m) and in 6 DoF with an IMU (σ 0.2°) and the altimeter.
+(c) The same missions with the README's keys, 2 DoF, on a 320 x 240 camera of focal 150 px (the same
+view: twice the pixels each way, 1.7 m per image pixel, the keys' pixel sizes unchanged): reached
+within 2 of its pixels (3.3 m) and within 2 of the 160 x 120 camera's (6.7 m).
 
     python benchmarks/bench_appearance.py [--tasks 10] [--segments 3]
 """
@@ -125,10 +128,14 @@ def main() -> None:
     runs = {k: v | {"planning": {"domain_ratio": RATIO}} for k, v in RUNS.items()}
     for r in missions(model, worlds, tmp, args.half, runs, args.segments):
         rows.append({"part": "mission", "world": r.pop("year")} | r)
+    big = f"{RECOMMENDED}, 320×240"
+    print(f"\n## (c) {big}: the missions of (b) with twice the pixels each way\n")
+    for r in missions(model, worlds, tmp, args.half, {big: runs[RECOMMENDED]}, args.segments, scale=2):
+        rows.append({"part": "mission", "world": r.pop("year")} | r)
     print("\n| method | single tasks within 2 px | missions reached | completed off the goal | lost |")
     print("|---|---|---|---|---|")
     parts = []
-    for name in RUNS:
+    for name in (*RUNS, big):
         single = [r["success"] for r in rows if r["part"] == "single" and r["method"] == name]
         mis = [r for r in rows if r["part"] == "mission" and r["method"] == name]
         reached = sum(bool(r.get("reached_2px")) for r in mis)
@@ -136,8 +143,11 @@ def main() -> None:
         lost = sum(bool(r.get("lost")) for r in mis)
         s = f"{100 * np.mean(single):.0f} %" if single else "-"
         print(f"| {name} | {s} | {reached}/{len(mis)} | {len(off)} | {lost} |")
+        wide = sum(r.get("planned") and r["final_error_m"] < 2 * z / fx for r in mis) if name == big else None
         parts.append(f"{name}: " + (f"single tasks {s}, " if single else "")
-                     + f"missions {reached}/{len(mis)} reached, {len(off)} completed off the goal"
+                     + f"missions {reached}/{len(mis)} reached"
+                     + (f" within 2 of its pixels ({wide}/{len(mis)} within the 160×120 camera's)" if wide
+                        is not None else "") + f", {len(off)} completed off the goal"
                      + (f" ({', '.join(f'{e:.1f} m' for e in off)})" if off else "") + f", {lost} lost")
     seconds = time.perf_counter() - t0
     print(f"\n{seconds:.0f} s")

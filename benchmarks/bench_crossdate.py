@@ -317,9 +317,10 @@ def segment_mission(base: Path, a: tuple[float, float], b: tuple[float, float], 
     return out
 
 
-def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, methods, n_segments: int
-             ) -> list[dict]:
-    """Plan each goal pair on the model with each method's law; navigate it in every world."""
+def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, methods, n_segments: int,
+             scale: int = 1) -> list[dict]:
+    """Plan each goal pair on the model with each method's law; navigate it in every world (the camera
+    ``scale`` times bench_outdated's pixels each way, the same view)."""
     rows = []
     first = next(iter(worlds.values()))
     cache: dict[tuple, tuple] = {}  # a method that differs only at run time navigates the same plan
@@ -328,7 +329,7 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
         planning, navigation = kw.pop("planning", {}), kw.pop("navigation", {})
         roll, world_keys = kw.pop("start_roll_deg", 0.0), kw.pop("world", {})  # navigation only
         for seg, (a, b) in enumerate(segments(n_segments, half)):
-            m = load_mission(segment_mission(naip_mission(tmp, model, first, half), a, b, planning))
+            m = load_mission(segment_mission(naip_mission(tmp, model, first, half, scale), a, b, planning))
             m.settings = dataclasses.replace(m.settings, **kw)
             key = (seg, m.digest(), repr(dataclasses.replace(
                 m.settings, **{k: getattr(type(m.settings)(), k) for k in RUN_TIME})))
@@ -340,8 +341,8 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                   f"{len(memory) if memory else 0} images, {plan.to_json()['edges_rejected']} edges "
                   f"rejected", flush=True)
             for year, world in worlds.items():
-                wm = load_mission(segment_mission(naip_mission(tmp, model, world, half), a, b, planning,
-                                                  roll, world_keys))
+                wm = load_mission(segment_mission(naip_mission(tmp, model, world, half, scale), a, b,
+                                                  planning, roll, world_keys))
                 wm.settings = m.settings
                 if memory is None:
                     rows.append({"method": name, "segment": seg, "year": year, "planned": False,
@@ -353,7 +354,8 @@ def missions(model: Path, worlds: dict[str, Path], tmp: Path, half: float, metho
                 off = res.final_wMc[:3, 3] - wm.goals[-1][:3, 3]  # horizontally and vertically
                 tol = 2 * 0.25 * NAIP_SCALE / wm.camera.fx
                 rows.append({"method": name, "segment": seg, "year": year, "planned": True,
-                             "d_min_m": plan.d_min, "images": len(memory),
+                             "image": list(wm.camera.shape[::-1]), "d_min_m": plan.d_min,
+                             "images": len(memory),
                              "edges_rejected": plan.to_json()["edges_rejected"],
                              "plan_s": plan_s, "completed": res.completed, "reached_2px": bool(err < tol),
                              "false_completion": bool(res.completed and err >= tol),

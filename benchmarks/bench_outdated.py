@@ -56,8 +56,8 @@ seed = 1
 noise_std = 1.0
 {robot}
 [camera]
-width = 160
-height = 120
+width = {width}
+height = {height}
 fx = {fx}
 [servo]
 feature = "zn"
@@ -89,7 +89,8 @@ def demo_mission(tmp: Path, amount: float, half: float, delta: float) -> Path:
     p = tmp / f"outdated_{amount:.2f}.toml"
     p.write_text(TEMPLATE.format(
         model=DATA / "demo.png", model_size=size, world=world, world_size=size,
-        robot="reach_m = 0.67\nbase = [0.0, 0.0, -0.2]\ntilt_limit_rad = 0.1", fx=150.0,
+        robot="reach_m = 0.67\nbase = [0.0, 0.0, -0.2]\ntilt_limit_rad = 0.1", width=160, height=120,
+        fx=150.0,
         eps_d=0.0005, eps_v=0.0002,
         delta=delta, x0=-half, x1=half, xs=-half + 0.003, ys=0.002, z=0.25))
     return p
@@ -98,13 +99,13 @@ def demo_mission(tmp: Path, amount: float, half: float, delta: float) -> Path:
 NAIP_SCALE, NAIP_FX = 1000.0, 75.0
 
 
-def naip_mission(tmp: Path, model: Path, world: Path, half: float) -> Path:
+def naip_mission(tmp: Path, model: Path, world: Path, half: float, scale: int = 1) -> Path:
     """NAIP model year against a world year: the thesis lengths scaled by NAIP_SCALE (0.25 m -> 250 m),
-    focal NAIP_FX px."""
+    a 160 x 120 camera of focal NAIP_FX px, or ``scale`` times as many pixels each way (the same view)."""
     s = NAIP_SCALE
-    p = tmp / f"naip_{world.stem}.toml"
+    p = tmp / f"naip_{world.stem}{'' if scale == 1 else f'_x{scale}'}.toml"
     p.write_text(TEMPLATE.format(model=model, model_size="", world=world, world_size="", robot="",
-                                 fx=NAIP_FX,
+                                 width=160 * scale, height=120 * scale, fx=NAIP_FX * scale,
                                  eps_d=0.0005 * s, eps_v=0.0002 * s, delta=0.002 * s, x0=-half, x1=half,
                                  xs=-half + 0.003 * s, ys=0.002 * s, z=0.25 * s))
     return p
