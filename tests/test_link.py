@@ -133,6 +133,7 @@ def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
     goal = np.array(fly["memory_poses"][-1][:3])
     assert np.linalg.norm(np.array(veh["final_pose"][:3]) - goal) < 0.5  # metres at 50 m
     assert veh["setpoints"] >= 0.9 * fly["link"]["commands"]
+    assert veh["telemetry"] == ["GLOBAL_POSITION_INT"]  # the [world] robot's altimeter, no IMU
     assert main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
                  "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", "127.0.0.1:x",
                  "--out", str(tmp_path / "f2")]) == 2
