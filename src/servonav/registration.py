@@ -20,6 +20,7 @@ from dataclasses import asdict, dataclass
 
 import cv2
 import numpy as np
+import scipy.fft as sfft
 
 from .camera import Camera
 from .features import FeatureSpec, feature_channels, image_cost
@@ -130,14 +131,23 @@ def _vertex(a: float, b: float, c: float) -> float:
 @dataclass(frozen=True)
 class _Spectra:
     """What :func:`feature_search` needs of one image, computed once: the zero-padded spectra of its
-    feature's valid mask, of the channels' sum, of their squares' sum and of each channel."""
+    feature's valid mask, of the channels' sum, of their squares' sum and of each channel (one
+    single-precision batch: :data:`SPECTRA_DTYPE`)."""
 
     shape: tuple[int, int]  # the image's (H, W)
     valid: float  # valid pixels
-    mask: np.ndarray
-    total: np.ndarray
-    squares: np.ndarray
-    channels: list[np.ndarray]
+    planes: np.ndarray  # (3 + channels, 2H, W + 1) complex: mask, sum, sum of squares, each channel
+
+    @property
+    def channels(self) -> np.ndarray:
+        return self.planes[3:]
+
+
+# The correlations run in single precision (scipy.fft, one batched transform per image and one per
+# search: about twice numpy's double-precision ones): their sums reach ~1e4 feature units per pixel
+# and a float32 transform's error is ~1e-7 of the energy, so ρ moves by ~1e-6, far below what the
+# gates read (psr to 0.1, the peak to a hundredth of a pixel); the normalisation is in double.
+SPECTRA_DTYPE = np.float32
 
 
 def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
@@ -146,11 +156,13 @@ def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
         raise ValueError(f"need a 2-D image, got shape {image.shape}")
     mask = np.isfinite(image)
     ch, cm = feature_channels(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
-    a = np.where(cm, ch, 0.0).astype(np.float64)
+    # centred on its pooled mean (ρ over any overlap does not change; the transforms then carry the
+    # variations, not a large constant that single precision would have to cancel)
+    mean = float(ch[:, cm].mean()) if cm.any() else 0.0
+    a = np.where(cm, ch - mean, 0.0).astype(np.float64)
     h, w = image.shape
-    f = lambda x: np.fft.rfft2(x, (2 * h, 2 * w))  # noqa: E731
-    return _Spectra((h, w), float(cm.sum()), f(cm.astype(np.float64)), f(a.sum(0)), f((a * a).sum(0)),
-                    [f(c) for c in a])
+    planes = np.concatenate([cm[None], a.sum(0)[None], (a * a).sum(0)[None], a]).astype(SPECTRA_DTYPE)
+    return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, (2 * h, 2 * w), axes=(-2, -1)))
 
 
 MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
@@ -203,13 +215,13 @@ def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
     """:func:`feature_search` on the two images' spectra (reference ``A``, moving ``B``)."""
     h, w = A.shape
     n_ch, padded = len(A.channels), (2 * h, 2 * w)
-    corr = lambda X, Y: np.fft.irfft2(np.conj(X) * Y, padded)  # noqa: E731  Σ_p x(p) y(p + s)
-    n = corr(A.mask, B.mask) * n_ch
-    sa = corr(A.total, B.mask)
-    sb = corr(A.mask, B.total)
-    saa = corr(A.squares, B.mask)
-    sbb = corr(A.mask, B.squares)
-    sab = np.fft.irfft2(sum(np.conj(x) * y for x, y in zip(A.channels, B.channels, strict=True)), padded)
+    (ma, ta, qa), (mb, tb, qb) = A.planes[:3].conj(), B.planes[:3]
+    # Σ_p x(p) y(p + s) for every shift s: the overlap's count, the sums and squares' sums of either
+    # image over it, and the channels' products (one batched inverse transform)
+    cross = (A.channels.conj() * B.channels).sum(0)
+    products = np.stack([ma * mb, ta * mb, ma * tb, qa * mb, ma * qb, cross])
+    n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1)).astype(np.float64)
+    n = np.rint(n) * n_ch  # counts: exact integers
     nn = np.maximum(n, 1.0)
     va, vb = saa - sa * sa / nn, sbb - sb * sb / nn
     rho = (sab - sa * sb / nn) / np.sqrt(np.maximum(va * vb, 1e-24))
