@@ -21,7 +21,8 @@ README = ROOT / "README.md"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
 ORDER = ["bench_servo", "bench_table61", "bench_planning", "bench_scale", "bench_missions",
          "bench_defaults", "bench_crossdate", "bench_appearance", "bench_outdated", "bench_switching",
-         "bench_features", "bench_costs", "bench_ptr", "bench_altimeter", "bench_mujoco", "bench_stress"]
+         "bench_features", "bench_costs", "bench_registration", "bench_ptr", "bench_altimeter",
+         "bench_mujoco", "bench_stress"]
 
 
 def load_results(folder: Path = RESULTS) -> list[dict]:
