@@ -240,3 +240,43 @@ def test_repeat_records_mcap(tmp_path, aerial_tex):
     assert counts["/cost"] == counts["/memory_index"] == len(nav["costs"]) > 0
     assert counts["/camera/desired"] == len(set(nav["memory_index"]))
     assert counts["/true_pose"] == counts["/cmd_vel"] + 1
+
+
+
+def test_mcap_records_the_sensors_the_navigation_read(tmp_path, scene, camera):
+    """A robot with an IMU and an altimeter (two memory images, 4 DoF, a start 2 cm high): the log
+    holds the altimeter's readings the navigation's altitude hold took and the IMU's gravity, once per
+    instant read."""
+    from rosbags.highlevel import AnyReader
+
+    from servonav.features import FeatureSpec
+    from servonav.geometry import matrix_to_pose, nadir
+    from servonav.mcaplog import McapRecorder
+    from servonav.memory import SensoryMemory
+    from servonav.navigation import hybrid_servo_navigation
+    from servonav.servo import ServoSettings
+    from servonav.worlds.kinematic import KinematicRobot
+
+    poses = [nadir(-0.1, 0.0, 0.25), nadir(-0.095, 0.0, 0.25)]
+    mem = SensoryMemory([matrix_to_pose(M) for M in poses], [render(scene, camera, M)[0] for M in poses],
+                        {}, {})
+    st = ServoSettings.make(dof=4, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=400)
+    rec = McapRecorder(tmp_path / "flight.mcap")
+    kin = KinematicRobot(lambda M: render(scene, camera, M), nadir(-0.1, 0.0, 0.27), altimeter=0.0, imu=0.0)
+    robot = rec.wrap(kin)
+    res = hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=None)
+    robot.gravity_direction()
+    robot.gravity_direction()  # the same instant: logged once
+    rec.finish(res.costs, res.memory_index)
+    assert res.completed, res.reason
+    values = {}
+    with AnyReader([tmp_path / "flight.mcap"]) as reader:
+        for conn, _t, raw in reader.messages():
+            if conn.topic in ("/altitude", "/gravity"):
+                values.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    heights = [m.data for m in values["/altitude"]]
+    assert heights[0] == pytest.approx(0.27) and heights[-1] == pytest.approx(0.25, abs=1e-3)  # its move
+    stamps = [(g.header.stamp.sec, g.header.stamp.nanosec) for g in values["/gravity"]]
+    assert len(stamps) == len(set(stamps)) >= 2
+    g = values["/gravity"][-1]
+    assert (g.header.frame_id, g.vector.z) == ("camera", pytest.approx(1.0))

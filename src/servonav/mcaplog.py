@@ -11,6 +11,9 @@ epoch):
   command (``frame_id`` map)
 - ``/cost`` (``std_msgs/msg/Float64``): the per-iteration photometric cost, at the iteration's image
 - ``/memory_index`` (``std_msgs/msg/Int32``): the per-iteration memory element
+- ``/altitude`` (``std_msgs/msg/Float64``) and ``/gravity`` (``geometry_msgs/msg/Vector3Stamped``,
+  ``frame_id`` camera): the robot's altimeter and IMU as the navigation read them (its holds), once
+  per instant read; absent where the robot has neither or nothing read them
 
 ``frame_id`` ``map`` is the mission's local frame (see ``frame`` in the output JSON: X east, Y north, Z
 up, metres from ``frame.origin`` in ``frame.crs``).
@@ -24,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from .geometry import rotation_from_thetau
+from .robots import altitude, gravity_direction
 
 _SEP = "\n" + "=" * 80 + "\n"
 _TIME = "int32 sec\nuint32 nanosec\n"
@@ -49,6 +53,8 @@ SCHEMAS = {
         "std_msgs/Header header\nPose pose\n", *HEADER_DEPS,
         ("geometry_msgs/Pose", "Point position\nQuaternion orientation\n"),
         ("geometry_msgs/Point", _VEC3), ("geometry_msgs/Quaternion", _QUAT)),
+    "geometry_msgs/msg/Vector3Stamped": _msgdef(
+        "std_msgs/Header header\nVector3 vector\n", *HEADER_DEPS, ("geometry_msgs/Vector3", _VEC3)),
     "std_msgs/msg/Float64": "float64 data\n",
     "std_msgs/msg/Int32": "int32 data\n",
 }
@@ -59,6 +65,8 @@ TOPICS = {
     "/true_pose": "geometry_msgs/msg/PoseStamped",
     "/cost": "std_msgs/msg/Float64",
     "/memory_index": "std_msgs/msg/Int32",
+    "/altitude": "std_msgs/msg/Float64",
+    "/gravity": "geometry_msgs/msg/Vector3Stamped",
 }
 
 
@@ -112,6 +120,12 @@ def twist_msg(u: Sequence[float], t: float) -> dict:
     return {"header": {"stamp": _stamp(t), "frame_id": "camera"},
             "twist": {"linear": dict(zip("xyz", u[:3], strict=True)),
                       "angular": dict(zip("xyz", u[3:], strict=True))}}
+
+
+def vector_msg(v: Sequence[float], t: float, frame_id: str = "camera") -> dict:
+    """``geometry_msgs/Vector3Stamped`` of ``v`` (3,)."""
+    return {"header": {"stamp": _stamp(t), "frame_id": frame_id},
+            "vector": dict(zip("xyz", (float(x) for x in v), strict=True))}
 
 
 def open_recorder(path: str | Path | None) -> McapRecorder | None:
@@ -183,6 +197,7 @@ class _RecordingRobot:
     def __init__(self, robot, rec: McapRecorder, truth) -> None:
         self.robot, self.rec = robot, rec
         self.truth = truth or getattr(robot, "true_pose", None)
+        self._logged: dict[str, float] = {}
         self._pose()
 
     def _pose(self) -> None:
@@ -193,6 +208,25 @@ class _RecordingRobot:
 
     def __getattr__(self, name):  # fault, true_pose, notify, ...: the robot's own
         return getattr(self.robot, name)
+
+    def altitude(self) -> float | None:
+        h = altitude(self.robot)
+        if h is not None and self._first("/altitude"):
+            self.rec.write("/altitude", {"data": float(h)}, self.rec.time)
+        return h
+
+    def gravity_direction(self) -> np.ndarray | None:
+        g = gravity_direction(self.robot)
+        if g is not None and self._first("/gravity"):
+            self.rec.write("/gravity", vector_msg(g, self.rec.time), self.rec.time)
+        return g
+
+    def _first(self, topic: str) -> bool:
+        """Whether ``topic`` has no message at this instant yet (a sensor read twice is logged once)."""
+        if self._logged.get(topic) == self.rec.time:
+            return False
+        self._logged[topic] = self.rec.time
+        return True
 
     def image(self):
         self.rec.iteration_times.append(self.rec.time)
