@@ -75,6 +75,8 @@ CASES = [
     ("not TOML", ("[scene]", "[scene"), "", "not valid TOML"),
     ("bad lighting", ("[servo]", "[world]\nlighting = { ambient = 3.0 }\n\n[servo]"),
      "world.lighting.ambient", "less than or equal to 2"),
+    ("a key the robot does not read", ("[servo]", "[world]\nwind_std = 0.01\n\n[servo]"), "world.wind_std",
+     "does not read it"),
     ("PT&R threshold twice", ("[servo]", "[ptr]\neps_d = 2.0\neps_slope = 2.0\n\n[servo]"), "ptr",
      "not both"),
     ("float where an integer is expected", ("width = 160", "width = 160.0"), "camera.width", "valid integer"),
