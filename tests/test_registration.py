@@ -264,3 +264,24 @@ def test_a_translation_bootstrap_near_its_target_is_not_refused_by_interpolation
     st = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), bootstrap=True, bootstrap_max=60.0)
     twist, dec = bootstrap_twist(make_target(st, cam, *render(model, cam, element), element), (w, wm), st)
     assert dec["applied"] and np.linalg.norm(twist[:2] - (-3.0, 2.0)) < 0.6  # camera y = −world y
+
+
+@pytest.mark.parametrize("kind", ["zn", "mind", "cfog"])
+def test_single_precision_search_matches_double(monkeypatch, kind):
+    """The correlations run in single precision (registration.SPECTRA_DTYPE): on a view with a masked
+    border and noise the peak, its shift and its psr are those of double precision to 1e-5."""
+    from servonav import registration
+    from servonav.synth import aerial_texture
+
+    tex = aerial_texture(260, 200, seed=4).astype(np.float32)
+    ref = tex[30:150, 40:200].copy()
+    mov = tex[41:161, 23:183].copy() + np.random.default_rng(1).normal(0, 15, (120, 160)).astype(np.float32)
+    mov[:, :12] = np.nan  # a border without data
+    out = {}
+    for dtype in (np.float64, np.float32):
+        monkeypatch.setattr(registration, "SPECTRA_DTYPE", dtype)
+        out[dtype] = registration.feature_search(ref, mov, registration.FeatureSpec(kind, 1.0))
+    a, b = out[np.float64], out[np.float32]
+    np.testing.assert_allclose(b.shift, a.shift, atol=1e-5)
+    assert b.psr == pytest.approx(a.psr, rel=1e-5) and b.peak == pytest.approx(a.peak, abs=1e-5)
+    np.testing.assert_allclose(a.shift, (17.0, -11.0), atol=0.5)  # and it is the right one
