@@ -52,6 +52,8 @@ MAGIC = b"SNIM"
 MONO8, FLOAT32 = 0, 1
 # ignore position (1|2|4), acceleration (64|128|256) and yaw (1024): velocity + yaw rate
 VELOCITY_YAW_RATE_MASK = 0b0000_0101_1100_0111
+# telemetry (module doc): the message each of the robot's sensors travels as
+TELEMETRY = {"GLOBAL_POSITION_INT": altitude, "ATTITUDE": gravity_direction}
 
 
 def camera_to_body(u: np.ndarray) -> tuple[float, float, float, float]:
@@ -137,8 +139,6 @@ class LinkRobot:
     ``home_height_m`` (home's height over the model's datum, m) is the robot's altitude; ``imu``: its
     attitude's roll and pitch give gravity (module doc). ``telemetry`` counts what was received."""
 
-    TELEMETRY = ("GLOBAL_POSITION_INT", "ATTITUDE")
-
     def __init__(self, mavlink: str, images: tuple[str, int], shape: tuple[int, int],
                  timeout_s: float = 2.0, target_system: int = 1, target_component: int = 1,
                  connect_timeout_s: float = 10.0, altimeter: bool = False, home_height_m: float = 0.0,
@@ -150,7 +150,7 @@ class LinkRobot:
         self.fault: str | None = None
         self.frames = self.commands = self.skipped = 0
         self.use_altimeter, self.home_height, self.use_imu = altimeter, float(home_height_m), imu
-        self.telemetry = dict.fromkeys(self.TELEMETRY, 0)
+        self.telemetry = dict.fromkeys(TELEMETRY, 0)
         self._latest: dict[str, tuple[float, object]] = {}  # type -> (receipt time, message)
         self.t0 = time.monotonic()
         self._beat = -1.0
@@ -200,7 +200,7 @@ class LinkRobot:
     def _poll(self) -> None:
         """Keep the newest telemetry message of each kind the vehicle sent."""
         try:
-            while (msg := self.mav.recv_match(type=list(self.TELEMETRY), blocking=False)) is not None:
+            while (msg := self.mav.recv_match(type=list(TELEMETRY), blocking=False)) is not None:
                 kind = msg.get_type()
                 self._latest[kind] = (time.monotonic(), msg)
                 self.telemetry[kind] += 1
@@ -288,6 +288,11 @@ class VehicleSim:
                     continue  # only body-frame velocity setpoints are understood here
                 u = body_to_camera(msg.vx, msg.vy, msg.vz, msg.yaw_rate)
                 self.setpoints += 1
+
+    @property
+    def streams(self) -> list[str]:
+        """The telemetry messages it streams: those of the sensors its robot has."""
+        return [kind for kind, read in TELEMETRY.items() if read(self.robot) is not None]
 
     def _send_telemetry(self, t: float) -> None:
         """The robot's IMU and altimeter, where it has them, as the autopilot would stream them."""

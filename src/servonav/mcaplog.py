@@ -210,23 +210,19 @@ class _RecordingRobot:
         return getattr(self.robot, name)
 
     def altitude(self) -> float | None:
-        h = altitude(self.robot)
-        if h is not None and self._first("/altitude"):
-            self.rec.write("/altitude", {"data": float(h)}, self.rec.time)
-        return h
+        return self._sensor("/altitude", altitude, lambda h: {"data": float(h)})
 
     def gravity_direction(self) -> np.ndarray | None:
-        g = gravity_direction(self.robot)
-        if g is not None and self._first("/gravity"):
-            self.rec.write("/gravity", vector_msg(g, self.rec.time), self.rec.time)
-        return g
+        return self._sensor("/gravity", gravity_direction, lambda g: vector_msg(g, self.rec.time))
 
-    def _first(self, topic: str) -> bool:
-        """Whether ``topic`` has no message at this instant yet (a sensor read twice is logged once)."""
-        if self._logged.get(topic) == self.rec.time:
-            return False
-        self._logged[topic] = self.rec.time
-        return True
+    def _sensor(self, topic: str, read: Callable, message: Callable):
+        """The robot's reading by ``read``, logged on ``topic`` once per instant (a sensor read twice
+        is logged once)."""
+        value = read(self.robot)
+        if value is not None and self._logged.get(topic) != self.rec.time:
+            self._logged[topic] = self.rec.time
+            self.rec.write(topic, message(value), self.rec.time)
+        return value
 
     def image(self):
         self.rec.iteration_times.append(self.rec.time)

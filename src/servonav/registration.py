@@ -144,9 +144,10 @@ class _Spectra:
 
 
 # The correlations run in single precision (scipy.fft, one batched transform per image and one per
-# search: about twice numpy's double-precision ones): their sums reach ~1e4 feature units per pixel
-# and a float32 transform's error is ~1e-7 of the energy, so ρ moves by ~1e-6, far below what the
-# gates read (psr to 0.1, the peak to a hundredth of a pixel); the normalisation is in double.
+# search: the transforms about twice as fast as numpy's double-precision ones, bench_registration):
+# their sums reach ~1e4 feature units per pixel and a float32 transform's error is ~1e-7 of the
+# energy, so ρ moves by ~1e-6, far below what the gates read (psr to 0.1, the peak to a hundredth of
+# a pixel); the normalisation is in double.
 SPECTRA_DTYPE = np.float32
 
 

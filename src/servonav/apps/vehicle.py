@@ -12,7 +12,6 @@ from ..geometry import matrix_to_pose
 from ..io import write_json
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
-from ..robots import altitude, gravity_direction
 
 
 def run(args) -> int:
@@ -24,8 +23,7 @@ def run(args) -> int:
     robot = mission_robot(m, world, start)
     sim = VehicleSim(robot, m.settings.dt, args.rate, host=args.host, mav_port=args.mavlink_port,
                      image_port=args.image_port, accept_timeout_s=args.wait)
-    telemetry = [kind for kind, read in (("ATTITUDE", gravity_direction), ("GLOBAL_POSITION_INT", altitude))
-                 if read(robot) is not None]  # the robot's own IMU and altimeter, streamed (link.py)
+    telemetry = sim.streams  # the robot's own IMU and altimeter (link.py)
     print(f"vehicle ({m.world.robot}) waiting: MAVLink udpin:{args.host}:{args.mavlink_port}, "
           f"images tcp {sim.image_address[0]}:{sim.image_address[1]}"
           + (f", telemetry {', '.join(telemetry)}" if telemetry else ""), flush=True)
