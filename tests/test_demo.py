@@ -7,6 +7,7 @@ JSON keys are those of INTERFACE.md.
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -113,7 +114,8 @@ def test_plan_command(mission, tmp_path):
 
 def test_navigate_command(mission, demo, tmp_path):
     out = tmp_path / "nav"
-    _ok(servonav("navigate", str(mission), "--memory", str(demo / "memory"), "--out", str(out)))
+    stdout = _ok(servonav("navigate", str(mission), "--memory", str(demo / "memory"), "--out", str(out)))
+    assert "reached the goal" in stdout and "hint:" not in stdout
     nav = json.loads((out / "navigation.json").read_text())
     for k in NAV_KEYS:
         assert k in nav, k
@@ -128,6 +130,25 @@ def test_navigate_refuses_a_memory_of_another_mission(mission, demo, tmp_path):
         (tmp_path / tex).write_bytes((mission.parent / tex).read_bytes())
     r = servonav("navigate", str(other), "--memory", str(demo / "memory"), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "mission_digest" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_lost_navigation_names_the_cross_date_keys(mission, demo, tmp_path):
+    """A world unlike the model (the newer survey shifted by a third of the print): the robot is lost
+    at element 0, and the message names the keys for a model from another date it does not set."""
+    lost = tmp_path / "lost.toml"
+    lost.write_text(mission.read_text().replace('"demo_newer.png"', '"shifted.png"'))
+    (tmp_path / "demo.png").write_bytes((mission.parent / "demo.png").read_bytes())
+    newer = cv2.imread(str(mission.parent / "demo_newer.png"))
+    cv2.imwrite(str(tmp_path / "shifted.png"), np.roll(newer, (210, 330), axis=(0, 1)))
+    out = tmp_path / "o"
+    stdout = _ok(servonav("navigate", str(lost), "--memory", str(demo / "memory"), "--out", str(out)))
+    nav = json.loads((out / "navigation.json").read_text())
+    assert nav["outcome"] == "lost" and not nav["reached_goal"]
+    hint = next(line for line in stdout.splitlines() if line.startswith("hint:"))
+    for key in ('feature = "mind"', "levels = 4", "bootstrap = true", 'final_registration = "cfog"',
+                "domain_ratio = 0.5"):
+        assert key in hint, key
+    assert re.search(r"final error \d+\.\d{3} mm, travelled", stdout)  # 0.13 m off: in millimetres
 
 
 def test_domain_command(mission, tmp_path):

@@ -224,3 +224,27 @@ def test_memory_access_is_a_plug_in(scene, camera):
     assert res.completed and res.switching == "quarter" and res.memory_updates == len(mem) - 1
     assert res.iterations < base.iterations
     assert res.final_position_error < 10 * st.eps_d
+
+
+def test_the_cross_date_hint_names_only_the_keys_a_lost_mission_lacks():
+    import dataclasses
+
+    from servonav.apps import cross_date_hint, length_text
+    from servonav.features import FeatureSpec
+    from servonav.mission import PlanningTable
+    from servonav.outcome import Outcome
+    from servonav.servo import ServoSettings
+
+    plain, table = ServoSettings(), PlanningTable()
+    hint = cross_date_hint(Outcome.LOST, plain, table)
+    assert all(k in hint for k in ("feature", "levels", "bootstrap", "final_registration", "domain_ratio"))
+    assert hint.endswith("then plan again")
+    assert cross_date_hint(Outcome.COMPLETED, plain, table) is None
+    assert cross_date_hint(Outcome.STALLED, plain, table) is None
+    mind = dataclasses.replace(plain, feature=FeatureSpec("mind", 1.0), levels=4, bootstrap=True)
+    hint = cross_date_hint(Outcome.LOST, mind, table)
+    assert "final_registration" in hint and "domain_ratio" in hint and "feature" not in hint
+    assert "bootstrap" not in hint
+    every = dataclasses.replace(mind, final_registration="cfog")
+    assert cross_date_hint(Outcome.LOST, every, table.model_copy(update={"domain_ratio": 0.5})) is None
+    assert length_text(0.0123) == "12.300 mm" and length_text(772.93) == "772.930 m"

@@ -19,6 +19,7 @@ from ..mcaplog import open_recorder
 from ..mission import MissionError, load_mission
 from ..navigation import hybrid_servo_navigation
 from ..pns import in_file, mission_access, mission_memory
+from . import cross_date_hint
 
 
 def parse_address(text: str, key: str) -> tuple[str, int]:
@@ -74,5 +75,8 @@ def run(args) -> int:
         if asked and not link.telemetry[kind]:
             print(f"warning: --{name.lower()} asked for, but the vehicle sent no {kind}: the navigation ran "
                   f"without its {name}")
+    hint = cross_date_hint(res.outcome, m.settings, m.planning)
+    if hint:
+        print(hint)
     print(f"wrote {out / 'navigation.json'}")
     return 0

@@ -16,6 +16,7 @@ from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
+from . import cross_date_hint, length_text
 
 
 def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
@@ -47,12 +48,16 @@ def run(args) -> int:
     verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
     err = res.final_position_error
     print(f"{verdict}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} iterations, "
-          f"final error {err * 1e3:.3f} mm, travelled {res.distance_travelled:.4f} m in {res.seconds:.2f} s")
+          f"final error {length_text(err)}, travelled {length_text(res.distance_travelled)} "
+          f"in {res.seconds:.2f} s")
     if res.final_registration is not None:
         print(f"final registration at the last element: {res.final_registration['reason']}")
     for line in res.lost_overrides:
         print(f"lost alarm overruled: {line}")
     for line in res.restarts:
         print(f"task restarted: {line}")
+    hint = cross_date_hint(res.outcome, m.settings, m.planning)
+    if hint:
+        print(hint)
     print(f"wrote {out / 'navigation.json'} and {out / 'navigation.geojson'}")
     return 0

@@ -17,6 +17,7 @@ from ..mission import load_mission
 from ..pns import mission_memory
 from ..progress import progress
 from ..ptr_root import ptr_feature, repeat_mission
+from . import length_text
 
 
 def run(args) -> int:
@@ -40,7 +41,7 @@ def run(args) -> int:
         rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]
-        err_s = "n/a" if err is None else f"{err * 1e3:.2f} mm"
+        err_s = "n/a" if err is None else length_text(err)
         print(f"leg {k + 1}: {'reached' if leg['reached_goal'] else 'did not reach'} its goal "
               f"(final error {err_s}): {leg['reason']}")
     print(f"{data['memory_updates']} memory updates, {data['iterations']} iterations, "
