@@ -86,3 +86,23 @@ def test_unwritable_output_is_a_clear_error(task, capsys):
     assert main(["servo", str(task), "--out", "/proc/servonav-cannot-write-here"]) == 2
     err = capsys.readouterr().err
     assert "/proc/servonav-cannot-write-here" in err and "Traceback" not in err
+
+
+def test_the_robots_altimeter_holds_the_height_of_a_servo_task(task, tmp_path, capsys):
+    """``servonav servo`` runs the navigation's sensor holds: with ``[world] altimeter_std_m`` a 4-DoF
+    task started 3 cm high is brought to the desired height by the altimeter and servoes x, y and yaw;
+    without it the image servoes vz too."""
+    text = task.read_text().replace("dof = 2", "dof = 4").replace(
+        "[0.012, -0.008, 0.25,", "[0.012, -0.008, 0.28,")
+    runs = {}
+    for name, extra in (("altimeter", "altimeter_std_m = 0.0001\n"), ("none", "")):
+        p = tmp_path / f"{name}.toml"
+        p.write_text(text.replace("[world]\n", "[world]\n" + extra))
+        out = tmp_path / name
+        assert main(["servo", str(p), "--out", str(out), "--config", "hybrid"]) == 0
+        runs[name] = json.loads((out / "servo.json").read_text())
+    held, plain = runs["altimeter"], runs["none"]
+    assert held["held_height"] and 2 not in held["dof"] and held["converged"]
+    assert abs(held["final_pose"][2] - 0.25) < 5e-4
+    assert plain["held_height"] is None and 2 in plain["dof"]
+    assert "sensor hold:" in capsys.readouterr().out

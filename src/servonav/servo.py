@@ -496,7 +496,7 @@ def positioning_task(
     without roll and pitch on its finest level, under the altitude hold, without ``law`` and
     ``stop`` if they were given.
     """
-    holds = level_px is not None and criterion == "navigability"
+    holds = level_px is not None
     res = _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop,
                      level_px if holds and law is None else None, gravity_direction(robot) is not None)
     if not holds or res.outcome != Outcome.CONVERGED:

@@ -8,7 +8,8 @@ from ..io import write_json
 from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
-from ..servo import make_target, positioning_task
+from ..robots import altitude, gravity_direction
+from ..servo import LEVEL_PX, make_target, positioning_task
 from ..worlds.world import World
 
 
@@ -25,7 +26,10 @@ def run(args) -> int:
     robot = mission_robot(m, world, m.initial)
     if rec is not None:
         robot = rec.wrap(robot)
-    res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose)
+    # the robot's own IMU and altimeter take the DoF they measure (the navigation's sensor holds)
+    sensed = gravity_direction(robot) is not None or altitude(robot) is not None
+    res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose,
+                           level_px=LEVEL_PX if sensed else None)
     if rec is not None:
         rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
     out = Path(args.out)
@@ -35,6 +39,9 @@ def run(args) -> int:
     state = "converged" if res.converged else "did not converge"
     print(f"{state} after {res.iterations} iterations ({res.reason}); "
           f"position error {res.position_error * 1e3:.3f} mm; {res.ms_per_iteration:.2f} ms/iteration")
+    for line in (res.levelled, res.held_height):
+        if line:
+            print(f"sensor hold: {line}")
     print(f"wrote {out / 'servo.json'}")
     return 0
 
