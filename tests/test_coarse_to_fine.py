@@ -13,12 +13,12 @@ from servonav.worlds.kinematic import KinematicRobot
 CAM = Camera(160, 120, 150.0, 150.0)  # 0.27 x 0.2 m view at 0.25 m
 
 
-def _task(scene, start, goal, dof, levels, criterion="navigability"):
+def _task(scene, start, goal, dof, levels, criterion="navigability", log=False):
     st = ServoSettings.make(dof=dof, feature=FeatureSpec("zn"), eps_o=1e-3, levels=levels)
     view = lambda M: render(scene, CAM, M)  # noqa: E731
     target = make_target(st, CAM, *view(goal), goal)
     robot = KinematicRobot(view, start)
-    return positioning_task(robot, target, st, criterion, goal, robot.true_pose, log=False)
+    return positioning_task(robot, target, st, criterion, goal, robot.true_pose, log=log)
 
 
 def _ring(goal, r, n, extra=()):
@@ -141,3 +141,31 @@ def test_odometry_goes_back_by_its_integrated_commands():
     assert np.linalg.norm(robot.true_pose()[:3, 3] - start[:3, 3]) > 0.01
     odo.go_to(np.eye(4), 0.5)
     assert np.abs(robot.true_pose() - start).max() < 1e-9
+
+
+def test_coarse_levels_leave_the_tilts_to_the_finest_level():
+    from servonav.servo import coarse_dof
+
+    assert coarse_dof((0, 1, 2, 3, 4, 5)) == (0, 1, 2, 5)
+    assert coarse_dof((0, 1, 2, 5)) == (0, 1, 2, 5)
+    assert coarse_dof((0, 3)) == (0, 3) and coarse_dof((1, 3)) == (1,)  # roll goes with vy, pitch with vx
+    assert coarse_dof((3, 4)) == (3, 4)
+
+
+def test_a_6_dof_pyramid_converges_from_more_tilted_starts_without_coarse_tilts(shipped_scene, monkeypatch):
+    """6 DoF, 3 levels, 12 starts 2-4 cm off with 3-6° of roll and pitch and 11° of yaw: the coarse
+    levels servo x, y, z and yaw (their commands carry no roll or pitch), and the task converges to
+    the goal from more starts than when the coarse levels servo all six (they then tilt to translate)."""
+    import servonav.servo as servo
+
+    goal = nadir(-0.2, -0.1, 0.25)
+    starts = [s for r, tilt in ((0.02, 0.05), (0.03, 0.08), (0.04, 0.1))
+              for s in _ring(goal, r, 4, ((2, 0.02), (3, tilt), (4, -tilt / 2), (5, 0.2)))]
+    ours = [_task(shipped_scene, s, goal, 6, 3, "evaluation", log=True) for s in starts]
+    for r in ours:
+        coarse = np.asarray(r.velocities[: r.level_switches[-1]])
+        assert np.abs(coarse[:, 3:5]).max() == 0.0 and np.abs(coarse[:, :3]).max() > 0
+    monkeypatch.setattr(servo, "coarse_dof", lambda dof: tuple(dof))
+    every = [_task(shipped_scene, s, goal, 6, 3, "evaluation") for s in starts]
+    ok = sum(r.converged for r in ours)
+    assert ok >= 8 and ok > sum(r.converged for r in every), (ok, sum(r.converged for r in every))

@@ -57,6 +57,9 @@ level's command fell to ``level_tol`` (a tenth) of its largest, or its best cost
 it, or its image lost too much of the desired support, or it ran ``eps_t / levels`` iterations. Every
 criterion that ends a task (‖u‖ < ε_v, ``stop``, stall, false convergence, divergence) is judged on
 the finest level only, which is the plain feature, target and control law: its accuracy is unchanged.
+The coarse levels servo the task's DoF less roll and pitch where the translations across them are
+servoed too (:func:`coarse_dof`): at a few pixels per side a tilt and that translation move the image
+alike, and the finest level separates them.
 With the final registration's restart on and ``bootstrap_max`` set (the navigation stage sets the
 hop the plan expects), a coarse level that carries the robot further than that from where the task
 started (its commands integrated, :class:`~servonav.robots.Odometry`) is converging on another
@@ -638,6 +641,19 @@ def without_tilt(dof: Sequence[int]) -> tuple[int, ...]:
     return tuple(d for d in dof if d not in (3, 4))
 
 
+def coarse_dof(dof: Sequence[int]) -> tuple[int, ...]:
+    """The DoF a coarse pyramid level servoes (beyond the thesis): ``dof`` less roll (ωx) where vy is
+    servoed too and less pitch (ωy) where vx is. A tilt and the translation across it move the image
+    alike but for the perspective spread of the motion over the view, which a level with a few
+    pixels per side barely resolves: there the pair is ill-conditioned and the coarse level trades
+    one for the other (a 6-DoF task's coarse level tilts the camera to translate the view); the finest
+    level, which servoes every DoF of the task, separates them. ViSP's 6-DoF scenario (bench_crossdate
+    (f)): 3 levels 219 -> 56 iterations, 2 levels 257 -> 94, plain GN 270; the thesis bench's 6-DoF
+    mission planned with 4 levels: d_min 14 -> 38 mm, plain 22."""
+    dof = tuple(dof)
+    return tuple(d for d in dof if not ((d == 3 and 1 in dof) or (d == 4 and 0 in dof)))
+
+
 def height_held(settings: ServoSettings) -> ServoSettings:
     """The altitude hold's task: the DoF less vz."""
     return dataclasses.replace(settings, dof=tuple(d for d in settings.dof if d != 2))
@@ -882,11 +898,18 @@ class CoarseToFine:
                 self.law = self.fine_law
                 return True
             try:
-                self.law = self.target.law(self.settings)
+                self.law = self.target.law(self.coarse_settings)
                 return True
             except SingularTask:
                 continue
         return False
+
+    @property
+    def coarse_settings(self) -> ServoSettings:
+        """The coarse levels' settings: the task's, less the tilts :func:`coarse_dof` leaves out."""
+        dof = coarse_dof(self.settings.dof)
+        same = dof == tuple(self.settings.dof)
+        return self.settings if same else dataclasses.replace(self.settings, dof=dof)
 
     def finest_only(self) -> None:
         """Leave the coarse levels: the task goes on on the finest one."""
