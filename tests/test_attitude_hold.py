@@ -243,3 +243,21 @@ def test_the_quadrotor_mission_keys_give_it_an_imu_and_an_altimeter(tmp_path):
     robot = mission_robot(m, mission_world(m), m.start)
     assert altitude(robot) == pytest.approx(m.start[2, 3])
     np.testing.assert_allclose(gravity_direction(robot), [0.0, 0.0, 1.0], atol=1e-9)  # stabilised nadir
+
+
+def test_an_imu_alone_levels_a_6dof_task_before_it_and_keeps_its_tilts(scene, camera):
+    """A nadir target, a start 5 mm off and rolled 2°, an IMU and no altimeter: the camera is levelled
+    before the task (logged), which still servoes all six DoF (the height is the image's to set) and
+    converges level; without the IMU the same start servoes out of its tilt, in more iterations."""
+    goal = nadir(-0.1, 0.0, 0.25)
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), levels=3, eps_v=1e-5, eps_t=400)
+    target = make_target(st, camera, *render(scene, camera, goal), goal)
+    start = nadir(-0.095, 0.0, 0.25) @ pose_to_matrix([0, 0, 0, np.deg2rad(2.0), 0, 0])
+    robot = KinematicRobot(lambda M: render(scene, camera, M), start, imu=0.0)
+    res = positioning_task(robot, target, st, "navigability", log=True, level_px=LEVEL_PX)
+    assert res.converged and res.dof == (0, 1, 2, 3, 4, 5)
+    assert res.levelled and res.levelled.endswith("by the IMU, the task keeping them")
+    assert _tilt_deg(robot.true_pose()) < 0.1
+    plain = KinematicRobot(lambda M: render(scene, camera, M), start)
+    alone = positioning_task(plain, target, st, "navigability", log=True, level_px=LEVEL_PX)
+    assert alone.converged and alone.levelled is None and alone.iterations > res.iterations

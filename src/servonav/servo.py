@@ -561,18 +561,22 @@ def sensor_holds(robot, target: ServoTarget, settings: ServoSettings, level_px: 
     (:func:`altitude_hold`): the task servoes x, y and yaw only. Across dates a 6-DoF task's coarse
     levels trade tilt for translation and height for content and wander (NAIP, bench_crossdate: 19°
     and 48 m off on the way), which the robot's own sensors need not let them do. With an IMU alone
-    the task keeps roll and pitch and is levelled once it converged (:func:`level_twist`): levelled
-    first, it is a 4-DoF task whose height the servo sets, weakly observable across dates
-    (bench_crossdate, 6-DoF missions from a start rolled 2°: 2 of 27 completed off, one 30 m and 27 m
-    low, against 1 of 27, 7.8 m, levelled after the task)."""
+    the task also starts levelled but keeps roll and pitch, and is levelled again once it converged
+    (:func:`level_twist`): without them it would be a 4-DoF task whose height the servo sets, weakly
+    observable across dates (bench_crossdate, 6-DoF missions from a start rolled 2°: 2 of 27
+    completed off, one 30 m and 27 m low, against 1 of 27, 7.8 m, levelled after the task); levelled
+    before as well, the coarse levels (which leave roll and pitch to the finest, :func:`coarse_dof`)
+    start from the target's attitude (the same missions: 25 -> 26 of 27 reached, completed off 2 -> 1)."""
     held = Held(settings)
-    if (level and {2, 3, 4} <= set(settings.dof) and getattr(target, "pose", None) is not None
-            and altitude(robot) is not None):
+    if level and {3, 4} <= set(settings.dof) and getattr(target, "pose", None) is not None:
+        both = 2 in settings.dof and altitude(robot) is not None  # the altimeter takes vz below
         turn = level_twist(robot, target, settings.dof, level_px, settings.dt)
         if turn is not None:
             robot.command(turn[0], settings.dt)
-            held.levelled = f"{turn[1]} by the IMU, the task without roll and pitch"
-        held.settings = dataclasses.replace(settings, dof=without_tilt(settings.dof))
+            held.levelled = f"{turn[1]} by the IMU, " + ("the task without roll and pitch" if both
+                                                         else "the task keeping them")
+        if both:
+            held.settings = dataclasses.replace(settings, dof=without_tilt(settings.dof))
     height = altitude_hold(robot, target, held.settings.dof, level_px, settings.dt)
     if height is not None:
         held.settings, held.height = height_held(held.settings), height[1]
