@@ -150,11 +150,12 @@ def test_arrival_check_refuses_a_completion_off_the_goal(scene, camera, feature)
 
     there = run(goal)
     assert there.completed and there.arrival_gap == pytest.approx(0.0, abs=0.1)
+    assert there.arrival_psr > 4.0 and there.to_json()["arrival_psr"] == there.arrival_psr
     away = run(off)
     assert not away.completed and away.outcome.value == "lost" and "goal image aligns" in away.reason
     assert away.arrival_gap > 1.0 and away.to_json()["arrival_gap"] == away.arrival_gap
     unchecked = run(off, lost_ratio=None)
-    assert unchecked.completed and unchecked.arrival_gap is None
+    assert unchecked.completed and unchecked.arrival_gap is None and unchecked.arrival_psr is None
 
 
 def test_arrival_check_reads_the_more_significant_registration(shipped_scene, changed_shipped_world,

@@ -102,6 +102,7 @@ class NavigationResult:
     place_correlations: list[float | None] = field(default_factory=list)  # the place test: α, per element
     place_floors: list[float | None] = field(default_factory=list)  # ... and its unrelated-place floor
     arrival_gap: float | None = None  # the arrival check at the last element (None: not made)
+    arrival_psr: float | None = None  # ... the significance (psr) of the goal image's registration
     recoveries: list[str] = field(default_factory=list)  # lost alarms the bootstrap recovered from
     final_registration: dict | None = None  # the last element's final registration (servo.py), if run
     lost_overrides: list[str] = field(default_factory=list)  # lost alarms the element's image overruled
@@ -145,6 +146,7 @@ class NavigationResult:
             "place_correlations": [None if r is None else float(r) for r in self.place_correlations],
             "place_floors": [None if r is None else float(r) for r in self.place_floors],
             "arrival_gap": self.arrival_gap,
+            "arrival_psr": self.arrival_psr,
             "recoveries": list(self.recoveries),
             "final_registration": self.final_registration,
             "lost_overrides": list(self.lost_overrides),
@@ -745,7 +747,7 @@ def _arrival(frame, goal: ServoTarget, spec: FeatureSpec, res: NavigationResult)
     pc = _best_registration(frame, goal, spec)
     if pc is None:
         return None
-    res.arrival_gap = float(pc.gap)
+    res.arrival_gap, res.arrival_psr = float(pc.gap), float(pc.psr)
     if pc.gap >= ARRIVAL_GAP:
         return (f"lost (the goal image aligns {pc.gap:.1f} standard deviations better "
                 f"{float(np.hypot(*pc.shift)):.0f} px away than here: a false minimum, not the goal)")
