@@ -8,7 +8,6 @@ from ..io import write_json
 from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
-from ..robots import altitude, gravity_direction
 from ..servo import LEVEL_PX, make_target, positioning_task
 from ..worlds.world import World
 
@@ -26,10 +25,10 @@ def run(args) -> int:
     robot = mission_robot(m, world, m.initial)
     if rec is not None:
         robot = rec.wrap(robot)
-    # the robot's own IMU and altimeter take the DoF they measure (the navigation's sensor holds)
-    sensed = gravity_direction(robot) is not None or altitude(robot) is not None
+    # the robot's own IMU and altimeter take the DoF they measure (the navigation's sensor holds;
+    # without either the holds do nothing)
     res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose,
-                           level_px=LEVEL_PX if sensed else None)
+                           level_px=LEVEL_PX)
     if rec is not None:
         rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
     out = Path(args.out)
