@@ -28,7 +28,9 @@ pixels (2 x 3.3 m) of the goal.
     an altimeter (ALT_M, σ), and in 6 DoF with an IMU and an altimeter (the altitude hold).
 (d) What the data allows: where the ZN, MIND and CFOG costs of the world against the model's goal
     image are least, within ±20 m of the goal (the years' content registration and changes put it
-    there).
+    there); and where the model's view of the goal sits in the world over PLACE_WIDE times the view
+    each way (the CFOG cost's minimum, refined between grid points: the two tiles' relative
+    registration there), and the single tasks' ends measured from that place.
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
     of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3; in 6
     DoF the final-registration method also on a robot with an IMU (gravity to 0.2°, σ per axis) and
@@ -58,6 +60,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _results import save  # noqa: E402
 from bench_outdated import NAIP, NAIP_FX, NAIP_SCALE, naip_mission  # noqa: E402
 
+from servonav.camera import Camera  # noqa: E402
 from servonav.features import FeatureSpec  # noqa: E402
 from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix  # noqa: E402
 from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
@@ -67,6 +70,7 @@ from servonav.pns import (
     navigate_mission,  # noqa: E402
     plan_mission,  # noqa: E402
 )
+from servonav.registration import _vertex  # noqa: E402
 from servonav.render import render  # noqa: E402
 from servonav.servo import LEVEL_PX, CoarseToFine, current_error, make_target, positioning_task  # noqa: E402
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
@@ -102,6 +106,7 @@ ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0}
              f"{BOOT}, {TIGHT}": {"eps_v": EPS_V_TIGHT},
              NO_RESTART: {"final_registration": "cfog", "final_registration_restart": False}}
 CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is located
+PLACE_WIDE = 3  # (d): and where the goal view sits over this many times the view each way (CFOG)
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
 DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
 NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
@@ -192,31 +197,43 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
     return out
 
 
-def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0
-            ) -> list[tuple[float, float]]:
+def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0,
+            wide: int = 1) -> list[tuple[float, float]]:
     """What the data allows: for the single tasks' goals, where (dx, dy, m from the goal) the
     feature's cost of the world against the model's goal image is least over a ``reach`` x
     ``reach`` grid (``step`` m) of positions around it. The two years' content registration and the
-    changes between them put it there; no method that minimises this cost ends nearer."""
+    changes between them put it there; no method that minimises this cost ends nearer.
+
+    With ``wide`` > 1 the images are ``wide`` times the camera's each way (the same focal length and
+    height) and the minimum is refined between grid points by a parabola each way: where the
+    model's view of the goal sits in the world over an area ``wide``² times the camera's, i.e. the
+    two tiles' relative registration there (NAIP's own accuracy: 6 m at 95 % per product), which a
+    single view's content changes barely move."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     view = cam.ground_footprint(z)
     rng = np.random.default_rng(seed)
     st = dataclasses.replace(m.settings, feature=spec, levels=1)
     grid = np.arange(-reach, reach + step / 2, step)
+    shot = cam if wide == 1 else Camera(cam.width * wide, cam.height * wide, cam.fx, cam.fy)
     out = []
     for goal in random_goals(m.scene, view, 0.25 * 120 * z / cam.fx, n, rng):
         rng.uniform(0, 2 * np.pi)  # the single tasks' direction draw: the same goals
-        target = make_target(st, cam, *render(m.scene, cam, goal), goal)
-        best, where = np.inf, (0.0, 0.0)
-        for dy in grid:
-            for dx in grid:
+        target = make_target(st, shot, *render(m.scene, shot, goal), goal)
+        costs = np.empty((grid.size, grid.size))
+        for i, dy in enumerate(grid):
+            for j, dx in enumerate(grid):
                 M = goal.copy()
                 M[:2, 3] += (dx, dy)
-                e, common = current_error(target, *render(m.world_scene, cam, M))
-                c = float(np.dot(e, e)) / max(int(common.sum()), 1)
-                if c < best:
-                    best, where = c, (dx, dy)
-        out.append((float(where[0]), float(where[1])))
+                e, common = current_error(target, *render(m.world_scene, shot, M))
+                costs[i, j] = float(np.dot(e, e)) / max(int(common.sum()), 1)
+        i, j = np.unravel_index(int(np.argmin(costs)), costs.shape)
+        dx, dy = float(grid[j]), float(grid[i])
+        if wide > 1:  # between grid points: the parabola's vertex each way
+            if 0 < j < grid.size - 1:
+                dx += step * _vertex(-costs[i, j - 1], -costs[i, j], -costs[i, j + 1])
+            if 0 < i < grid.size - 1:
+                dy += step * _vertex(-costs[i - 1, j], -costs[i, j], -costs[i + 1, j])
+        out.append((dx, dy))
     return out
 
 
@@ -544,6 +561,23 @@ def main() -> None:
                          "minima_m": [list(w) for w in where]})
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
+    # where the model's goal view sits in the world over PLACE_WIDE x the view each way (the tiles'
+    # relative registration there): the single tasks' ends measured from it as well as from the goal
+    places, near_place = [], []
+    for year, world in worlds.items():
+        m = load_mission(naip_mission(tmp, model, world, args.half))
+        where = ceiling(m, FeatureSpec("cfog", 1.0), args.tasks, seed=int(year), reach=8.0, wide=PLACE_WIDE)
+        places += where
+        rows.append({"part": "place", "feature": "cfog", "year": year, "wide": PLACE_WIDE,
+                     "offsets_m": [list(w) for w in where]})
+        near_place += [float(np.hypot(e[0] - w[0], e[1] - w[1])) < 2 * z / fx for r in rows
+                       if r["part"] == "single" and r["method"] == FINAL and r["year"] == year
+                       and r["offset_fraction"] == 0.25 for e, w in zip(r["ends_m"], where, strict=True)]
+    offset = float(np.median([np.hypot(*w) for w in places])) if places else float("nan")
+    place_rate = float(np.mean(near_place)) if near_place else None
+    print(f"\nthe model's goal views in the world, over {PLACE_WIDE}x the view each way (CFOG): median "
+          f"{offset:.1f} m from the goal's coordinates; {FINAL} single tasks from 1/4 view within 2 px of "
+          f"that place: " + ("—" if place_rate is None else f"{100 * place_rate:.0f} %"), flush=True)
     limited = data_limited(rows, FINAL, "cfog", 2 * z / fx)
     if limited:
         print(f"\n{FINAL}, single tasks from 1/4 view ending beyond 2 px: {limited[0]}, of which "
@@ -617,6 +651,10 @@ def main() -> None:
                + ", ".join(f"{k} {100 * v:.0f} %" for k, v in ceil.items()) + ")"
                + (f"; {FINAL} single tasks ending beyond 2 px: {limited[0]}, {limited[1]} of them within "
                   "2 px of the data's CFOG cost minimum" if limited else "")
+               + (f"; the model's goal views sit {offset:.1f} m (median) from the goals' coordinates in the "
+                  f"world (CFOG over {PLACE_WIDE}x the view each way: the tiles' registration), {FINAL} "
+                  f"single tasks within 2 px of that place {100 * place_rate:.0f} %" if place_rate is not None
+                  else "")
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
                    f"{k} {reached(mis, k, 'reached_2px')}" for k in mission_names)) if mis else "")
