@@ -632,7 +632,8 @@ def main() -> None:
         if r.get("planned"):
             plans.setdefault(r["method"], {})[r["segment"]] = (r["d_min_m"], r["images"])
     mission_names = list(dict.fromkeys(r["method"] for r in mis))
-    ceil = {k: np.mean([d < 2 * z / fx for r in rows if r.get("feature") == k for d in r["distances_m"]])
+    ceil = {k: np.mean([d < 2 * z / fx for r in rows if r["part"] == "ceiling" and r["feature"] == k
+                        for d in r["distances_m"]])
             for k in CEILING}
 
     def rate(rs, name, key="success"):
