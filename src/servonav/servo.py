@@ -425,7 +425,10 @@ class ServoResult:
     seconds: float = 0.0
     level_switches: list[int] = field(default_factory=list)  # coarse to fine: iteration of each switch
     bootstrap: dict | None = None  # the bootstrap's measurement and gate decision, when it ran
-    final_registration: dict | None = None  # the final registration's, when it ran
+    # the final registration's, when it ran; refused (``applied`` false with ``max_displacement_m``)
+    # it says the target registers beyond its bound: the task still ends CONVERGED on the
+    # navigability criterion, and the caller reads this (the navigation stage's arrival check does)
+    final_registration: dict | None = None
     restarts: list = field(default_factory=list)  # final registrations beyond its bound that restarted
     coarse_return: dict | None = None  # where the coarse levels went beyond bootstrap_max (module doc)
     levelled: str | None = None  # the attitude hold's log line, where it levelled the camera
