@@ -30,7 +30,10 @@ pixels (2 x 3.3 m) of the goal.
     image are least, within ±20 m of the goal (the years' content registration and changes put it
     there); and where the model's view of the goal sits in the world over PLACE_WIDE times the view
     each way (the CFOG cost's minimum, refined between grid points: the two tiles' relative
-    registration there), and the single tasks' ends measured from that place.
+    registration there), and the single tasks' ends measured from that place; and where the final
+    registration (CFOG over every shift) of the world's view against the model's goal image puts the
+    goal, seen from the goal itself and from 4 places LOOK of the view away (the recommended method's
+    own ceiling, and whether moving to look again would help).
 (e) 4 DoF (vx, vy, vz, wz) and 6 DoF: hybrid single tasks from 40 m away, 20 m higher, up to ±10°
     of yaw (and ±3° of roll and pitch); bootstrap + pyramid MIND also with the gate at psr 3; in 6
     DoF the final-registration method also on a robot with an IMU (gravity to 0.2°, σ per axis) and
@@ -70,9 +73,16 @@ from servonav.pns import (
     navigate_mission,  # noqa: E402
     plan_mission,  # noqa: E402
 )
-from servonav.registration import _vertex  # noqa: E402
+from servonav.registration import _vertex, similarity_displacement, similarity_registration  # noqa: E402
 from servonav.render import render  # noqa: E402
-from servonav.servo import LEVEL_PX, CoarseToFine, current_error, make_target, positioning_task  # noqa: E402
+from servonav.servo import (  # noqa: E402
+    FINAL_REGISTRATION_SIGMA,
+    LEVEL_PX,
+    CoarseToFine,
+    current_error,
+    make_target,
+    positioning_task,
+)
 from servonav.worlds.kinematic import KinematicRobot  # noqa: E402
 
 YEARS = "2010,2012,2014,2015,2016,2017,2018,2019,2020"
@@ -107,6 +117,7 @@ ABLATIONS = {f"{BOOT}, coarse levels after it": {}, PSR3: {"bootstrap_psr": 3.0}
              NO_RESTART: {"final_registration": "cfog", "final_registration_restart": False}}
 CEILING = ("zn", "mind", "cfog")  # (d): the features whose cost minimum is located
 PLACE_WIDE = 3  # (d): and where the goal view sits over this many times the view each way (CFOG)
+LOOK = 0.125  # (d): the final registration also seen from 4 places this fraction of the view away
 FOUR_DOF = ("ZN", "pyramid MIND", BOOT, FINAL)  # (e), in 4 and 6 DoF, and PSR3
 DOF = {4: (0, 1, 2, 5), 6: (0, 1, 2, 3, 4, 5)}
 NO_ALTITUDE = f"{FINAL}, {RATIO_LABEL}, 4 DoF, no altitude check"  # missions (c): the navigation's check off
@@ -237,6 +248,39 @@ def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: 
     return out
 
 
+def registration_ceiling(m, n: int, seed: int, look: float = LOOK) -> list[list[tuple[float, float]]]:
+    """What the final registration's own estimate allows: for the single tasks' goals, where (dx, dy,
+    m from the goal's coordinates) the final registration (CFOG over every shift, as the servo's
+    ``final_registration = "cfog"``) of the world's view against the model's goal image puts the
+    goal, seen from the goal itself (first) and from 4 places ``look`` x the view away along the
+    image axes. A task that ends on that registration ends no nearer than its estimate from the
+    goal; a robot that moved and looked again would gain where the looks' errors are independent
+    (their correlation says whether they are)."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    view = cam.ground_footprint(z)
+    rng = np.random.default_rng(seed)
+    spec = FeatureSpec("cfog", FINAL_REGISTRATION_SIGMA)
+    center = (float(cam.cx), float(cam.cy))
+    steps = [(0.0, 0.0)] + [(sx * look * view[0], sy * look * view[1])
+                            for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+    out = []
+    for goal in random_goals(m.scene, view, 0.25 * 120 * z / cam.fx, n, rng):
+        rng.uniform(0, 2 * np.pi)  # the single tasks' direction draw: the same goals
+        img, mask = render(m.scene, cam, goal)
+        desired = np.where(mask, img, np.nan).astype(np.float32)
+        ests = []
+        for dx, dy in steps:
+            M = goal.copy()
+            M[:2, 3] += (dx, dy)
+            img, mask = render(m.world_scene, cam, M)
+            sim = similarity_registration(desired, np.where(mask, img, np.nan).astype(np.float32), center,
+                                          spec=spec)
+            est = M @ similarity_displacement(sim, cam, z)  # where the registration puts the goal
+            ests.append((float(est[0, 3] - goal[0, 3]), float(est[1, 3] - goal[1, 3])))
+        out.append(ests)
+    return out
+
+
 def data_limited(rows: list[dict], method: str, feature: str, tol: float) -> tuple[int, int] | None:
     """Of ``method``'s single tasks from a quarter of the view (whose goals are the ceiling's) that end
     beyond ``tol`` of the goal: how many, and how many of them end within ``tol`` of where the
@@ -253,6 +297,20 @@ def data_limited(rows: list[dict], method: str, feature: str, tol: float) -> tup
                 fails += 1
                 near += bool(np.hypot(end[0] - low[0], end[1] - low[1]) < tol)
     return fails, near
+
+
+def registration_summary(looks: list, tol: float) -> tuple[float, float, float]:
+    """Of :func:`registration_ceiling`'s estimates: the share within ``tol`` from the goal itself, of
+    the median of all looks, and the correlation of the other looks' errors (x and y) with the goal's
+    (over the estimates within 3 ``tol``: a far peak is another question)."""
+    e = np.asarray(looks, float)  # (goals, looks, 2)
+    at = float(np.mean(np.hypot(*e[:, 0].T) < tol))
+    med = float(np.mean(np.hypot(*np.median(e, axis=1).T) < tol))
+    near = np.hypot(e[..., 0], e[..., 1]) < 3 * tol
+    pairs = [(e[g, 0, k], e[g, j, k]) for g in range(len(e)) for j in range(1, e.shape[1]) for k in (0, 1)
+             if near[g, 0] and near[g, j]]
+    corr = float(np.corrcoef(np.asarray(pairs).T)[0, 1]) if len(pairs) > 2 else float("nan")
+    return at, med, corr
 
 
 def polyline(start_xy, heading: float, spacing: float, hops: int, rng) -> list[np.ndarray]:
@@ -578,6 +636,18 @@ def main() -> None:
     print(f"\nthe model's goal views in the world, over {PLACE_WIDE}x the view each way (CFOG): median "
           f"{offset:.1f} m from the goal's coordinates; {FINAL} single tasks from 1/4 view within 2 px of "
           f"that place: " + ("—" if place_rate is None else f"{100 * place_rate:.0f} %"), flush=True)
+    # the final registration's own estimate of the goal, from the goal and from 4 looks around it
+    looks = []
+    for year, world in worlds.items():
+        m = load_mission(naip_mission(tmp, model, world, args.half))
+        est = registration_ceiling(m, args.tasks, seed=int(year))
+        looks += est
+        rows.append({"part": "registration", "feature": "cfog", "year": year, "look": LOOK,
+                     "estimates_m": [[list(e) for e in g] for g in est]})
+    reg = registration_summary(looks, 2 * z / fx)
+    print("\nthe final registration's estimate of the goal from the goal itself within 2 px: "
+          f"{100 * reg[0]:.0f} %; the median of it and 4 looks {LOOK:g} of the view away: "
+          f"{100 * reg[1]:.0f} %; correlation of the looks' errors with the goal's: {reg[2]:.2f}", flush=True)
     limited = data_limited(rows, FINAL, "cfog", 2 * z / fx)
     if limited:
         print(f"\n{FINAL}, single tasks from 1/4 view ending beyond 2 px: {limited[0]}, of which "
@@ -656,6 +726,10 @@ def main() -> None:
                   f"world (CFOG over {PLACE_WIDE}x the view each way: the tiles' registration), {FINAL} "
                   f"single tasks within 2 px of that place {100 * place_rate:.0f} %" if place_rate is not None
                   else "")
+               + (f"; the final registration's own estimate of the goal (CFOG, from the goal itself) within "
+                  f"2 px {100 * reg[0]:.0f} %, the median of it and 4 looks {LOOK:g} of the view away "
+                  f"{100 * reg[1]:.0f} % (the looks' errors correlate {reg[2]:.2f} with the goal's)"
+                  if looks else "")
                + "; chains reached: " + ", ".join(f"{k} {reached(chain, k, 'reached')}" for k in chain_names)
                + (("; missions within 2 px (3 goal pairs x 9 years): " + ", ".join(
                    f"{k} {reached(mis, k, 'reached_2px')}" for k in mission_names)) if mis else "")
