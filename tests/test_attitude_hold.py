@@ -2,9 +2,12 @@
 6-DoF task that converged tilted from its target's attitude is levelled; an altimeter's height and how
 a task that converged off its target's height is brought to it."""
 
+import warnings
+
 import numpy as np
 import pytest
 
+from servonav.errors import MissionWarning
 from servonav.features import FeatureSpec
 from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix
 from servonav.memory import SensoryMemory
@@ -76,9 +79,38 @@ def test_an_imu_levels_a_mission_that_starts_tilted(scene, camera):
     out = {}
     for imu in (None, 0.0):
         robot = KinematicRobot(lambda M: render(scene, camera, M), start, imu=imu)
-        out[imu] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, lost_ratio=0.99)
+        with pytest.warns(MissionWarning, match="without an (IMU|altimeter)"):  # it has no altimeter
+            out[imu] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose, lost_ratio=0.99)
     assert out[0.0].completed and _tilt_deg(out[0.0].final_wMc) < 0.2, out[0.0].reason
     assert _tilt_deg(out[None].final_wMc) > 2.0
+
+
+def test_a_6dof_navigation_across_dates_says_which_sensor_it_lacks(scene, camera):
+    """With the bootstrap (the cross-date keys) a 6-DoF navigation warns of a robot without an IMU or
+    an altimeter, naming the one it lacks and the keys that give it; with both, in 4 DoF, or without
+    the holds it says nothing."""
+    from servonav.navigation import unmeasured
+
+    M = nadir(0.0, 0.0, 0.25)
+    six, four = (0, 1, 2, 3, 4, 5), (0, 1, 2, 5)
+    bare = unmeasured(KinematicRobot(lambda M: None, M), six)
+    assert bare.startswith("servo.dof: ") and "an IMU" in bare and "an altimeter" in bare
+    assert "fly --imu" in bare and "fly --altimeter" in bare
+    imu = unmeasured(KinematicRobot(lambda M: None, M, imu=0.0), six)
+    assert "an IMU" not in imu and "an altimeter" in imu and "imu_std_deg" not in imu
+    assert "an altimeter" not in unmeasured(KinematicRobot(lambda M: None, M, altimeter=0.0), six)
+    assert unmeasured(KinematicRobot(lambda M: None, M, imu=0.0, altimeter=0.0), six) is None
+    assert unmeasured(KinematicRobot(lambda M: None, M), four) is None
+    first = nadir(-0.1, 0.0, 0.25)
+    mem = SensoryMemory([matrix_to_pose(first)], [render(scene, camera, first)[0]], {}, {})
+    st = ServoSettings.make(dof=6, feature=FeatureSpec("zn"), eps_v=1e-5, eps_t=5, bootstrap=True)
+    robot = KinematicRobot(lambda M: render(scene, camera, M), first, imu=0.0)
+    with pytest.warns(MissionWarning, match="without an altimeter"):
+        hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=0.99)
+    robot = KinematicRobot(lambda M: render(scene, camera, M), first, imu=0.0, altimeter=0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", MissionWarning)
+        hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=0.99)
 
 
 def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):

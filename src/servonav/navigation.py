@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import ClassVar, Protocol
@@ -35,12 +36,13 @@ import numpy as np
 
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
+from .errors import MissionWarning
 from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
 from .outcome import Outcome
 from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
-from .robots import FrameTap, Odometry, gravity_direction
+from .robots import FrameTap, Odometry, altitude, gravity_direction
 from .servo import (
     GRAVITY,
     LEVEL_PX,
@@ -489,6 +491,8 @@ def hybrid_servo_navigation(
         res.trajectory.append(matrix_to_pose(truth()))
 
     tap = FrameTap(robot)
+    if level_px is not None and settings.bootstrap and (why := unmeasured(tap, settings.dof)):
+        warnings.warn(MissionWarning(why), stacklevel=2)
     # The robot is taken to start in the memory's first attitude: the odometry carries gravity from it.
     odometry = (Odometry(tap, np.asarray(pose_to_matrix(memory.poses[0]))[:3, :3].T @ GRAVITY)
                 if (altitude_tolerance is not None or level_px is not None)
@@ -632,6 +636,28 @@ def _update_criterion(eps_e: float, floor_patience: int | None, floors: list[flo
         return None
 
     return stop
+
+
+def unmeasured(robot, dof) -> str | None:
+    """Why a 6-DoF navigation across dates (``servo.bootstrap``) on ``robot`` can complete off its
+    goal for want of a sensor, or None: without an IMU its gravity is the odometry's, from a start
+    taken to be in the memory's first attitude; without an altimeter its height is the images', which
+    across dates place it metres off (bench_crossdate: the 6-DoF missions' completions off the goal,
+    none with both sensors)."""
+    if not {3, 4} <= set(dof):
+        return None
+    missing = [m for m, absent in (
+        (("an IMU", "gravity then comes from the commands since the start, which must be in the memory's "
+          "first attitude: a tilt shifts the view by height x tan(tilt), which the servo takes up by "
+          "translating", "[world] imu_std_deg, servonav fly --imu"), gravity_direction(robot) is None),
+        (("an altimeter", "the height then comes from the images alone, which across dates can place it "
+          "metres off", "[world] altimeter_std_m, servonav fly --altimeter"),
+         2 in dof and altitude(robot) is None)) if absent]
+    if not missing:
+        return None
+    return ("servo.dof: a 6-DoF navigation across dates (servo.bootstrap) on a robot without "
+            + " or ".join(f"{name} ({why})" for name, why, _ in missing) + " can complete off its goal; "
+            + "; ".join(f"{name}: {keys}" for name, _, keys in missing))
 
 
 def _altitude(odometry: Odometry, began: np.ndarray, positions: np.ndarray, index: int, target,
