@@ -208,6 +208,14 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
     return out
 
 
+def quarter_goals(m, n: int, seed: int) -> list[np.ndarray]:
+    """The goals of :func:`single_tasks` from a quarter of the view with ``seed`` (random_goals draws
+    every goal before the tasks draw their directions, so these are the same poses)."""
+    cam, z = m.camera, 0.25 * NAIP_SCALE
+    return random_goals(m.scene, cam.ground_footprint(z), 0.25 * 120 * z / cam.fx, n,
+                        np.random.default_rng(seed))
+
+
 def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: float = 2.0,
             wide: int = 1) -> list[tuple[float, float]]:
     """What the data allows: for the single tasks' goals, where (dx, dy, m from the goal) the
@@ -220,15 +228,12 @@ def ceiling(m, spec: FeatureSpec, n: int, seed: int, reach: float = 20.0, step: 
     model's view of the goal sits in the world over an area ``wide``² times the camera's, i.e. the
     two tiles' relative registration there (NAIP's own accuracy: 6 m at 95 % per product), which a
     single view's content changes barely move."""
-    cam, z = m.camera, 0.25 * NAIP_SCALE
-    view = cam.ground_footprint(z)
-    rng = np.random.default_rng(seed)
+    cam = m.camera
     st = dataclasses.replace(m.settings, feature=spec, levels=1)
     grid = np.arange(-reach, reach + step / 2, step)
     shot = cam if wide == 1 else Camera(cam.width * wide, cam.height * wide, cam.fx, cam.fy)
     out = []
-    for goal in random_goals(m.scene, view, 0.25 * 120 * z / cam.fx, n, rng):
-        rng.uniform(0, 2 * np.pi)  # the single tasks' direction draw: the same goals
+    for goal in quarter_goals(m, n, seed):
         target = make_target(st, shot, *render(m.scene, shot, goal), goal)
         costs = np.empty((grid.size, grid.size))
         for i, dy in enumerate(grid):
@@ -258,23 +263,23 @@ def registration_ceiling(m, n: int, seed: int, look: float = LOOK) -> list[list[
     (their correlation says whether they are)."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     view = cam.ground_footprint(z)
-    rng = np.random.default_rng(seed)
     spec = FeatureSpec("cfog", FINAL_REGISTRATION_SIGMA)
     center = (float(cam.cx), float(cam.cy))
     steps = [(0.0, 0.0)] + [(sx * look * view[0], sy * look * view[1])
                             for sx, sy in ((1, 0), (-1, 0), (0, 1), (0, -1))]
+
+    def seen(scene, M):  # the camera's image at M, NaN where it has no data
+        img, mask = render(scene, cam, M)
+        return np.where(mask, img, np.nan).astype(np.float32)
+
     out = []
-    for goal in random_goals(m.scene, view, 0.25 * 120 * z / cam.fx, n, rng):
-        rng.uniform(0, 2 * np.pi)  # the single tasks' direction draw: the same goals
-        img, mask = render(m.scene, cam, goal)
-        desired = np.where(mask, img, np.nan).astype(np.float32)
+    for goal in quarter_goals(m, n, seed):
+        desired = seen(m.scene, goal)
         ests = []
         for dx, dy in steps:
             M = goal.copy()
             M[:2, 3] += (dx, dy)
-            img, mask = render(m.world_scene, cam, M)
-            sim = similarity_registration(desired, np.where(mask, img, np.nan).astype(np.float32), center,
-                                          spec=spec)
+            sim = similarity_registration(desired, seen(m.world_scene, M), center, spec=spec)
             est = M @ similarity_displacement(sim, cam, z)  # where the registration puts the goal
             ests.append((float(est[0, 3] - goal[0, 3]), float(est[1, 3] - goal[1, 3])))
         out.append(ests)
@@ -619,11 +624,16 @@ def main() -> None:
                          "minima_m": [list(w) for w in where]})
         print(f"| {kind} | {100 * np.mean(np.asarray(dists) < 2 * z / fx):.0f} % | "
               f"{np.median(dists):.1f} m |", flush=True)
-    # where the model's goal view sits in the world over PLACE_WIDE x the view each way (the tiles'
-    # relative registration there): the single tasks' ends measured from it as well as from the goal
-    places, near_place = [], []
+    # per year: the final registration's own estimate of the goal, from the goal and from 4 looks
+    # around it; and where the model's goal view sits in the world over PLACE_WIDE x the view each way
+    # (the tiles' relative registration there), the single tasks' ends measured from it as well
+    places, near_place, looks = [], [], []
     for year, world in worlds.items():
         m = load_mission(naip_mission(tmp, model, world, args.half))
+        est = registration_ceiling(m, args.tasks, seed=int(year))
+        looks += est
+        rows.append({"part": "registration", "feature": "cfog", "year": year, "look": LOOK,
+                     "estimates_m": [[list(e) for e in g] for g in est]})
         where = ceiling(m, FeatureSpec("cfog", 1.0), args.tasks, seed=int(year), reach=8.0, wide=PLACE_WIDE)
         places += where
         rows.append({"part": "place", "feature": "cfog", "year": year, "wide": PLACE_WIDE,
@@ -636,14 +646,6 @@ def main() -> None:
     print(f"\nthe model's goal views in the world, over {PLACE_WIDE}x the view each way (CFOG): median "
           f"{offset:.1f} m from the goal's coordinates; {FINAL} single tasks from 1/4 view within 2 px of "
           f"that place: " + ("—" if place_rate is None else f"{100 * place_rate:.0f} %"), flush=True)
-    # the final registration's own estimate of the goal, from the goal and from 4 looks around it
-    looks = []
-    for year, world in worlds.items():
-        m = load_mission(naip_mission(tmp, model, world, args.half))
-        est = registration_ceiling(m, args.tasks, seed=int(year))
-        looks += est
-        rows.append({"part": "registration", "feature": "cfog", "year": year, "look": LOOK,
-                     "estimates_m": [[list(e) for e in g] for g in est]})
     reg = registration_summary(looks, 2 * z / fx)
     print("\nthe final registration's estimate of the goal from the goal itself within 2 px: "
           f"{100 * reg[0]:.0f} %; the median of it and 4 looks {LOOK:g} of the view away: "

@@ -107,10 +107,11 @@ def test_a_6dof_navigation_across_dates_says_which_sensor_it_lacks(scene, camera
     robot = KinematicRobot(lambda M: render(scene, camera, M), first, imu=0.0)
     with pytest.warns(MissionWarning, match="without an altimeter"):
         hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=0.99)
-    robot = KinematicRobot(lambda M: render(scene, camera, M), first, imu=0.0, altimeter=0.0)
     with warnings.catch_warnings():
         warnings.simplefilter("error", MissionWarning)
-        hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=0.99)
+        for kw, level in (({"imu": 0.0, "altimeter": 0.0}, LEVEL_PX), ({}, None)):  # both; no holds
+            robot = KinematicRobot(lambda M: render(scene, camera, M), first, **kw)
+            hybrid_servo_navigation(robot, mem, camera, st, lost_ratio=0.99, level_px=level)
 
 
 def test_the_imu_mission_key_gives_the_kinematic_robot_an_imu(tmp_path):
