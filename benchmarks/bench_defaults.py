@@ -1,17 +1,23 @@
-"""Should coarse to fine be the default? The thesis-scale missions and the demo, planned then
-navigated, with the plain servo (the thesis' law, today's default) beside the keys that widen the
-basin: ``levels = 4`` (a Gaussian pyramid of the feature in the one loop), ``bootstrap = true``
-(one registration when each task starts) and ``final_registration = "cfog"``.
+"""Which defaults? The thesis-scale missions, the demo and a user's NAIP mission, planned then navigated,
+with each profile (``profile = "thesis"``: the thesis' law and constants; ``"field"``, the default: the
+cross-date method and every threshold derived from the view, servonav.profiles), and the thesis profile
+with the keys that widen the basin one by one: ``levels = 4`` (a Gaussian pyramid of the feature in the
+one loop), ``bootstrap = true`` (one registration when each task starts) and ``final_registration =
+"cfog"``.
 
 Missions: bench_missions' (thesis bench geometry, 160 x 120 camera, f = 150 px, all usable CPUs; the
-MuJoCo row left out: its EGL context must not exist before the next variant's planners fork) and the
-shipped demo (``servonav demo``: 320 x 240, f = 300 px, planned on demo.png, navigated in
-demo_newer.png). Each variant plans its own missions: the domains d_min (hybrid and virtual, 2 DoF)
-are measured with its law, the missions spaced by them. Per mission: d_min, memory size, planning
-seconds, reached, final error, navigation iterations and seconds; per variant the sums, and the ratio
-of its time to the plain one's (the same process, one after the other).
+MuJoCo row left out: its EGL context must not exist before the next variant's planners fork; the thesis
+variants name the thesis bench's thresholds, the field one none), the shipped demo (``servonav demo``:
+320 x 240, f = 300 px, planned on demo.png, navigated in demo_newer.png; the thesis variants with the
+keys the demo named before the profiles) and, where ../shared/data/naip exists, a user's mission that
+names only map, world, camera, dof and goals: the NAIP 2009 tile as the map, 2016 as the world with
+sensor noise 2, WGS84 goals 1.4 km apart at 500 m, 160 x 120, f = 75 px (6.7 m per ground pixel).
+Each variant plans its own missions: the domains d_min (hybrid and virtual, 2 DoF) are measured with
+its law, the missions spaced by them. Per mission: d_min, memory size, planning seconds, reached,
+final error (and in ground pixels), navigation iterations and seconds; per variant the sums, and the
+ratio of its time to the first one's (the same process, one after the other).
 
-    python benchmarks/bench_defaults.py [--quick] [--variants plain,levels 4]
+    python benchmarks/bench_defaults.py [--quick] [--variants thesis,field]
 """
 
 from __future__ import annotations
@@ -28,23 +34,59 @@ from _results import save
 from bench_missions import HALF, NAIP, missions, run, write
 
 from servonav.apps.demo import install_demo
-from servonav.mission import load_mission
+from servonav.mission import MissionError, load_mission
 from servonav.pns import mission_domain
 
+# name: (profile, more [servo] lines)
 VARIANTS = {
-    "plain (thesis)": "",
-    "levels 4": "levels = 4",
-    "levels 4 + bootstrap": "levels = 4\nbootstrap = true",
-    "levels 4 + bootstrap + final registration": 'levels = 4\nbootstrap = true\nfinal_registration = "cfog"',
+    "thesis": ("thesis", ""),
+    "thesis + levels 4": ("thesis", "levels = 4"),
+    "thesis + levels 4 + bootstrap": ("thesis", "levels = 4\nbootstrap = true"),
+    "thesis + levels 4 + bootstrap + final registration": (
+        "thesis", 'levels = 4\nbootstrap = true\nfinal_registration = "cfog"'),
+    "field": ("field", ""),
 }
+# What the demo named before the profiles (the thesis variants keep it)
+THESIS_DEMO = ('feature = "zn"\nlaw = "gauss-newton"\neps_d = 0.0005\neps_o = 0.001\neps_t = 1000\n'
+               'eps_v = 0.00001', '[planning]\ngraph_dim = 2\ndomain = "virtual"\ndelta = 0.008\n')
+USER = "NAIP user mission (2009 map, 2016 world + noise 2, 1.4 km at 500 m)"
+USER_YEARS = (2009, 2016)  # the user's NAIP mission: map, world
+USER_ALTITUDE, USER_APART, USER_NOISE = 500.0, 1400.0, 2.0  # m, m, grey levels
 
 
-def demo_file(tmp: Path, servo: str) -> Path:
-    """The shipped demo mission with ``servo`` lines added to its ``[servo]`` table."""
-    path = install_demo(tmp / "demo")
+def demo_file(tmp: Path, profile: str, servo: str) -> Path:
+    """The shipped demo mission in ``profile`` with ``servo`` lines added to its ``[servo]`` table (the
+    thesis profile with the keys the demo named before the profiles)."""
+    path = install_demo(tmp / f"demo-{profile}")
     text = path.read_text()
+    if profile == "thesis":
+        servo = f"{THESIS_DEMO[0]}\n{servo}"
+        text = f'profile = "thesis"\n{text}'.replace("[[goals]]", f"{THESIS_DEMO[1]}\n[[goals]]", 1)
     path.write_text(re.sub(r"^\[servo\]\n", lambda m: m.group(0) + servo + "\n", text, count=1, flags=re.M))
     return path
+
+
+def user_mission(tmp: Path, profile: str, tifs: list[Path]) -> Path | None:
+    """The user's NAIP mission (module doc) in ``profile``; None without the data."""
+    import pyproj
+    import rasterio
+
+    model, world = (next((t for t in tifs if f"_{y}" in t.stem), None) for y in USER_YEARS)
+    if model is None or world is None:
+        return None
+    with rasterio.open(model) as ds:
+        b, crs = ds.bounds, ds.crs
+    to_wgs = pyproj.Transformer.from_crs(crs, "EPSG:4326", always_xy=True)
+    e, n = 0.5 * (b.left + b.right), 0.5 * (b.bottom + b.top)
+    goals = [to_wgs.transform(e + dx, n) for dx in (-USER_APART / 2, USER_APART / 2)]
+    text = (f'profile = "{profile}"\n[scene]\ntexture = "{model}"\n[world]\ntexture = "{world}"\n'
+            f"noise_std = {USER_NOISE}\nseed = 1\n[camera]\nwidth = 160\nheight = 120\nfx = 75.0\n"
+            "[servo]\ndof = 2\n")
+    text += "".join(f"[[goals]]\nlat = {lat!r}\nlon = {lon!r}\naltitude_m = {USER_ALTITUDE}\n"
+                    for lon, lat in goals)
+    p = tmp / f"naip_user_{profile}.toml"
+    p.write_text(text)
+    return p
 
 
 def main() -> None:
@@ -57,12 +99,12 @@ def main() -> None:
     pair = tuple(next((t for t in tifs if f"_{y}" in t.stem), None) for y in (2009, 2020))
     naip = pair if None not in pair else None
     rows, t_all = [], time.perf_counter()
-    print("| variant | mission | d_min (mm) | memory | planning s | reached | final error (mm) | "
+    print("| variant | mission | d_min | memory | planning s | reached | final error (ground px) | "
           "iterations | navigation s |\n|---|---|---|---|---|---|---|---|---|")
     for variant in args.variants.split(","):
-        servo = VARIANTS[variant]
+        profile, servo = VARIANTS[variant]
         tmp = Path(tempfile.mkdtemp(prefix="servonav-defaults-"))
-        base = load_mission(write(tmp, "domain", half, delta, servo=servo))
+        base = load_mission(write(tmp, "domain", half, delta, servo=servo, profile=profile))
         t0 = time.perf_counter()
         dom = {("hybrid", 2): mission_domain(base, "hybrid").d_min,
                ("virtual", 2): mission_domain(base, "virtual").d_min}
@@ -71,19 +113,38 @@ def main() -> None:
         print(f"| {variant} | domains: hybrid / virtual 2 DoF | {dom[('hybrid', 2)] * 1e3:.1f} / "
               f"{dom[('virtual', 2)] * 1e3:.1f} | | {rows[-1]['planning_s']:.1f} | | | | |", flush=True)
         jobs = [(name, kw) for name, _, kw in missions(dom, naip) if kw.get("robot") is None]
-        for name, kw in jobs + [("demo", None)]:
+        jobs += [("demo", None)]
+        if not servo and tifs:
+            jobs += [(USER, "user")]
+        for name, kw in jobs:
             if kw is None:
-                path, scale = demo_file(tmp, servo), 1.0
+                path, scale = demo_file(tmp, profile, servo), 1.0
+            elif kw == "user":
+                path, scale = user_mission(tmp, profile, tifs), 1.0
+                if path is None:
+                    continue
             else:
                 scale = kw.get("scale", 1.0)
-                path = write(tmp, name, half, delta, servo=servo, **kw)
-            r = {"variant": variant, "mission": name} | run(path, scale)[0]
+                path = write(tmp, name, half, delta, servo=servo, profile=profile, **kw)
+            m = load_mission(path)
+            g = m.view.ground_px
+            r = {"variant": variant, "mission": name, "profile": profile, "ground_px_m": g,
+                 "goal_tolerance_m": m.settings.goal_tolerance, "dof": len(m.settings.dof)}
+            t1 = time.perf_counter()
+            try:
+                r |= run(path, scale)[0]
+            except MissionError as exc:  # the thesis' constants at 500 m: refused before any work
+                r |= {"reached": False, "reason": exc.reason, "memory": 0, "d_min_m": 0.0,
+                      "planning_s": time.perf_counter() - t1}
             rows.append(r)
             k = 1e3 / scale
-            err = "—" if r.get("final_error_m") is None else f"{r['final_error_m'] * k:.3f}"
-            print(f"| {variant} | {name} | {r['d_min_m'] * k:.1f} | {r['memory']} | {r['planning_s']:.1f} | "
-                  f"{'yes' if r['reached'] else 'no'} | {err} | {r.get('iterations', 0)} | "
-                  f"{r.get('navigation_s', 0.0):.1f} |", flush=True)
+            unit = "m" if g * scale > 0.1 else "mm"
+            k = 1.0 if unit == "m" else k
+            err = "—" if r.get("final_error_m") is None else (
+                f"{r['final_error_m'] * k:.3f} {unit} ({r['final_error_m'] / g:.2f} px)")
+            print(f"| {variant} | {name} | {r['d_min_m'] * k:.1f} {unit} | {r['memory']} | "
+                  f"{r['planning_s']:.1f} | {'yes' if r['reached'] else 'no'} | {err} | "
+                  f"{r.get('iterations', 0)} | {r.get('navigation_s', 0.0):.1f} |", flush=True)
         save_rows(rows, args, time.perf_counter() - t_all)
     print(f"\n{summary(rows)}\ntotal {time.perf_counter() - t_all:.0f} s")
 
@@ -94,7 +155,7 @@ def summary(rows: list[dict]) -> str:
     seconds."""
     parts, base = [], None
     for variant in dict.fromkeys(r["variant"] for r in rows):
-        rs = [r for r in rows if r["variant"] == variant and r["mission"] != "domains"]
+        rs = [r for r in rows if r["variant"] == variant and r["mission"] not in ("domains", USER)]
         if not rs:
             continue
         dom = next(r for r in rows if r["variant"] == variant and r["mission"] == "domains")
@@ -108,13 +169,25 @@ def summary(rows: list[dict]) -> str:
                      f"planning {high:.1f} s), median {its:.0f} "
                      f"iterations, d_min 2 DoF {dom['hybrid_d_min_m'] * 1e3:.0f} mm"
                      + (f", 6 DoF {six[0]['d_min_m'] * 1e3:.0f} mm" if six else ""))
-    return "; ".join(parts) + f" (160×120 bench missions and the 320×240 demo, {os.cpu_count()} CPUs)"
+    for r in rows:
+        if r["mission"] in (USER, "demo"):
+            err = r.get("final_error_m")
+            g = r["ground_px_m"]
+            how = "no memory" if err is None else (f"{err:.3g} m ({err / g:.2f} ground px)" if g > 0.1 else
+                                                    f"{err * 1e3:.3g} mm ({err / g:.2f} ground px)")
+            parts.append(f"{'NAIP user mission' if r['mission'] == USER else 'demo'}, {r['variant']}: "
+                         f"{'reached' if r['reached'] else 'not reached'}, {how}, {r['memory']} images, "
+                         f"planning {r['planning_s']:.1f} s, navigation {r.get('navigation_s', 0.0):.1f} s"
+                         + ("" if r["reached"] else f" ({r.get('reason', '')[:90]})"))
+    return "; ".join(parts) + (f" (160×120 bench missions, the 320×240 demo, the NAIP mission at 160×120, "
+                               f"2 DoF unless stated, {os.cpu_count()} CPUs)")
 
 
 def save_rows(rows: list[dict], args, seconds: float) -> None:
     save("bench_defaults", rows, summary=summary(rows),
-         what="coarse to fine as the default? the thesis-scale missions and the demo with the plain servo "
-              "beside levels 4, + bootstrap, + final registration",
+         what="which defaults? the thesis-scale missions, the demo and a NAIP mission that names only map, "
+              "camera, dof and goals, with the thesis profile (and levels 4, + bootstrap, + final "
+              "registration) and the field profile",
          meta={"quick": args.quick, "variants": args.variants, "seconds": seconds})
 
 

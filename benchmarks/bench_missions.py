@@ -54,6 +54,7 @@ THESIS = {
 }
 
 TEMPLATE = """
+profile = "{profile}"
 [scene]
 texture = "{scene_tex}"
 {size}
@@ -72,17 +73,13 @@ width = {width}
 height = {height}
 fx = {fx}
 [servo]
-feature = "zn"
 dof = {dof}
-eps_d = {eps_d}
-eps_o = 0.001
-eps_t = 400
-eps_v = {eps_v}
+{thresholds}
 {servo}
 [planning]
 graph_dim = 2
 domain = {domain}
-delta = {delta}
+{delta}
 workers = {workers}
 [[goals]]
 pose = [{x0}, 0.0, {z}, 3.141592653589793, 0.0, 0.0]
@@ -97,10 +94,11 @@ SIZES = {"160x120": (160, 120, 150.0), "640x512": (640, 512, 600.0)}
 
 def write(tmp: Path, name: str, half: float, delta: float, dof=2, domain='"virtual"', world=None,
           scene=None, gain=1.1, offset=-8.0, textureless="[]", robot="kinematic", scale=1.0,
-          size="160x120", workers=0, servo="") -> Path:
+          size="160x120", workers=0, servo="", profile="thesis") -> Path:
     """A mission file: the thesis bench (``scale`` 1) or the same geometry with every length × scale;
     ``domain`` a quoted TOML string or a d_min in thesis-bench metres (scaled too); ``servo``: more
-    ``[servo]`` lines (TOML)."""
+    ``[servo]`` lines (TOML). ``profile`` "thesis" names the thesis bench's ZN and thresholds (ε_d
+    0.5 mm, ε_v 0.2 mm/s, δ, scaled); "field" names none: the profile derives them from the view."""
     w, h, fx = SIZES[size]
     arm = (ARM.format(reach=0.67 * scale, base=-0.2 * scale) if robot == "kinematic"
            else f'robot = "{robot}"')
@@ -109,7 +107,9 @@ def write(tmp: Path, name: str, half: float, delta: float, dof=2, domain='"virtu
     p.write_text(TEMPLATE.format(
         scene_tex=scene or DATA / "demo.png", world_tex=world or scene or DATA / "demo.png",
         size=tex_size, gain=gain, offset=offset, textureless=textureless, robot=arm, width=w, height=h,
-        fx=fx, dof=dof, eps_d=0.0005 * scale, eps_v=0.0002 * scale, delta=delta * scale,
+        fx=fx, dof=dof, profile=profile, thresholds=(
+            f'feature = "zn"\neps_d = {0.0005 * scale}\neps_o = 0.001\neps_t = 400\neps_v = {0.0002 * scale}'
+            if profile == "thesis" else ""), delta=f"delta = {delta * scale}" if profile == "thesis" else "",
         domain=domain if isinstance(domain, str) else f"{domain * scale:.9g}",
         workers=workers, servo=servo, x0=-half * scale, x1=half * scale, xs=(-half + 0.003) * scale,
         ys=0.002 * scale, z=0.25 * scale))

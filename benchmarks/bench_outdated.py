@@ -46,6 +46,7 @@ NAIP = Path(__file__).resolve().parents[2] / "shared" / "data" / "naip"
 ROBUST = ("none", "huber", "tukey")
 
 TEMPLATE = """
+profile = "thesis"
 [scene]
 texture = "{model}"
 {model_size}

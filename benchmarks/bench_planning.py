@@ -117,6 +117,7 @@ def main() -> None:
 
 
 KG3_MISSION = """
+profile = "thesis"
 [scene]
 texture = "aerial.png"
 size_m = [4000.0, 3000.0]

@@ -118,7 +118,7 @@ def write_mission(folder: Path, texture: np.ndarray, size_m, camera: Camera, goa
     """A mission folder (texture PNGs + mission.toml) for the CLI and load_mission."""
     folder.mkdir(parents=True, exist_ok=True)
     cv2.imwrite(str(folder / "model.png"), np.clip(texture, 0, 255).astype(np.uint8))
-    lines = ["[scene]", 'texture = "model.png"', f"size_m = [{size_m[0]}, {size_m[1]}]"]
+    lines = ['profile = "thesis"', "[scene]", 'texture = "model.png"', f"size_m = [{size_m[0]}, {size_m[1]}]"]
     if textureless:
         lines.append(f"textureless = {[list(r) for r in textureless]}")
     lines += ["", "[world]"]

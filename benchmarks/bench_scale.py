@@ -70,6 +70,7 @@ def thesis_texture(kind: str) -> np.ndarray:
 
 
 THESIS_MISSION = """
+profile = "thesis"
 [scene]
 texture = "{tex}"
 size_m = [1.0, 1.0]
@@ -245,6 +246,7 @@ def growth_exponent(rows: list[dict], y: str) -> float | None:
 
 
 NETWORK = """
+profile = "thesis"
 [scene]
 texture = "{tex}"
 gsd_m = 5.0

@@ -63,8 +63,7 @@ def stress(n: int, workers: int, limit: float) -> dict:
     work = Path(tempfile.mkdtemp(prefix="servonav-stress-"))
     for f in ("demo.png", "demo_newer.png"):
         shutil.copy(DATA / f, work / f)
-    text = (DATA / "demo_quick.toml").read_text().replace("delta = 0.008",
-                                                          f"delta = 0.008\nworkers = {workers}")
+    text = (DATA / "demo_quick.toml").read_text() + f"\n[planning]\nworkers = {workers}\n"
     (work / "mission.toml").write_text(text)
     env = dict(os.environ, PYTHONPATH=str(ROOT / "src"), SERVONAV_STRESS_TAG=tag)
     t0 = time.perf_counter()

@@ -125,16 +125,18 @@ def test_navigate_command(mission, demo, tmp_path):
 
 def test_navigate_refuses_a_memory_of_another_mission(mission, demo, tmp_path):
     other = tmp_path / "other.toml"
-    other.write_text(mission.read_text().replace("delta = 0.008", "delta = 0.01"))
+    # the field profile derives planning.delta = 0.6 ground px; named 0.8 px, the memory differs
+    other.write_text(mission.read_text().replace("[servo]\n", '[planning]\ndelta = "0.8 px"\n\n[servo]\n'))
     for tex in ("demo.png", "demo_newer.png"):
         (tmp_path / tex).write_bytes((mission.parent / tex).read_bytes())
     r = servonav("navigate", str(other), "--memory", str(demo / "memory"), "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "mission_digest" in r.stderr and "Traceback" not in r.stderr
 
 
-def test_a_lost_navigation_names_the_cross_date_keys(mission, demo, tmp_path):
-    """A world unlike the model (the newer survey shifted by a third of the print): the robot is lost
-    at element 0, and the message names the keys for a model from another date it does not set."""
+def test_a_lost_navigation_says_so_in_the_units_of_its_scale(mission, demo, tmp_path):
+    """A world unlike the model (the newer survey shifted by a third of the print): the robot is lost,
+    the verdict names the goal tolerance and its source, lengths are in millimetres (a 25 cm scale),
+    and no hint: the field profile already sets every key for a model from another date."""
     lost = tmp_path / "lost.toml"
     lost.write_text(mission.read_text().replace('"demo_newer.png"', '"shifted.png"'))
     (tmp_path / "demo.png").write_bytes((mission.parent / "demo.png").read_bytes())
@@ -143,12 +145,11 @@ def test_a_lost_navigation_names_the_cross_date_keys(mission, demo, tmp_path):
     out = tmp_path / "o"
     stdout = _ok(servonav("navigate", str(lost), "--memory", str(demo / "memory"), "--out", str(out)))
     nav = json.loads((out / "navigation.json").read_text())
-    assert nav["outcome"] == "lost" and not nav["reached_goal"]
-    hint = next(line for line in stdout.splitlines() if line.startswith("hint:"))
-    for key in ('feature = "mind"', "levels = 4", "bootstrap = true", 'final_registration = "cfog"',
-                "domain_ratio = 0.5"):
-        assert key in hint, key
-    assert re.search(r"final error \d+\.\d{3} mm, travelled", stdout)  # 0.13 m off: in millimetres
+    assert nav["outcome"] in ("lost", "diverged", "budget") and not nav["reached_goal"], nav["reason"]
+    assert "hint:" not in stdout
+    assert re.search(r"did not reach the goal \(tolerance 3\.333 mm, derived: servo\.goal_tolerance\)",
+                     stdout), stdout
+    assert re.search(r"final error \d+\.\d{3} mm, travelled", stdout)  # in millimetres at 25 cm
 
 
 def test_domain_command(mission, tmp_path):

@@ -79,8 +79,11 @@ def check_complete(out: Path, command: str, allow_hidden: bool) -> None:
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("faults")
-    for f in ("demo_quick.toml", "demo.png", "demo_newer.png"):
+    for f in ("demo.png", "demo_newer.png"):
         (d / f).write_bytes((DATA / f).read_bytes())
+    # the mechanics on the thesis profile (the signal moments are timed for it)
+    thesis = Path(__file__).resolve().parent / "data" / "thesis_quick.toml"
+    (d / "demo_quick.toml").write_bytes(thesis.read_bytes())
     rc, err = run(["plan", "demo_quick.toml", "--out", "planned"], d)
     assert rc == 0, err
     return d

@@ -1,5 +1,7 @@
 """CFOG (channel features of orientated gradients) and the positioning task's final registration."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -94,7 +96,7 @@ def test_final_registration_is_a_run_time_key(tmp_path):
     from importlib.resources import files
 
     data = files("servonav") / "data"
-    text = (data / "demo_quick.toml").read_text()
+    text = (Path(__file__).resolve().parent / "data" / "thesis_quick.toml").read_text()
     for name in ("demo.png", "demo_newer.png"):
         text = text.replace(f'texture = "{name}"', f'texture = "{data / name}"')
     base, with_it = tmp_path / "a.toml", tmp_path / "b.toml"

@@ -33,7 +33,8 @@ SRC = str(Path(__file__).resolve().parents[1] / "src")
 ADDRESS_SPACE = 1536 << 20  # bytes: the quick mission needs about 600 MB of address space
 TIME_LIMIT_S = 60
 EXAMPLES = int(os.environ.get("SERVONAV_FUZZ_EXAMPLES", "12"))  # per test; more for a longer hunt
-BASE = tomllib.loads((DATA / "demo_quick.toml").read_text())
+THESIS_QUICK = Path(__file__).resolve().parent / "data" / "thesis_quick.toml"
+BASE = tomllib.loads(THESIS_QUICK.read_text())
 KEYS = {  # the tables and a few of their keys (known ones, so the fuzz reaches deep validation)
     "scene": ["texture", "size_m", "gsd_m", "textureless"],
     "world": ["texture", "size_m", "seed", "noise_std", "robot", "gain", "occluders", "drop_rate"],
@@ -138,8 +139,9 @@ def missions(draw) -> bytes:
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
     d = tmp_path_factory.mktemp("fuzz")
-    for f in ("demo_quick.toml", "demo.png", "demo_newer.png"):
+    for f in ("demo.png", "demo_newer.png"):
         shutil.copy(DATA / f, d / f)
+    shutil.copy(THESIS_QUICK, d / "demo_quick.toml")  # the mechanics on the thesis profile
     r = servonav(["plan", "demo_quick.toml", "--out", "planned"], d)
     assert r.returncode == 0, r.stderr
     return d

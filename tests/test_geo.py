@@ -62,6 +62,7 @@ def write_geotiff(path: Path, img: np.ndarray, box, crs: str = UTM, nodata=None)
 
 
 MISSION = """\
+profile = "thesis"
 [scene]
 texture = "model.tif"
 {world}

@@ -30,6 +30,7 @@ from servonav.mission import MissionError, check_memory, load_mission
 from servonav.planning.parallel import WorkerError, Workers, WorkersCapped, usable_cpus, worker_count
 
 DATA = Path(__file__).resolve().parents[1] / "src" / "servonav" / "data"
+THESIS_QUICK = Path(__file__).resolve().parent / "data" / "thesis_quick.toml"
 SRC = str(Path(__file__).resolve().parents[1] / "src")
 
 
@@ -38,7 +39,7 @@ def quick(folder: Path, old: str = "", new: str = "", name: str = "mission.toml"
     for tex in ("demo.png", "demo_newer.png"):
         if not (folder / tex).exists():
             (folder / tex).write_bytes((DATA / tex).read_bytes())
-    text = (DATA / "demo_quick.toml").read_text()
+    text = THESIS_QUICK.read_text()  # the mechanics on the thesis profile
     if old:
         assert old in text, old
         text = text.replace(old, new, 1)

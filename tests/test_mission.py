@@ -89,10 +89,16 @@ CASES = [
     ("huge margin", ("[servo]", "[planning]\nmargin = 1e6\n\n[servo]"), "planning.margin", "less than"),
     ("tiny given d_min", ("[servo]", "[planning]\ndomain = 1e-9\n\n[servo]"), "planning.domain",
      "max_nodes"),
-    ("unbounded domain evaluation", ("[servo]", "[planning]\ndelta = 1e-9\nmax_extent_steps = 1000000000"
+    ("unbounded domain evaluation", ("[servo]", "[planning]\nmax_extent_steps = 1000000000"
                                                 "\n\n[servo]"), "planning.max_extent_steps", "max_tasks"),
     ("texture is a folder", ('texture = "tex.png"', 'texture = "."'), "scene.texture",
      "not a regular file (a folder)"),
+    ("unknown profile", ("[scene]", 'profile = "fast"\n[scene]'), "profile", "'field' or 'thesis'"),
+    ("threshold in the wrong unit", ("dof = 2", 'dof = 2\neps_d = "3 s"'), "servo.eps_d", "not a length"),
+    ("negative threshold", ("dof = 2", "dof = 2\neps_v = -0.1"), "servo.eps_v", "positive"),
+    ("misspelt key", ("dof = 2", "dof = 2\neps_dd = 0.001"), "servo.eps_dd", "did you mean servo.eps_d"),
+    ("key in the wrong table", ("dof = 2", "dof = 2\ndelta = 0.001"), "servo.delta",
+     "did you mean planning.delta"),
 ]
 
 

@@ -257,7 +257,7 @@ def test_body_fixed_drone_camera_tilts_with_the_attitude():
         out[g] = positioning_task(d, target, st, "evaluation", goal, d.true_pose, log=False)
     assert out[True].converged and out[True].position_error < st.eps_d
     assert out["derotated"].converged and out["derotated"].position_error < st.eps_d
-    assert not out[False].converged and out[False].reason == "max iterations (eps_t)"
+    assert not out[False].converged and out[False].reason.startswith("max iterations (eps_t)")
     assert out[False].iterations == st.eps_t and out[False].position_error > 10 * st.eps_d
 
 

@@ -53,6 +53,7 @@ def test_straight_line_without_obstacle(scene):
 def _mission(tmp_path, aerial_tex, planning: str) -> str:
     cv2.imwrite(str(tmp_path / "ortho.png"), aerial_tex)
     text = f"""
+profile = "thesis"
 [scene]
 texture = "ortho.png"
 size_m = [0.8, 0.6]
@@ -138,6 +139,7 @@ def test_featureless_midpoint_domain_moves_to_textured_poses(tmp_path, aerial_te
     poses along the segment (said in plan.json / domain.json) and the planner finds the detour."""
     cv2.imwrite(str(tmp_path / "ortho.png"), aerial_tex)
     text = """
+profile = "thesis"
 [scene]
 texture = "ortho.png"
 size_m = [0.8, 0.6]

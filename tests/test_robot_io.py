@@ -210,7 +210,8 @@ def test_servo_records_mcap(tmp_path):
 
     cv2.imwrite(str(tmp_path / "tex.png"), aerial_texture(320, 240, seed=4))
     (tmp_path / "task.toml").write_text(
-        '[scene]\ntexture = "tex.png"\nsize_m = [0.8, 0.6]\n[camera]\nwidth = 80\nheight = 60\n'
+        'profile = "thesis"\n[scene]\ntexture = "tex.png"\nsize_m = [0.8, 0.6]\n'
+        '[camera]\nwidth = 80\nheight = 60\n'
         "fx = 100.0\n[servo]\ndof = 2\n[initial]\npose = [0.01, -0.008, 0.25, 3.141592653589793, 0, 0]\n"
         "[desired]\npose = [0.0, 0.0, 0.25, 3.141592653589793, 0, 0]\n")
     assert main(["servo", str(tmp_path / "task.toml"), "--out", str(tmp_path / "o"),

@@ -37,6 +37,17 @@ from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import inverse, matrix_to_pose, pose_to_matrix
 from .planning.stage import PlanParams
+from .profiles import (
+    DEFAULT,
+    EXTENT_VIEW,
+    FIELD_METHOD,
+    FIELD_THRESHOLDS,
+    PROFILES,
+    RESOLVED,
+    View,
+    parse_quantity,
+    px_text,
+)
 from .scene import PlanarScene, SceneError
 from .servo import ServoSettings
 
@@ -190,6 +201,17 @@ class CameraTable(_Strict):
         return self
 
 
+def _quantity(kind: str):
+    def check(v: Any) -> Any:
+        parse_quantity(v, kind)
+        return v
+    return BeforeValidator(check)
+
+
+Length = Annotated[float | str, _quantity("length")]
+Angle = Annotated[float | str, _quantity("angle")]
+Speed = Annotated[float | str, _quantity("speed")]
+
 _SERVO = ServoSettings()  # the defaults of [servo] are the settings' own
 _PLAN = PlanParams()  # and those of [planning]
 
@@ -207,10 +229,13 @@ class ServoTable(_Strict):
     mu_switch: Count | None = _SERVO.mu_switch  # LM: iterations before mu_final
     mu_final: NonNegative = _SERVO.mu_final
     dof: Int | list[str] = len(_SERVO.dof)  # a count or DoF names
-    eps_d: Positive = _SERVO.eps_d  # final position error [m]
-    eps_o: Positive = _SERVO.eps_o  # each final rotation error [rad]
+    # The thresholds: a number in the SI unit or a string with a unit ("0.2 px", "5 cm"); None: the
+    # profile's (servonav.profiles: the thesis' constant, or derived from the view)
+    eps_d: Length | None = None  # final position error [m]
+    eps_o: Angle | None = None  # each final rotation error [rad]
     eps_t: Annotated[int, Field(strict=True, gt=0)] = _SERVO.eps_t  # iterations per task
-    eps_v: Positive = _SERVO.eps_v  # ‖u‖ threshold, Eq. 4.5: unweighted norm of (v [m/s], ω [rad/s])
+    eps_v: Speed | None = None  # ‖u‖ threshold, Eq. 4.5: unweighted norm of (v [m/s], ω [rad/s])
+    goal_tolerance: Length | None = None  # a navigation reached its goal within it [m]
     dt: Positive = _SERVO.dt  # [s] per iteration
     depth: Literal["plane", "constant"] = _SERVO.depth
     constant_z: Positive | None = _SERVO.constant_z  # [m]
@@ -240,7 +265,8 @@ class ServoTable(_Strict):
     def to_settings(self) -> ServoSettings:
         """The servo settings of this table (``switching`` belongs to navigation, not to a task)."""
         fields = {f.name for f in dataclasses.fields(ServoSettings)}
-        kw = {k: v for k, v in self.model_dump().items() if k in fields and k not in ("feature", "dof")}
+        kw = {k: v for k, v in self.model_dump().items()
+              if k in fields and k not in ("feature", "dof") and v is not None}
         return ServoSettings(feature=FeatureSpec(self.feature, self.sigma), dof=self.dof, **kw)
 
 
@@ -252,12 +278,13 @@ class PlanningTable(_Strict):
     domain: Literal["virtual", "hybrid", "estimated"] | Positive = _PLAN.domain  # or d_min [m]
     domain_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False), NotBool] = \
         _PLAN.domain_ratio  # d_min = domain_ratio x the evaluated d_min
-    delta: Positive = _PLAN.delta  # domain probe step δ [m]
+    delta: Length | None = None  # domain probe step δ [m] (None: the profile's; units as [servo] eps_d)
     # lattice half-width across the segment [fraction of its length]
     margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False), NotBool] = _PLAN.margin
     workers: Count = _PLAN.workers  # worker processes; 0 = all usable CPUs, more are capped
     max_reinit: Count = _PLAN.max_reinit
-    max_extent_steps: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_extent_steps  # [steps of δ]
+    # bound on one domain probe [steps of δ] (None: the profile's)
+    max_extent_steps: Annotated[int, Field(strict=True, gt=0)] | None = None
     task_timeout_s: Positive = _PLAN.task_timeout_s  # the longest wait for a worker's next result [s]
     max_nodes: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_nodes  # lattice nodes of one pair
     max_tasks: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_tasks  # worst-case domain tasks
@@ -274,7 +301,7 @@ class PlanningTable(_Strict):
 
     def to_params(self) -> PlanParams:
         """The planner's parameters of this table."""
-        return PlanParams(**self.model_dump())
+        return PlanParams(**{k: v for k, v in self.model_dump().items() if v is not None})
 
 
 class RouteTable(_Strict):
@@ -368,6 +395,7 @@ class PTRTable(_Strict):
 
 
 class MissionFile(_Strict):
+    profile: Literal[PROFILES] = DEFAULT  # what the keys the file does not name get (servonav.profiles)
     scene: SceneTable
     world: WorldTable | None = None
     camera: CameraTable
@@ -394,7 +422,7 @@ class MissionFile(_Strict):
 # Keys that never change a memory (run-time settings): left out of the mission digest.
 RUN_TIME_KEYS = frozenset({
     "planning.workers", "planning.task_timeout_s", "planning.max_nodes", "planning.max_tasks",
-    "servo.switching", "servo.final_registration", "servo.final_registration_px",
+    "servo.switching", "servo.goal_tolerance", "servo.final_registration", "servo.final_registration_px",
     "servo.final_registration_restart",
     "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
 })
@@ -415,6 +443,22 @@ class Mission:
     desired: np.ndarray | None = None
     world_scene: PlanarScene | None = None
     frame: Frame = field(default_factory=Frame)  # the local metric frame on the map (servonav.geo)
+    view: View | None = None  # the view the thresholds are derived from (servonav.profiles)
+    effective: dict = field(default_factory=dict)  # every effective setting: value, unit, source
+    named: frozenset = frozenset()  # the [servo] and [planning] keys the file names ("servo.feature")
+
+    @property
+    def profile(self) -> str:
+        return self.raw.profile
+
+    def stamp(self) -> dict:
+        """What ran, for every output JSON: ``profile`` and ``settings`` (each effective threshold and
+        method key with its value, unit and source: "mission", "profile" or "derived"), and the view
+        the derived ones come from."""
+        v = self.view
+        view = None if v is None else {"depth_m": v.depth_m, "focal_px": v.focal_px,
+                                       "ground_px_m": v.ground_px}
+        return {"profile": self.profile, "settings": self.effective, "view": view}
 
     @property
     def planning(self) -> PlanningTable:
@@ -576,7 +620,10 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     try:
         raw = MissionFile.model_validate(data)
     except ValidationError as exc:
-        raise validation_error(exc).in_file(path) from None
+        err = validation_error(exc)
+        if err.reason == "unknown key" and (near := did_you_mean(err.key)):
+            err = InputError(err.key, f"unknown key; did you mean {near}?")
+        raise err.in_file(path) from None
     sc = raw.scene
     placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, "scene", sc.texture, sc.textureless,
                                                                   None)
@@ -591,7 +638,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         camera = Camera.from_focal_mm(c.focal_mm, c.pixel_um, c.width, c.height)
         if c.cx is not None or c.cy is not None:
             camera = Camera(c.width, c.height, camera.fx, camera.fy, c.cx, c.cy)
-    m = Mission(path, raw, scene, camera, raw.servo.to_settings(), frame=frame)
+    m = Mission(path, raw, scene, camera, None, frame=frame)
     w = raw.world
     if w is not None and w.texture and not (w.size_m or w.gsd_m) and frame.mapped:
         placed = _georeferenced(path, "world", w.texture, w.textureless, frame)
@@ -620,11 +667,117 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     if need == "task" and (m.initial is None or m.desired is None):
         key = "initial" if m.initial is None else "desired"
         raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
+    apply_profile(m)
     check_uncontrolled(m)
     check_memory(m, processes=1 if need == "task" else None)
     if need in ("mission", "teach"):
         check_work(m, teach=need == "teach")
     return m
+
+
+def _table_keys() -> list[str]:
+    """Every ``table.key`` of a mission file (and the root keys)."""
+    out = []
+    for name, f in MissionFile.model_fields.items():
+        model = f.annotation
+        args = [a for a in getattr(model, "__args__", ()) if isinstance(a, type)]
+        model = next((a for a in [model, *args] if isinstance(a, type) and issubclass(a, BaseModel)), None)
+        if model is None and hasattr(f.annotation, "__args__"):  # list[GoalTable]
+            inner = [a for a in f.annotation.__args__ if isinstance(a, type) and issubclass(a, BaseModel)]
+            model = inner[0] if inner else None
+        out += [f"{name}.{k}" for k in model.model_fields] if model is not None else [name]
+    return out
+
+
+def did_you_mean(key: str) -> str | None:
+    """The mission key nearest to an unknown one: the same key in another table (``servo.delta`` ->
+    ``planning.delta``), else a close spelling in any table; None when nothing is close."""
+    import difflib
+
+    known = _table_keys()
+    leaf = key.split(".")[-1].split("[")[0]
+    same = [k for k in known if k.split(".")[-1] == leaf and k != key]
+    if same:
+        return " or ".join(same)
+    table = key.split(".")[0].split("[")[0]
+    if "." not in key:  # a table or root key
+        near = difflib.get_close_matches(table, list(MissionFile.model_fields), n=1, cutoff=0.75)
+        return near[0] if near else None
+    leaves = {k.split(".")[-1]: k for k in known if k.split(".")[0] == table}
+    near = difflib.get_close_matches(leaf, list(leaves), n=1, cutoff=0.75)
+    return leaves[near[0]] if near else None
+
+
+def mission_view(m: Mission) -> View:
+    """The view a mission's thresholds are derived from: the lowest goal's height above the scene
+    plane (a task's desired pose; else the start), the camera's focal length and the servo gain."""
+    poses = m.goals or [p for p in (m.desired, m.start, m.initial) if p is not None]
+    depth = min(float(p[2, 3]) for p in poses) if poses else 1.0
+    c = m.camera
+    gain = m.raw.servo.gain
+    return View(depth, 0.5 * (c.fx + c.fy), c.width, c.height, gain)
+
+
+# The thesis' method keys and run-time constants reported with the thresholds: (table, key, unit)
+REPORTED = (("servo", "feature", None), ("servo", "levels", None), ("servo", "bootstrap", None),
+            ("servo", "final_registration", None), ("servo", "law", None), ("servo", "gain", "1/s"),
+            ("servo", "eps_t", "iterations"), ("planning", "domain_ratio", None),
+            ("planning", "max_extent_steps", "steps of delta"))
+
+
+def apply_profile(m: Mission) -> None:
+    """Fill the keys the mission does not name from its profile (:mod:`servonav.profiles`): the field
+    profile's method and thresholds derived from the view, or the thesis' constants; convert the
+    thresholds given with a unit; warn of a named one the camera does not resolve; build
+    ``m.settings`` and ``m.effective``."""
+    raw, profile = m.raw, m.raw.profile
+    named = {("servo", k) for k in raw.servo.model_fields_set} | {
+        ("planning", k) for k in raw.planning.model_fields_set}
+    up: dict[str, dict[str, Any]] = {"servo": {}, "planning": {}}
+    if profile == "field":
+        for (t, k), v in FIELD_METHOD.items():
+            if (t, k) not in named:
+                up[t][k] = v
+    view = m.view = mission_view(m)
+    thesis = {"servo": ServoSettings(), "planning": PlanParams()}
+    eff: dict[str, dict] = {}
+    for (t, k), th in FIELD_THRESHOLDS.items():
+        given = getattr(getattr(raw, t), k)
+        if given is not None:
+            value, source = view.to_si(*parse_quantity(given, th.kind), th.kind), "mission"
+            floor = RESOLVED.get(k)
+            if floor is not None and view.in_px(value, th.kind) < floor:
+                warnings.warn(MissionWarning(
+                    f"{m.path}: {t}.{k}: {value:.3g} {th.si} is {px_text(view, value, th.kind)} at "
+                    f"{view.depth_m:.4g} m ({view.ground_px:.3g} m per ground pixel), below the {floor:g} "
+                    f"px the camera resolves there (the field profile derives {th.field:g} px)"),
+                    stacklevel=3)
+        elif profile == "field":
+            value, source = view.to_si(th.field, "px", th.kind), "derived"
+        elif k == "goal_tolerance":
+            value, source = 10.0 * up["servo"]["eps_d"], "profile"  # (eps_d comes first)
+        else:
+            value, source = float(getattr(thesis[t], k)), "profile"
+        up[t][k] = value
+        eff[f"{t}.{k}"] = {"value": value, "unit": th.si, "source": source,
+                           "view_units": round(view.in_px(value, th.kind), 6), "meaning": th.meaning}
+    if raw.planning.max_extent_steps is None:
+        steps = thesis["planning"].max_extent_steps
+        if profile == "field":  # probes reach at least EXTENT_VIEW of the view's smaller side
+            steps = max(steps, math.ceil(EXTENT_VIEW * min(view.width, view.height)
+                                         / view.in_px(up["planning"]["delta"], "length")))
+        up["planning"]["max_extent_steps"] = steps
+    servo = raw.servo.model_copy(update=up["servo"])
+    planning = raw.planning.model_copy(update=up["planning"])
+    m.raw = raw.model_copy(update={"servo": servo, "planning": planning})
+    m.settings = servo.to_settings()
+    for t, k, unit in REPORTED:
+        value = getattr(getattr(m.raw, t), k)
+        source = "mission" if (t, k) in named else ("derived" if k == "max_extent_steps" and
+                                                    profile == "field" else "profile")
+        eff[f"{t}.{k}"] = {"value": value, "unit": unit, "source": source}
+    m.effective = eff
+    m.named = frozenset(f"{t}.{k}" for t, k in named)
 
 
 #: What a pose may differ from the robot's first one by in a DoF the servo does not control.

@@ -929,6 +929,7 @@ def path_length(poses: list[np.ndarray]) -> float:
 
 def goal_tolerance(settings: ServoSettings) -> float:
     """Distance (m) of the final true position to the last goal under which a mission counts as
-    having reached it: ``10 ε_d`` (ε_d is the planner's per-edge accuracy; the navigation's
+    having reached it: ``settings.goal_tolerance`` (the field profile's: two ground pixels), else
+    ``10 ε_d`` (the thesis profile's: ε_d is the planner's per-edge accuracy; the navigation's
     ``‖u‖ < ε_v`` stop, noise and latency leave a residual of a few ε_d)."""
-    return 10.0 * settings.eps_d
+    return settings.goal_tolerance if settings.goal_tolerance is not None else 10.0 * settings.eps_d

@@ -254,6 +254,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     out = res.to_json() | {
         "mission": str(mission.path.resolve()),
         "frame": mission.frame.to_json(),
+        **mission.stamp(),
         "goal_tolerance_m": tol,
         "robot": mission.world.robot,
         "memory_size": len(memory),

@@ -38,7 +38,7 @@ def ptr_feature(mission, warn: bool = False) -> FeatureSpec:
     ``[servo] feature`` says (that one is PNS's); ``warn``: say so (:class:`MissionWarning`) when it
     names another (on NAIP 2009 -> 2015 at 600 m, a 1.2 km line, PT&R with MIND is lost at element
     23 of 36 where GZN's repeat completes 10.5 m off)."""
-    if warn and mission.raw.servo.feature != "gzn":
+    if warn and mission.raw.servo.feature != "gzn" and "servo.feature" in mission.named:
         warnings.warn(MissionWarning(
             f"{mission.path}: servo.feature: PT&R teaches and repeats with GZN (servo.sigma = "
             f"{mission.raw.servo.sigma:g}); {mission.raw.servo.feature!r} is for plan and navigate"),
@@ -72,6 +72,7 @@ def teach_mission(mission, on_candidate: Callable[[int, float], None] | None = N
     res.memory.mission_keys = mission.digest_parts()
     data = res.to_json() | {"goal_poses": [matrix_to_pose(g).tolist() for g in mission.goals],
                             "mission": str(mission.path.resolve()), "frame": mission.frame.to_json(),
+                            **mission.stamp(),
                             "step_m": step,
                             "eps_slope": eps_slope, "eps_d": eps_slope,  # (old name of the key)
                             "feature": {"kind": spec.kind, "sigma": spec.sigma}}
@@ -97,6 +98,7 @@ def repeat_mission(mission, memory: SensoryMemory, round_trip: bool = False,
                      floor_patience=p.floor_patience or None,
                      max_iterations=st.eps_t * len(memory), on_element=on_element)
     data = res.to_json() | {"mission": str(mission.path.resolve()), "frame": mission.frame.to_json(),
+                            **mission.stamp(),
                             "robot": mission.world.robot,
                             "memory_size": len(memory), "eps_e": p.eps_e,
                             "frames_dropped": getattr(world, "dropped", 0)}

@@ -137,6 +137,8 @@ class ServoSettings:
         eps_d: evaluation criterion ε_d: final position error [m] (Euclidean, world frame).
         eps_o: evaluation criterion ε_o: each final rotation error |θu_i| [rad].
         eps_t: ε_t, iteration bound of one task [iterations].
+        goal_tolerance: a navigation reached its goal within this distance [m] (None: 10 ε_d, the
+            thesis profile's; :func:`servonav.navigation.goal_tolerance`).
         eps_v: navigability criterion ε_v on ‖u‖ (Eq. 4.5): the plain Euclidean norm of the
             camera-frame twist ``u = (v, ω)`` (6,), zero on the uncontrolled DoF, whose translation
             ``v`` is in [m/s] and rotation ``ω`` in [rad/s] with no weighting between them (1 rad/s
@@ -178,6 +180,7 @@ class ServoSettings:
     eps_o: float = 1.74e-6
     eps_t: int = 500
     eps_v: float = 1e-4
+    goal_tolerance: float | None = None
     dt: float = 1.0
     depth: str = "plane"
     constant_z: float | None = None
@@ -726,6 +729,7 @@ def _task(
     rising, stalled, prev_cost = 0, 0, np.inf
     restart: _Restart | None = None  # after a final registration's restart: where and what it left
     u = np.zeros(6)
+    closest = [np.inf, np.inf]  # the least ‖u‖ on the finest level, the least position error
     for k in range(settings.eps_t):
         if k == settings.mu_switch and settings.law == "levenberg-marquardt":
             law.set_mu(settings.mu_final)
@@ -767,6 +771,8 @@ def _task(
         res.iterations = k + 1
         if on_iteration is not None:
             on_iteration(k, prev_cost, u)
+        if fine and frame is not None:
+            closest[0] = min(closest[0], float(np.linalg.norm(u)))
         if (criterion == "navigability" and fine and frame is not None
                 and np.linalg.norm(u) < settings.eps_v):
             if settings.final_registration != "none":
@@ -795,6 +801,7 @@ def _task(
             if dpos < settings.eps_d and np.all(drot < settings.eps_o):
                 res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
                 break
+            closest[1] = min(closest[1], dpos)
             if d_start is None:  # the first position the servo starts from (after a bootstrap)
                 d_start = dpos
             if (settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d
@@ -836,7 +843,25 @@ def _task(
             restart.back(robot, res, f"the servo took the robot {away:.3g} m from where it left, beyond "
                          f"the {bound:.3g} m expected", settings.dt)
             rising, prev_cost, cost_ref = 0, np.inf, None
+    if res.outcome is Outcome.BUDGET:
+        res.reason = budget_reason(settings, criterion, *closest)
     return _finish(res, truth, goal_wMc, t0)
+
+
+def budget_reason(settings: ServoSettings, criterion: str, u_least: float, d_least: float) -> str:
+    """Why a task ran out of iterations, for a user: the criterion that was never met, how near it
+    came, and the key that moves it."""
+    head = f"max iterations (eps_t): {settings.eps_t} iterations"
+    if criterion == "navigability":
+        if not np.isfinite(u_least) or settings.eps_v <= 0:
+            return head + (", no image on the finest level" if not np.isfinite(u_least) else "")
+        return (f"{head} without the navigability criterion: |u| came down to {u_least:.3g} at least, "
+                f"{u_least / settings.eps_v:.3g} x eps_v = {settings.eps_v:.3g} (a floor of noise or of "
+                "a changed world: raise servo.eps_v, or leave it to the field profile)")
+    if not np.isfinite(d_least):
+        return head
+    return (f"{head} without the evaluation criteria: the position error came down to {d_least:.3g} m "
+            f"at least, against eps_d = {settings.eps_d:.3g} m (raise servo.eps_d or servo.eps_t)")
 
 
 def _distance(aMb: np.ndarray, aMc: np.ndarray) -> float:

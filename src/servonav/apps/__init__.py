@@ -4,21 +4,27 @@ share."""
 from __future__ import annotations
 
 from ..outcome import Outcome
+from ..profiles import FIELD_METHOD
 
-# The README's keys for a model from another date or sensor ("A model from another date"): (section,
+
+def _toml(v) -> str:
+    return str(v).lower() if isinstance(v, bool) else (f'"{v}"' if isinstance(v, str) else str(v))
+
+
+# The field profile's method for a model from another date or sensor (servonav.profiles): (section,
 # key, value as the mission writes it, does the mission already have it)
-CROSS_DATE_KEYS = (
-    ("servo", "feature", '"mind"', lambda s, p: s.feature.kind in ("mind", "cfog")),
-    ("servo", "levels", "4", lambda s, p: s.levels > 1),
-    ("servo", "bootstrap", "true", lambda s, p: s.bootstrap),
-    ("servo", "final_registration", '"cfog"', lambda s, p: s.final_registration != "none"),
-    ("planning", "domain_ratio", "0.5", lambda s, p: p.domain_ratio < 1.0),
-)
+_HAS = {"feature": lambda s, p: s.feature.kind in ("mind", "cfog"), "levels": lambda s, p: s.levels > 1,
+        "bootstrap": lambda s, p: s.bootstrap,
+        "final_registration": lambda s, p: s.final_registration != "none",
+        "domain_ratio": lambda s, p: p.domain_ratio < 1.0}
+CROSS_DATE_KEYS = tuple((sec, key, _toml(val), _HAS[key]) for (sec, key), val in FIELD_METHOD.items())
 
 
-def length_text(metres: float) -> str:
-    """A length as a person reads it: millimetres below a metre, metres from there."""
-    return f"{metres * 1e3:.3f} mm" if abs(metres) < 1.0 else f"{metres:.3f} m"
+def length_text(metres: float, scale_m: float | None = None) -> str:
+    """A length as a person reads it in the unit of its scale ``scale_m`` (the mission's depth; default
+    the length itself): millimetres below a metre, metres from there."""
+    ref = abs(metres) if scale_m is None else abs(scale_m)
+    return f"{metres * 1e3:.3f} mm" if ref < 1.0 else f"{metres:.3f} m"
 
 
 def cross_date_hint(outcome: Outcome, settings, planning) -> str | None:
@@ -35,4 +41,22 @@ def cross_date_hint(outcome: Outcome, settings, planning) -> str | None:
     replan = any(sec == "planning" or key == "feature" for sec, key, _ in missing)  # the memory changes
     again = ", then plan again" if replan else ""
     return ("hint: a robot gets lost where the world differs from the model more than this servo "
-            f"follows (another date, season or sensor); the README's keys for that case: {keys}{again}")
+            f"follows (another date, season or sensor); the field profile (profile = \"field\", the "
+            f"default) sets for that case: {keys}{again}")
+
+
+def verdict_line(mission, res, data: dict) -> str:
+    """The navigation's verdict for a user: reached or not, the tolerance it was judged against and
+    where it comes from, why it stopped, the distances in the unit of the mission's scale, and the
+    robot's time beside the computer's."""
+    scale = mission.view.depth_m if mission.view is not None else None
+    tol = data.get("goal_tolerance_m")
+    source = mission.effective.get("servo.goal_tolerance", {}).get("source", "")
+    err = res.final_position_error
+    verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
+    within = "" if tol is None else f" (tolerance {length_text(tol, scale)}, {source}: servo.goal_tolerance)"
+    robot_s = res.iterations * mission.settings.dt
+    return (f"{verdict}{within}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} "
+            f"iterations, final error {length_text(err, scale) if err is not None else 'unknown'}, "
+            f"travelled {length_text(res.distance_travelled, scale)} in {robot_s:.4g} s of robot time "
+            f"({res.seconds:.2f} s of computing)")

@@ -39,6 +39,7 @@ def install_demo(out: Path, quick: bool = False) -> Path:
 
 def run(args) -> int:
     from ..pns import plan_mission
+    from . import verdict_line
     from .navigate import navigate_with_progress
 
     out = Path(args.out)
@@ -46,12 +47,14 @@ def run(args) -> int:
         raise MissionError(out, "", "--out exists and is not a folder")
     t0 = time.perf_counter()
     mission = load_mission(install_demo(out / "input", args.quick), need="mission")
+    v = mission.view
     print(f"demo mission {mission.path} ({mission.camera.width}x{mission.camera.height} camera, "
-          f"{len(mission.goals)} goals)")
+          f"{len(mission.goals)} goals; profile {mission.profile!r}, {v.ground_px * 1e3:.3g} mm per "
+          f"ground pixel at {v.depth_m:g} m)")
 
     with progress("planning") as update:
         plan, memory = plan_mission(mission, progress=update)
-    plan_json = plan.to_json() | {"frame": mission.frame.to_json()}
+    plan_json = plan.to_json() | {"frame": mission.frame.to_json(), **mission.stamp()}
     write_json(out / "plan.json", plan_json)
     print(f"plan: {plan.reason}; d_min {plan.d_min * 1e3:.1f} mm, {plan_json['nodes_initial']} lattice "
           f"nodes, {plan_json['edges_evaluated']} edges evaluated ({plan_json['edges_rejected']} rejected), "
@@ -60,10 +63,7 @@ def run(args) -> int:
         memory.save(out / "memory")
         nav, nav_json = navigate_with_progress(mission, memory)
         write_json(out / "navigation.json", nav_json)
-        err = nav.final_position_error
-        print(f"navigation: {'reached' if nav.reached_goal else 'did not reach'} the goal ({nav.reason}); "
-              f"{nav.memory_updates} memory updates, {nav.iterations} iterations, final error "
-              f"{err * 1e3:.2f} mm, in {nav.seconds:.1f} s")
+        print(f"navigation: {verdict_line(mission, nav, nav_json)}")
     else:
         print("navigation skipped: no visual memory was planned")
     report = write_report(out, title="servonav demo: PNS mission on the shipped scene")

@@ -54,7 +54,7 @@ def run(args) -> int:
         link.close()
     rate = link.frames / res.seconds if res.seconds > 0 else None
     data = res.to_json() | {
-        "mission": str(m.path.resolve()), "frame": m.frame.to_json(), "ground_truth": False,
+        "mission": str(m.path.resolve()), "frame": m.frame.to_json(), "ground_truth": False, **m.stamp(),
         "goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
         "memory_size": len(memory),
         "link": {"mavlink": args.mavlink, "images": args.images, "frames": link.frames,

@@ -16,7 +16,7 @@ from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
-from . import cross_date_hint, length_text
+from . import cross_date_hint, verdict_line
 
 
 def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
@@ -45,11 +45,7 @@ def run(args) -> int:
     if rec is not None:
         counts = rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
         print(f"wrote {rec.path} ({sum(counts.values())} messages on {len(counts)} topics)")
-    verdict = "reached the goal" if res.reached_goal else "did not reach the goal"
-    err = res.final_position_error
-    print(f"{verdict}: {res.reason}; {res.memory_updates} memory updates, {res.iterations} iterations, "
-          f"final error {length_text(err)}, travelled {length_text(res.distance_travelled)} "
-          f"in {res.seconds:.2f} s")
+    print(verdict_line(m, res, data))
     if res.final_registration is not None:
         print(f"final registration at the last element: {res.final_registration['reason']}")
     for line in res.lost_overrides:

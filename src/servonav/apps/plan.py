@@ -29,7 +29,7 @@ def run_routes(m, out: Path) -> int:
     write_json(out / "routes.json", index)
     each = [p.result.to_json() for p in plans]
     data = {
-        "success": all(p.result.success for p in plans), "mission": str(m.path.resolve()),
+        "success": all(p.result.success for p in plans), "mission": str(m.path.resolve()), **m.stamp(),
         "reason": "; ".join(sorted({p.result.reason for p in plans})),
         "d_min_m": min(j["d_min_m"] for j in each),
         "path_poses": [q for j in each for q in j["path_poses"]],
@@ -55,7 +55,7 @@ def run(args) -> int:
     cache = out / "edge_cache" if m.planning.edge_cache else None
     with progress("planning") as update:
         res, memory = plan_mission(m, update, cache)
-    data = res.to_json() | {"frame": m.frame.to_json()}
+    data = res.to_json() | {"frame": m.frame.to_json(), **m.stamp()}
     if memory is not None:
         memory.save(out / "memory")
         data["memory"] = str((out / "memory").resolve())

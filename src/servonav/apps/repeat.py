@@ -39,11 +39,13 @@ def run(args) -> int:
     write_json(out / "navigation.json", data)
     if rec is not None:
         rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
+    scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]
-        err_s = "n/a" if err is None else length_text(err)
+        err_s = "n/a" if err is None else length_text(err, scale)
         print(f"leg {k + 1}: {'reached' if leg['reached_goal'] else 'did not reach'} its goal "
-              f"(final error {err_s}): {leg['reason']}")
+              f"(final error {err_s}, tolerance {length_text(data['arrival_tolerance_m'], scale)}): "
+              f"{leg['reason']}")
     print(f"{data['memory_updates']} memory updates, {data['iterations']} iterations, "
           f"travelled {data['distance_travelled_m'] or 0:.3f} m in {data['seconds']:.2f} s")
     print(f"wrote {out / 'navigation.json'}")

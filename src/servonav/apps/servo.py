@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
+from . import length_text
 from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
@@ -33,11 +34,13 @@ def run(args) -> int:
         rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
     out = Path(args.out)
     data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve()),
-                            "frame": m.frame.to_json()}
+                            "frame": m.frame.to_json(), **m.stamp()}
     write_json(out / "servo.json", data)
     state = "converged" if res.converged else "did not converge"
-    print(f"{state} after {res.iterations} iterations ({res.reason}); "
-          f"position error {res.position_error * 1e3:.3f} mm; {res.ms_per_iteration:.2f} ms/iteration")
+    eps = m.settings.eps_d
+    print(f"{state} after {res.iterations} iterations ({res.reason}); position error "
+          f"{length_text(res.position_error, m.view.depth_m)} (eps_d {length_text(eps, m.view.depth_m)}, "
+          f"{m.effective['servo.eps_d']['source']}); {res.ms_per_iteration:.2f} ms/iteration")
     for line in (res.levelled, res.held_height):
         if line:
             print(f"sensor hold: {line}")

@@ -174,7 +174,7 @@ def convergence_domain(
     a pool (:class:`Workers`, or the engine's, whose context must be ``checker``) or a number of
     processes; ``config`` and ``dof`` (indices) are recorded in the result. Directions run in
     parallel, steps within one in order; ``done(j)`` is called as direction ``j``'s extent is
-    collected (progress).
+    collected (progress); with ``until_min``, ``done(-k)`` as step ``k`` of the lock-step search is.
 
     ``until_min`` (the planner's :func:`domain_min`): d_min only, directions in lock-step: step k
     (the tasks from k·δ, all directions in parallel) runs only when every direction converged at
@@ -198,7 +198,7 @@ def convergence_domain(
     try:
         if until_min:
             ext, tasks, iters, capped, reasons = _lock_step(checker, pool, center, dirs, float(delta),
-                                                            int(max_steps), search)
+                                                            int(max_steps), search, done)
         else:
             items = [(center, np.asarray(d, float), float(delta), int(max_steps)) for d in directions]
             out = pool.map(_sweep, items, done, on=checker)
@@ -213,10 +213,11 @@ def convergence_domain(
 
 def domain_min(checker: NavigabilityChecker, center_wMc: np.ndarray, directions: np.ndarray,
                delta: float, max_steps: int = 200, workers: Workers | int = 1, config: str = "virtual",
-               dof: tuple[int, ...] = (), search: str = "sweep") -> DomainResult:
+               dof: tuple[int, ...] = (), search: str = "sweep",
+               done: Callable[[int], None] | None = None) -> DomainResult:
     """d_min only (:func:`convergence_domain` with ``until_min``): what the planner needs."""
     return convergence_domain(checker, center_wMc, directions, delta, max_steps, workers, config, dof,
-                              until_min=True, search=search)
+                              done, until_min=True, search=search)
 
 
 def _step(checker: NavigabilityChecker, item) -> tuple[bool, int, str]:
@@ -227,7 +228,8 @@ def _step(checker: NavigabilityChecker, item) -> tuple[bool, int, str]:
 
 
 def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.ndarray, delta: float,
-               max_steps: int, search: str) -> tuple[list[float], int, int, list[bool], list[str]]:
+               max_steps: int, search: str, done: Callable[[int], None] | None = None
+               ) -> tuple[list[float], int, int, list[bool], list[str]]:
     """The lock-step search of :func:`convergence_domain` (``until_min``): ``(extents, tasks,
     iterations, capped, reasons)``."""
     target = checker.target(center)
@@ -245,6 +247,8 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
         out = pool.map(_step, items, on=checker)
         tasks += len(out)
         iters += sum(o[1] for o in out)
+        if done is not None:
+            done(-k)
         return out
 
     if search == "sweep":

@@ -381,7 +381,11 @@ class Planner:
                     self.store.put("domain-alias", key, k)
                 return self.domains[k]
         pool = self._domain_pool(checker)
-        dom = pair_domain(checker, wMa, wMb, p, config, pool=pool, until_min=True)
+        def step(k: int) -> None:  # a lock-step of the d_min search: progress (minutes at altitude)
+            self.progress(0, info=f"{config} convergence domain: {-k * p.delta:.4g} m probed, "
+                          f"{time.perf_counter() - self._t0:.1f} s")
+
+        dom = pair_domain(checker, wMa, wMb, p, config, done=step, pool=pool, until_min=True)
         self.domains[key] = dom
         self._centres.append((centre, key, setting))
         if self.store is not None:
@@ -536,7 +540,7 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
         def domain(wMc: np.ndarray) -> DomainResult:
             if until_min:
                 return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof,
-                                  p.domain_search)
+                                  p.domain_search, done)
             return convergence_domain(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config,
                                       dof, done)
 

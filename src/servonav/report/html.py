@@ -81,7 +81,7 @@ def json_table(name: str, data: dict) -> str:
     """An HTML table of the key figures of one output JSON (long lists summarised by length)."""
     rows = []
     for k, v in data.items():
-        if k in ("mission", "task"):
+        if k in ("mission", "task", "settings"):  # settings: their own table (settings_table)
             continue
         rows.append(f"<tr><th>{html.escape(k)}</th>{_value_cell(k, v)}</tr>")
     src = data.get("mission") or data.get("task")
@@ -89,14 +89,41 @@ def json_table(name: str, data: dict) -> str:
     return f'<h2 id="{html.escape(name)}">{html.escape(name)}.json</h2>{where}<table>{"".join(rows)}</table>'
 
 
+def _length(metres, data: dict) -> str:
+    """A length in the unit of the output's scale (its view's depth): metres at altitude."""
+    if metres is None:
+        return "–"
+    depth = (data.get("view") or {}).get("depth_m") or abs(metres)
+    return f"{metres:.3g} m" if depth >= 1.0 else f"{metres * 1e3:.3g} mm"
+
+
 def _navigation_line(nav: dict) -> str:
-    err = nav.get("final_position_error_m")
     state = '<span class="ok">reached the goal</span>' if nav.get("reached_goal") else \
         '<span class="bad">did not reach the goal</span>'
-    return (f"Navigation {state} ({html.escape(str(nav.get('reason', '')))}): "
+    tol = nav.get("goal_tolerance_m")
+    within = "" if tol is None else f" within {_length(tol, nav)}"
+    return (f"Navigation {state}{within} ({html.escape(str(nav.get('reason', '')))}): "
             f"{_fmt(nav.get('iterations'))} iterations, {_fmt(nav.get('memory_updates'))} memory "
-            f"updates, final position error "
-            f"{'–' if err is None else f'{err * 1e3:.3g} mm'}, {_fmt(nav.get('seconds'))} s.")
+            f"updates, final position error {_length(nav.get('final_position_error_m'), nav)}, "
+            f"{_fmt(nav.get('seconds'))} s of computing.")
+
+
+def settings_table(data: dict) -> str:
+    """What ran: the profile and each effective setting with its value, unit, value in ground pixels
+    and source (mission, profile or derived from the view)."""
+    settings = data.get("settings") or {}
+    if not settings:
+        return ""
+    view = data.get("view") or {}
+    head = (f'<p class="meta">profile <b>{html.escape(str(data.get("profile")))}</b>'
+            + (f"; view depth {_fmt(view.get('depth_m'))} m, focal {_fmt(view.get('focal_px'))} px, ground "
+               f"pixel {_fmt(view.get('ground_px_m'))} m" if view else "") + "</p>")
+    rows = "".join(
+        f"<tr><th>{html.escape(k)}</th><td class=\"num\">{_fmt(v.get('value'))}</td>"
+        f"<td>{html.escape(v.get('unit') or '')}</td><td class=\"num\">{_fmt(v.get('view_units'))}</td>"
+        f"<td>{html.escape(v.get('source', ''))}</td></tr>" for k, v in settings.items())
+    return (f'<h2 id="settings">Settings</h2>{head}<table><tr><th>key</th><th>value</th><th>unit</th>'
+            f"<th>in ground px</th><th>source</th></tr>{rows}</table>")
 
 
 def _plan_line(plan: dict) -> str:
@@ -148,6 +175,7 @@ def write_report(folder: str | Path, title: str = "servonav report", make: bool 
         parts.append(f'<figure><img alt="{html.escape(p.stem)}" src="data:image/png;base64,{data}">'
                      f"<figcaption><b>{html.escape(p.name)}</b> — {html.escape(cap)}</figcaption></figure>")
     names = [n for n in _ORDER if n in outputs] + [n for n in outputs if n not in _ORDER]
+    parts.append(next((t for n in names if (t := settings_table(outputs[n]))), ""))
     for n in names:
         parts.append(json_table(n, outputs[n]))
     doc = (f'<!DOCTYPE html><html lang="en"><head><meta charset="utf-8"><title>{html.escape(title)}</title>'

@@ -34,7 +34,8 @@ def _write(directory: Path, name: str, texture: str, tex_px: int, seed: int, siz
     if not (directory / texture).is_file():
         cv2.imwrite(str(directory / texture), aerial_texture(tex_px, tex_px, seed=seed))
     w, h, f = camera
-    lines = [f'[scene]\ntexture = "{texture}"\nsize_m = [{size_m!r}, {size_m!r}]\n',
+    # the thesis profile: these missions name the thesis bench's constants (bench_mujoco's figures)
+    lines = ['profile = "thesis"\n', f'[scene]\ntexture = "{texture}"\nsize_m = [{size_m!r}, {size_m!r}]\n',
              f"[world]\n{world}\n",
              f"[camera]\nwidth = {w}\nheight = {h}\nfx = {f!r}\nfy = {f!r}\n",
              f"[servo]\n{servo}\n", f"[planning]\n{planning}\n"]
