@@ -138,10 +138,11 @@ def test_fly_and_vehicle_commands_over_loopback(tmp_path, capsys):
                  "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", "127.0.0.1:x",
                  "--out", str(tmp_path / "f2")]) == 2
     assert "--images" in capsys.readouterr().err
-    assert main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
-                 "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", f"127.0.0.1:{img}",
-                 "--altimeter", "--home-height", "nan", "--out", str(tmp_path / "f3")]) == 2
-    assert "--home-height" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as refused:  # the option's type: refused while parsing, exit 2
+        main(["fly", str(tmp_path / "m.toml"), "--memory", str(tmp_path / "plan" / "memory"),
+              "--mavlink", f"udpout:127.0.0.1:{mav}", "--images", f"127.0.0.1:{img}",
+              "--altimeter", "--home-height", "nan", "--out", str(tmp_path / "f3")])
+    assert refused.value.code == 2 and "--home-height" in capsys.readouterr().err
 
 
 def test_attitude_to_gravity_under_the_camera_mount():

@@ -99,6 +99,8 @@ CASES = [
     ("misspelt key", ("dof = 2", "dof = 2\neps_dd = 0.001"), "servo.eps_dd", "did you mean servo.eps_d"),
     ("key in the wrong table", ("dof = 2", "dof = 2\ndelta = 0.001"), "servo.delta",
      "did you mean planning.delta"),
+    ("route name that leaves OUT/routes/", ("[servo]", '[[routes]]\ngoals = [0, 1]\nname = ".."\n\n[servo]'),
+     "routes[0].name", "should match pattern"),
 ]
 
 
@@ -344,7 +346,8 @@ def readme_table() -> str:
                 _manifest(lambda m: m.update(mission_digest="0" * 64))(folder / "memory")
             rows.append(_row(folder, what, [*nav, "out"]))
         (folder / "afile").write_text("x")
-        for what, out in (("`--out \"\"`", ""), ("`--out` an existing file", "afile")):
+        for what, out in (("`--out \"\"`", ""), ("`--out` an existing file", "afile"),
+                          ("`--out` where nothing can be written", "/proc/servonav-out")):
             rows.append(_row(folder, what, [*nav, out]))
     return "\n".join(rows)
 

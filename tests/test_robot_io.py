@@ -143,7 +143,9 @@ def test_replay_of_frames_points_back_to_the_memory(flown, tmp_path):
     assert main(["replay", str(flown / "m.toml"), "--memory", str(flown / "plan" / "memory"),
                  "--frames", str(folder), "--out", str(out)]) == 0
     rep = json.loads((out / "replay.json").read_text())
-    assert rep["frames_evaluated"] == 12 and "exhausted" in rep["reason"]
+    assert rep["frames_evaluated"] == 12 and rep["outcome"] == "frames_exhausted"
+    assert rep["reason"].startswith("every recorded frame used (12 frames) at element ")
+    assert "fault" not in rep["reason"]
     assert rep["frame"]["crs"] == UTM
     assert [r["time_s"] for r in rep["frames"]] == pytest.approx([0.1 * k for k in range(12)])
     cos = _check_points_back(rep["frames"], poses, memory)

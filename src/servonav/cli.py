@@ -11,9 +11,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import math
 import os
+import re
 import signal
 import sys
+import tempfile
 import traceback
 import warnings
 from contextlib import contextmanager
@@ -102,13 +105,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("fly", "navigation.json")
     _memory_args(p)
-    p.add_argument("--mavlink", required=True, help="pymavlink connection, e.g. udpout:127.0.0.1:14540")
+    p.add_argument("--mavlink", required=True, type=mavlink_url,
+                   help="pymavlink connection, e.g. udpout:127.0.0.1:14540")
     p.add_argument("--images", required=True, help="HOST:PORT of the vehicle's framed image stream (TCP)")
-    p.add_argument("--timeout", type=float, default=2.0, help="seconds without a frame = link lost")
+    p.add_argument("--timeout", type=positive_seconds, default=2.0,
+                   help="seconds without a frame = link lost")
     p.add_argument("--altimeter", action="store_true",
                    help="the vehicle's relative altitude (GLOBAL_POSITION_INT) as the altimeter of the "
                    "navigation's altitude hold")
-    p.add_argument("--home-height", type=float, default=0.0,
+    p.add_argument("--home-height", type=finite_float, default=0.0,
                    help="with --altimeter: height of the vehicle's home over the model's plane (m)")
     p.add_argument("--imu", action="store_true",
                    help="the vehicle's roll and pitch (ATTITUDE) as the IMU of the navigation's holds "
@@ -117,11 +122,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = add("vehicle", "vehicle.json")
     p.add_argument("--host", default="127.0.0.1", help="address to listen on")
-    p.add_argument("--mavlink-port", type=int, default=14540, help="UDP port for MAVLink setpoints")
-    p.add_argument("--image-port", type=int, default=5600, help="TCP port of the image stream")
-    p.add_argument("--rate", type=float, default=30.0, help="camera frames per second (wall clock)")
-    p.add_argument("--wait", type=float, default=60.0, help="seconds to wait for the ground station")
-    p.add_argument("--seconds", type=float, default=None, help="stop after this long (default: when "
+    p.add_argument("--mavlink-port", type=port, default=14540, help="UDP port for MAVLink setpoints")
+    p.add_argument("--image-port", type=port, default=5600, help="TCP port of the image stream")
+    p.add_argument("--rate", type=positive_rate, default=30.0,
+                   help="camera frames per second (wall clock)")
+    p.add_argument("--wait", type=positive_seconds, default=60.0,
+                   help="seconds to wait for the ground station")
+    p.add_argument("--seconds", type=positive_seconds, default=None,
+                   help="stop after this long (default: when "
                    "the ground station disconnects)")
 
     add("teach", "memory/ and teach.json")
@@ -158,6 +166,70 @@ def _sigterm_unwinds():
         signal.signal(signal.SIGTERM, old)
 
 
+def finite_float(text: str) -> float:
+    """An argparse type: a finite number (``nan``, ``inf`` refused)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return v
+
+
+def positive_seconds(text: str) -> float:
+    """An argparse type: a duration in seconds, finite and above zero."""
+    v = finite_float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"expected seconds above 0, got {text!r}")
+    return v
+
+
+MAX_RATE = 1000.0  # frames per second a simulated camera may be asked for
+
+
+def positive_rate(text: str) -> float:
+    """An argparse type: frames per second in (0, MAX_RATE]."""
+    v = finite_float(text)
+    if not 0 < v <= MAX_RATE:
+        raise argparse.ArgumentTypeError(f"expected frames per second in (0, {MAX_RATE:g}], got {text!r}")
+    return v
+
+
+def port(text: str) -> int:
+    """An argparse type: a TCP/UDP port 1..65535."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
+    if not 0 < v < 65536:
+        raise argparse.ArgumentTypeError(f"expected a port in 1..65535, got {text!r}")
+    return v
+
+
+_MAVLINK = re.compile(r"^(udpin|udpout|udp|udpbcast|tcp|tcpin):([^:\s]+):(\d{1,5})$")
+
+
+def mavlink_url(text: str) -> str:
+    """An argparse type: a pymavlink connection, ``udpin|udpout|udp|udpbcast|tcp|tcpin:HOST:PORT``, or
+    a serial device that exists (``/dev/ttyACM0`` or ``/dev/ttyACM0,57600``; needs pyserial)."""
+    m = _MAVLINK.match(text)
+    if m:
+        if not 0 < int(m.group(3)) < 65536:
+            raise argparse.ArgumentTypeError(f"port {m.group(3)} of {text!r} is not in 1..65535")
+        return text
+    device = text.split(",")[0]
+    if text.strip() and Path(device).exists() and not Path(device).is_dir():
+        try:
+            import serial  # noqa: F401 - pymavlink opens a serial device with pyserial
+        except ImportError:
+            raise argparse.ArgumentTypeError(f"{device} is a serial device: pymavlink needs pyserial "
+                                             "for it (pip install pyserial)") from None
+        return text
+    raise argparse.ArgumentTypeError(f"expected udpin|udpout|udp|udpbcast|tcp|tcpin:HOST:PORT or a serial "
+                                     f"device that exists, got {text!r}")
+
+
 def check_out(value: str) -> Path:
     """The ``--out`` folder, refused before any work when it cannot be a writable folder."""
     if not value.strip():
@@ -173,6 +245,12 @@ def check_out(value: str) -> Path:
         raise MissionError(out, "--out", f"{probe} is not a folder")
     if not os.access(probe, os.W_OK | os.X_OK):
         raise MissionError(out, "--out", f"folder {probe} is not writable")
+    try:  # proven by writing (root passes os.access where /proc, a read-only mount, refuses)
+        fd, name = tempfile.mkstemp(prefix=".servonav-probe-", dir=probe)
+        os.close(fd)
+        os.unlink(name)
+    except OSError as exc:
+        raise MissionError(out, "--out", f"cannot write in {probe} ({exc.strerror or exc})") from None
     return out
 
 

@@ -308,7 +308,8 @@ class RouteTable(_Strict):
     """One route of a route network: indices of ``[[goals]]`` (planning/routes.py)."""
 
     goals: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2)]
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,64}$")] | None = None
+    # a folder name under OUT/routes/: letters, digits, "_", "-" and ".", not starting with a dot
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$")] | None = None
 
 
 class DepotTable(_Strict):
@@ -913,9 +914,10 @@ def _check_routes(path: Path, raw: MissionFile, n_goals: int) -> None:
             if j and g == r.goals[j - 1]:
                 raise MissionError(path, f"routes[{i}].goals[{j}]", "same goal twice in a row")
         name = r.name or f"route{i:03d}"
-        if name in names:
-            raise MissionError(path, f"routes[{i}].name", f"route {name!r} is listed twice")
-        names.add(name)
+        if name.lower() in names:  # (a case-insensitive file system would merge them)
+            raise MissionError(path, f"routes[{i}].name", f"route {name!r} is listed twice (names are "
+                               "folders under OUT/routes/, compared without case)")
+        names.add(name.lower())
     if raw.depot is not None and raw.depot.goal >= n_goals:
         raise MissionError(path, "depot.goal", f"goal {raw.depot.goal} does not exist ({n_goals} [[goals]])")
 

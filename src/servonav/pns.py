@@ -274,4 +274,4 @@ def replay_mission(mission, memory: SensoryMemory, frames, switching: str | None
                              mission_access(mission, switching))
     frames_out = data.pop("frames")
     return data | {"frame": mission.frame.to_json(), "mission": str(mission.path.resolve()),
-                   "frames": frames_out}
+                   **mission.stamp(), "frames": frames_out}

@@ -74,6 +74,26 @@ def _folder_frames(path: Path, dt: float) -> Iterator[Frame]:
         yield Frame(t - t0, grey, p.name)
 
 
+IMAGE_SCHEMA = "sensor_msgs/msg/Image"
+
+
+def _mcap_errors() -> tuple[type[BaseException], ...]:
+    """What a damaged MCAP file raises while it is read: a bad magic, a record past the end, a
+    checksum, a corrupt zstd or lz4 chunk, a record that does not decode."""
+    import struct
+
+    from mcap.exceptions import McapError
+
+    errors: list[type[BaseException]] = [McapError, ValueError, EOFError, OSError, struct.error, IndexError,
+                                         KeyError, UnicodeDecodeError]
+    for mod, name in (("zstandard", "ZstdError"), ("lz4.frame", "LZ4FrameError")):
+        try:
+            errors.append(getattr(__import__(mod, fromlist=[name]), name))
+        except (ImportError, AttributeError):
+            pass
+    return tuple(errors)
+
+
 def _mcap_frames(path: Path, topic: str) -> Iterator[Frame]:
     try:
         from mcap.reader import make_reader
@@ -81,16 +101,33 @@ def _mcap_frames(path: Path, topic: str) -> Iterator[Frame]:
     except ImportError:
         raise FramesError("reading MCAP needs mcap and mcap-ros2-support: pip install 'servonav[robot]'"
                           ) from None
+    damaged = _mcap_errors()
     with open(path, "rb") as f:
-        reader = make_reader(f, decoder_factories=[DecoderFactory()])
         t0 = None
         found = False
-        for _schema, _channel, message, msg in reader.iter_decoded_messages(topics=[topic]):
-            found = True
-            stamp = msg.header.stamp
-            t = stamp.sec + stamp.nanosec * 1e-9 if (stamp.sec or stamp.nanosec) else message.log_time * 1e-9
-            t0 = t if t0 is None else t0
-            yield Frame(t - t0, image_from_msg(msg, path), f"{topic}#{message.sequence or 0}")
+        try:
+            reader = make_reader(f, decoder_factories=[DecoderFactory()])
+            messages = reader.iter_decoded_messages(topics=[topic])
+            while True:
+                try:
+                    schema, _channel, message, msg = next(messages)
+                except StopIteration:
+                    break
+                if schema is None or schema.name != IMAGE_SCHEMA:
+                    raise FramesError(f"{path}: topic {topic} carries "
+                                      f"{'no schema' if schema is None else schema.name}, not "
+                                      f"{IMAGE_SCHEMA} (choose the camera topic with --topic)")
+                found = True
+                stamp = msg.header.stamp
+                t = (stamp.sec + stamp.nanosec * 1e-9 if (stamp.sec or stamp.nanosec)
+                     else message.log_time * 1e-9)
+                t0 = t if t0 is None else t0
+                yield Frame(t - t0, image_from_msg(msg, path), f"{topic}#{message.sequence or 0}")
+        except FramesError:
+            raise
+        except damaged as exc:
+            why = str(exc).strip() or "it ends before its last record"
+            raise FramesError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {why})") from None
         if not found:
             raise FramesError(f"{path}: no message on topic {topic}")
 
@@ -166,7 +203,14 @@ def replay_frames(memory, frames: Iterator[Frame], camera, settings, access) -> 
         max_iterations=None, lost_ratio=None,
         on_iteration=lambda k, index, c, u: costs.append((float(c), int(index))))
     rows = [r | {"cost": c, "memory_index": i} for r, (c, i) in zip(robot.log, costs, strict=False)]
-    return {"frames_evaluated": len(rows), "completed": bool(res.completed), "reason": res.reason,
+    reason, outcome = res.reason, res.outcome.value
+    if robot.fault and not res.completed:  # the log ended: not a fault of any robot
+        at = costs[-1][1] if costs else 0
+        reason = (f"every recorded frame used ({len(robot.log)} frames) at element {at}/{len(memory) - 1}, "
+                  "before the memory was completed")
+        outcome = "frames_exhausted"
+    return {"frames_evaluated": len(rows), "completed": bool(res.completed), "reason": reason,
+            "outcome": outcome,
             "memory_updates": int(res.memory_updates), "switching": access.name,
             "memory_size": len(memory), "memory_poses": [np.asarray(p, float).tolist() for p in memory.poses],
             "frames": rows}

@@ -28,9 +28,9 @@ def length_text(metres: float, scale_m: float | None = None) -> str:
 
 
 def cross_date_hint(outcome: Outcome, settings, planning) -> str | None:
-    """What to try where a navigation was lost with a servo that lacks the README's keys for a model
-    from another date (``settings`` the mission's servo settings, ``planning`` its ``[planning]``
-    table), or None: a world that differs from its model that much is the usual cause of a lost
+    """What to try where a navigation was lost with a servo that lacks the field profile's keys for a
+    model from another date (``settings`` the mission's servo settings, ``planning`` its
+    ``[planning]`` table), or None: a world that differs from its model that much is the usual cause of a lost
     robot, and the message names the keys the mission does not set yet."""
     if outcome is not Outcome.LOST:
         return None

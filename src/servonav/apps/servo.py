@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
-from . import length_text
 from ..mcaplog import open_recorder
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
 from ..servo import LEVEL_PX, make_target, positioning_task
 from ..worlds.world import World
+from . import length_text
 
 
 def run(args) -> int:

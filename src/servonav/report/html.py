@@ -123,7 +123,7 @@ def settings_table(data: dict) -> str:
         f"<td>{html.escape(v.get('unit') or '')}</td><td class=\"num\">{_fmt(v.get('view_units'))}</td>"
         f"<td>{html.escape(v.get('source', ''))}</td></tr>" for k, v in settings.items())
     return (f'<h2 id="settings">Settings</h2>{head}<table><tr><th>key</th><th>value</th><th>unit</th>'
-            f"<th>in ground px</th><th>source</th></tr>{rows}</table>")
+            f"<th>in ground px (an angle: px at f)</th><th>source</th></tr>{rows}</table>")
 
 
 def _plan_line(plan: dict) -> str:

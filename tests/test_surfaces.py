@@ -1,0 +1,126 @@
+"""The newer surfaces under careless or hostile input: route names, damaged MCAP logs, the robot link's
+options, an --out that cannot be written. Each refused with exit 2 and one line naming the option, key
+or file and the reason."""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from servonav.cli import main
+from servonav.mission import MissionError, load_mission
+
+HERE = Path(__file__).resolve().parent
+DATA = HERE.parents[0] / "src" / "servonav" / "data"
+THESIS_QUICK = HERE / "data" / "thesis_quick.toml"
+
+
+def quick(folder: Path, extra: str = "") -> Path:
+    for tex in ("demo.png", "demo_newer.png"):
+        shutil.copy(DATA / tex, folder / tex)
+    p = folder / "m.toml"
+    p.write_text(THESIS_QUICK.read_text() + extra)
+    return p
+
+
+def one_line_error(capsys, rc: int, *words: str) -> str:
+    err = capsys.readouterr().err
+    assert rc == 2, err
+    assert "Traceback" not in err and "internal error" not in err, err
+    line = err.strip().splitlines()[-1]
+    for w in words:
+        assert w in line, line
+    return line
+
+
+@pytest.mark.parametrize("name", ["..", ".", ".hidden"])
+def test_a_route_name_cannot_leave_the_routes_folder(tmp_path, name):
+    p = quick(tmp_path, f'\n[[routes]]\ngoals = [0, 1]\nname = "{name}"\n')
+    with pytest.raises(MissionError) as info:
+        load_mission(p)
+    assert info.value.key == "routes[0].name"
+
+
+def test_route_names_that_differ_only_in_case_collide(tmp_path):
+    p = quick(tmp_path, '\n[[routes]]\ngoals = [0, 1]\nname = "North"\n'
+                        '[[routes]]\ngoals = [1, 0]\nname = "north"\n')
+    with pytest.raises(MissionError, match="listed twice") as info:
+        load_mission(p)
+    assert info.value.key == "routes[1].name"
+
+
+@pytest.fixture(scope="module")
+def planned(tmp_path_factory) -> Path:
+    d = tmp_path_factory.mktemp("surfaces")
+    assert main(["plan", str(quick(d)), "--out", str(d / "plan")]) == 0
+    return d
+
+
+def _twist_mcap(path: Path) -> None:
+    from mcap_ros2.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        schema = w.register_msgdef("geometry_msgs/msg/Twist", "geometry_msgs/Vector3 linear\n"
+                                   "geometry_msgs/Vector3 angular\n================================\n"
+                                   "MSG: geometry_msgs/Vector3\nfloat64 x\nfloat64 y\nfloat64 z\n")
+        for k in range(3):
+            w.write_message("/cmd_vel", schema, {"linear": {"x": 0.1 * k, "y": 0.0, "z": 0.0},
+                                                 "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
+                            log_time=k * 10**8)
+        w.finish()
+
+
+@pytest.mark.parametrize("kind", ["random", "truncated", "empty", "eight bytes", "corrupt chunk", "twist"])
+def test_a_damaged_or_wrong_mcap_log_is_refused_naming_it(planned, tmp_path, capsys, kind):
+    pytest.importorskip("mcap_ros2")
+    log = tmp_path / "flight.mcap"
+    good = tmp_path / "good.mcap"
+    _twist_mcap(good)
+    data = good.read_bytes()
+    log.write_bytes({"random": bytes(range(256)) * 16,
+                     "truncated": data[: len(data) // 2], "empty": b"", "eight bytes": data[:8],
+                     "corrupt chunk": data[:40] + bytes(len(data) - 80) + data[-40:], "twist": data}[kind])
+    topic = ["--topic", "/cmd_vel"] if kind in ("twist", "corrupt chunk", "truncated") else []
+    rc = main(["replay", str(planned / "m.toml"), "--memory", str(planned / "plan" / "memory"),
+               "--frames", str(log), "--out", str(tmp_path / "r"), *topic])
+    line = one_line_error(capsys, rc, str(log))
+    if kind == "twist":
+        assert "geometry_msgs/msg/Twist, not sensor_msgs/msg/Image" in line
+    elif kind != "corrupt chunk":
+        assert "not a readable MCAP file" in line, line
+
+
+@pytest.mark.parametrize("args,option", [
+    (["--mavlink", "foo"], "--mavlink"), (["--mavlink", ""], "--mavlink"),
+    (["--mavlink", "udpout:127.0.0.1:99999"], "--mavlink"), (["--timeout", "0"], "--timeout"),
+    (["--timeout", "-1"], "--timeout"), (["--timeout", "nan"], "--timeout"),
+    (["--home-height", "inf"], "--home-height"),
+])
+def test_fly_options_are_checked_before_anything_runs(planned, tmp_path, capsys, args, option):
+    base = {"--mavlink": "udpout:127.0.0.1:14540", "--timeout": "2"}
+    for k in range(0, len(args), 2):
+        base[args[k]] = args[k + 1]
+    flat = [x for kv in base.items() for x in kv]
+    with pytest.raises(SystemExit) as info:
+        main(["fly", str(planned / "m.toml"), "--memory", str(planned / "plan" / "memory"),
+              "--images", "127.0.0.1:5600", "--out", str(tmp_path / "f"), *flat])
+    one_line_error(capsys, info.value.code, f"argument {option}")
+
+
+@pytest.mark.parametrize("args,option", [
+    (["--rate", "0"], "--rate"), (["--rate", "-5"], "--rate"), (["--rate", "nan"], "--rate"),
+    (["--wait", "-1"], "--wait"), (["--mavlink-port", "99999"], "--mavlink-port"),
+    (["--image-port", "0"], "--image-port"), (["--seconds", "-1"], "--seconds"),
+])
+def test_vehicle_options_are_checked_before_anything_runs(planned, tmp_path, capsys, args, option):
+    with pytest.raises(SystemExit) as info:
+        main(["vehicle", str(planned / "m.toml"), "--out", str(tmp_path / "v"), *args])
+    one_line_error(capsys, info.value.code, f"argument {option}")
+
+
+def test_an_out_that_cannot_be_written_is_refused_before_any_work(planned, capsys):
+    rc = main(["plan", str(planned / "m.toml"), "--out", "/proc/servonav-out"])
+    one_line_error(capsys, rc, "--out", "cannot write in /proc")
