@@ -4,6 +4,7 @@ or file and the reason."""
 
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -113,7 +114,7 @@ def test_fly_options_are_checked_before_anything_runs(planned, tmp_path, capsys,
 @pytest.mark.parametrize("args,option", [
     (["--rate", "0"], "--rate"), (["--rate", "-5"], "--rate"), (["--rate", "nan"], "--rate"),
     (["--wait", "-1"], "--wait"), (["--mavlink-port", "99999"], "--mavlink-port"),
-    (["--image-port", "0"], "--image-port"), (["--seconds", "-1"], "--seconds"),
+    (["--image-port", "-1"], "--image-port"), (["--seconds", "-1"], "--seconds"),
 ])
 def test_vehicle_options_are_checked_before_anything_runs(planned, tmp_path, capsys, args, option):
     with pytest.raises(SystemExit) as info:
@@ -124,3 +125,38 @@ def test_vehicle_options_are_checked_before_anything_runs(planned, tmp_path, cap
 def test_an_out_that_cannot_be_written_is_refused_before_any_work(planned, capsys):
     rc = main(["plan", str(planned / "m.toml"), "--out", "/proc/servonav-out"])
     one_line_error(capsys, rc, "--out", "cannot write in /proc")
+
+
+def test_a_vehicle_port_in_use_names_its_option(planned, tmp_path, capsys):
+    import socket
+
+    with socket.create_server(("127.0.0.1", 0)) as busy:
+        port = busy.getsockname()[1]
+        rc = main(["vehicle", str(planned / "m.toml"), "--image-port", str(port), "--wait", "1",
+                   "--out", str(tmp_path / "v")])
+    one_line_error(capsys, rc, "--image-port", f"127.0.0.1:{port}", "choose another port")
+
+
+def test_a_terminated_vehicle_writes_its_record(planned, tmp_path):
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = dict(os.environ, PYTHONPATH=str(HERE.parents[0] / "src"))
+    p = subprocess.Popen([sys.executable, "-m", "servonav.cli", "vehicle", str(planned / "m.toml"),
+                          "--image-port", "0", "--mavlink-port", "0", "--wait", "30",
+                          "--out", str(tmp_path / "v")],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        line = p.stdout.readline()  # "vehicle (...) waiting: ..."
+        assert "waiting" in line, line + p.stderr.read()
+        time.sleep(0.3)
+        p.send_signal(signal.SIGTERM)
+        assert p.wait(timeout=20) == 143
+    finally:
+        p.kill()
+        p.wait()
+    rec = json.loads((tmp_path / "v" / "vehicle.json").read_text())
+    assert rec["ended"] == "terminated (SIGTERM)" and rec["frames_sent"] == 0

@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from . import __version__
-from .errors import InputError, MissionWarning
+from .errors import InputError, MissionWarning, Terminated
 from .mission import MissionError
 from .navigation import SWITCHING
 
@@ -144,10 +144,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class Terminated(BaseException):
-    """SIGTERM arrived: unwinds like KeyboardInterrupt (cleanup runs, workers are stopped)."""
-
-
 def _raise_terminated(signum, frame) -> None:
     raise Terminated
 
@@ -197,13 +193,13 @@ def positive_rate(text: str) -> float:
 
 
 def port(text: str) -> int:
-    """An argparse type: a TCP/UDP port 1..65535."""
+    """An argparse type: a TCP/UDP port 0..65535 (0: a free one, said when the vehicle starts)."""
     try:
         v = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a port number, got {text!r}") from None
-    if not 0 < v < 65536:
-        raise argparse.ArgumentTypeError(f"expected a port in 1..65535, got {text!r}")
+    if not 0 <= v < 65536:
+        raise argparse.ArgumentTypeError(f"expected a port in 0..65535 (0: a free one), got {text!r}")
     return v
 
 

@@ -45,3 +45,8 @@ class InputError(ValueError):
     def in_file(self, path: str | Path) -> MissionError:
         """The command line's error for this setting of the mission file ``path``."""
         return MissionError(path, self.key, self.reason)
+
+
+class Terminated(BaseException):
+    """SIGTERM arrived: unwinds like KeyboardInterrupt (cleanup runs, workers are stopped; the command
+    line raises it in the main thread)."""
