@@ -160,3 +160,110 @@ def test_a_terminated_vehicle_writes_its_record(planned, tmp_path):
         p.wait()
     rec = json.loads((tmp_path / "v" / "vehicle.json").read_text())
     assert rec["ended"] == "terminated (SIGTERM)" and rec["frames_sent"] == 0
+
+
+def test_a_terminated_logged_navigation_keeps_its_record_and_log(planned, tmp_path):
+    """SIGTERM while ``navigate --mcap`` flies: exit 143, navigation.json says ``interrupted`` with
+    the trajectory flown so far, the MCAP log is closed and readable, no temporary file is left."""
+    import json
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("mcap_ros2")
+    from mcap.reader import make_reader
+
+    slow = tmp_path / "slow.toml"  # heavy sensor noise: every element runs its budget, seconds in all
+    slow.write_text((planned / "m.toml").read_text().replace("noise_std = 1.0", "noise_std = 60.0"))
+    for tex in ("demo.png", "demo_newer.png"):
+        shutil.copy(planned / tex, tmp_path / tex)
+    log, out = tmp_path / "nav" / "f.mcap", tmp_path / "nav"
+    env = dict(os.environ, PYTHONPATH=str(HERE.parents[0] / "src"))
+    p = subprocess.Popen([sys.executable, "-m", "servonav.cli", "navigate", str(slow), "--memory",
+                          str(planned / "plan" / "memory"), "--out", str(out), "--mcap", str(log)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    tmp = log.with_name(".f.mcap.tmp")
+    deadline = time.time() + 60
+    while time.time() < deadline and not (tmp.exists() and tmp.stat().st_size > 200_000):
+        time.sleep(0.05)
+    assert p.poll() is None, "the navigation ended before the signal"
+    p.send_signal(signal.SIGTERM)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 143, stderr
+    assert "terminated" in stderr and "Traceback" not in stderr
+    nav = json.loads((out / "navigation.json").read_text())
+    assert nav["outcome"] == "interrupted" and not nav["reached_goal"]
+    assert nav["reason"].startswith("interrupted (SIGTERM) at element ") and len(nav["trajectory"]) > 2
+    assert not tmp.exists() and log.is_file()
+    with open(log, "rb") as f:
+        topics = {ch.topic for _, ch, _ in make_reader(f).iter_messages()}
+    assert {"/camera/image", "/cmd_vel", "/cost"} <= topics
+    # and the next run works, into the same folder
+    p = subprocess.run([sys.executable, "-m", "servonav.cli", "navigate", str(planned / "m.toml"),
+                        "--memory", str(planned / "plan" / "memory"), "--out", str(out), "--mcap",
+                        str(log)], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert json.loads((out / "navigation.json").read_text())["outcome"] == "completed"
+
+
+@pytest.mark.parametrize("times,words", [
+    (["0.0", "nan", "0.2"], "'nan' is not a finite number"),
+    (["0.0", "inf", "0.2"], "'inf' is not a finite number"),
+    (["0.0", "0.2", "0.1"], "is before the previous frame's 0.2 s"),
+])
+def test_bad_frame_times_are_refused_naming_the_line(planned, tmp_path, capsys, times, words):
+    import cv2
+    import numpy as np
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k in range(3):
+        cv2.imwrite(str(frames / f"f{k}.png"), np.full((120, 160), 100 + k, np.uint8))
+    rows = "".join(f"f{k}.png,{t}\n" for k, t in enumerate(times))
+    (frames / "times.csv").write_text("file,seconds\n" + rows)
+    rc = main(["replay", str(planned / "m.toml"), "--memory", str(planned / "plan" / "memory"),
+               "--frames", str(frames), "--out", str(tmp_path / "r")])
+    one_line_error(capsys, rc, "times.csv", words)
+
+
+def _geo_mission(tmp_path, world_box, crs="EPSG:32614", world_crs="EPSG:32614"):
+    import numpy as np
+    import rasterio
+    from rasterio.transform import from_origin
+
+    from servonav.synth import aerial_texture
+
+    def tif(name, box, crs_):
+        img = aerial_texture(400, 300, seed=5)
+        t = from_origin(box[0], box[3], (box[2] - box[0]) / 400, (box[3] - box[1]) / 300)
+        with rasterio.open(tmp_path / name, "w", driver="GTiff", width=400, height=300, count=1,
+                           dtype=np.uint8, crs=crs_, transform=t) as ds:
+            ds.write(img, 1)
+
+    tif("model.tif", (620000.0, 3350000.0, 620200.0, 3350150.0), crs)
+    if world_box is not None:
+        tif("world.tif", world_box, world_crs)
+    world = '[world]\ntexture = "world.tif"\n' if world_box is not None else ""
+    p = tmp_path / "m.toml"
+    p.write_text(f'profile = "thesis"\n[scene]\ntexture = "model.tif"\n{world}[camera]\nwidth = 80\n'
+                 "height = 60\nfx = 100.0\n[servo]\ndof = 2\n[planning]\ndomain = 6.0\n"
+                 "[[goals]]\nx = -10.0\ny = 0.0\naltitude_m = 40.0\n[[goals]]\nx = 10.0\ny = 0.0\n"
+                 "altitude_m = 40.0\n")
+    return p
+
+
+def test_a_world_raster_that_does_not_overlap_the_scene_is_refused(tmp_path):
+    p = _geo_mission(tmp_path, (630000.0, 3350000.0, 630200.0, 3350150.0))  # 10 km east
+    with pytest.raises(MissionError, match="does not overlap the scene") as info:
+        load_mission(p)
+    assert info.value.key == "world.texture"
+
+
+def test_a_geotiff_with_a_transform_but_no_crs_is_said_to_be_taken_as_metres(tmp_path):
+    from servonav.errors import MissionWarning
+
+    p = _geo_mission(tmp_path, None, crs=None)
+    with pytest.warns(MissionWarning, match=r"scene\.texture: model\.tif has a geotransform but no CRS"):
+        m = load_mission(p)
+    assert m.frame.crs is None and m.scene.size_m == pytest.approx((200.0, 150.0))

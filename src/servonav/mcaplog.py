@@ -169,6 +169,12 @@ class McapRecorder:
         """The robot seen through the recorder (same interface; ``true_pose`` forwarded)."""
         return _RecordingRobot(robot, self, truth)
 
+    def abort(self) -> None:
+        """Close and remove the log of a run that recorded nothing worth keeping."""
+        if not self._file.closed:
+            self._file.close()
+        self._tmp.unlink(missing_ok=True)
+
     def finish(self, costs: Sequence[float] = (), memory_index: Sequence[int] = (),
                desired: Callable[[int], np.ndarray] | None = None) -> dict[str, int]:
         """Write the per-iteration cost and memory index (iteration ``k`` at the time of its image)

@@ -603,6 +603,11 @@ def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None)
         raster = read_raster(tex_path)
         if raster.transform is None:
             return None
+        if raster.crs is None:
+            warnings.warn(MissionWarning(
+                f"{path}: {table}.texture: {tex_path.name} has a geotransform but no CRS: its units are "
+                "taken as metres (assign the raster its CRS if it has one, or give size_m / gsd_m)"),
+                stacklevel=4)
         if frame is None:
             raster, frame = scene_frame(raster, tex_path)
             center = (0.0, 0.0)
@@ -654,6 +659,7 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
         if w.texture is not None and size is None and gsd is None:
             size = scene.size_m  # a newer image of the same place: same extent unless told
         m.world_scene = _scene(path, "world", tex, size, gsd, w.textureless)
+    _check_overlap(path, m)
     for i, g in enumerate(raw.goals):
         m.goals.append(_goal(path, f"goals[{i}]", g, m))
     if raw.start is not None:
@@ -707,6 +713,19 @@ def did_you_mean(key: str) -> str | None:
     leaves = {k.split(".")[-1]: k for k in known if k.split(".")[0] == table}
     near = difflib.get_close_matches(leaf, list(leaves), n=1, cutoff=0.75)
     return leaves[near[0]] if near else None
+
+
+def _check_overlap(path: Path, m: Mission) -> None:
+    """Refuse a ``[world]`` texture that does not overlap the scene at all (placed by its georeference
+    or its size): the robot would see none of the model."""
+    if m.world_scene is None:
+        return
+    (a0, b0, a1, b1), (c0, d0, c1, d1) = m.scene.bounds, m.world_scene.bounds
+    if min(a1, c1) <= max(a0, c0) or min(b1, d1) <= max(b0, d0):
+        raise MissionError(path, "world.texture", f"does not overlap the scene: it covers x "
+                           f"{c0:.6g}..{c1:.6g}, y {d0:.6g}..{d1:.6g} m in the mission's frame, the scene x "
+                           f"{a0:.6g}..{a1:.6g}, "
+                           f"y {b0:.6g}..{b1:.6g} m (another place, or another CRS than its file says?)")
 
 
 def mission_view(m: Mission) -> View:

@@ -36,7 +36,7 @@ import numpy as np
 
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
-from .errors import MissionWarning
+from .errors import MissionWarning, Terminated
 from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
@@ -504,102 +504,110 @@ def hybrid_servo_navigation(
     recovered: set[int] = set()  # elements whose lost alarm has had its recovery
     finest: set[int] = set()  # elements whose task runs again on its finest level only
     levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, without roll and pitch
-    while True:
-        last = index == n - 1
-        st = settings
-        if settings.bootstrap and settings.bootstrap_max is None:  # gate: the hop the plan expects
-            st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
-        if index in finest:  # the altitude check's recovery (below)
-            st = dataclasses.replace(st, levels=1, bootstrap=False)
-        if index in levelled:
-            st = levelled_settings(st)
-        if budget is not None:
-            if budget <= 0:
-                res.outcome = Outcome.BUDGET
-                res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
+    interrupted: BaseException | None = None
+    try:
+        while True:
+            last = index == n - 1
+            st = settings
+            if settings.bootstrap and settings.bootstrap_max is None:  # gate: the hop the plan expects
+                st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
+            if index in finest:  # the altitude check's recovery (below)
+                st = dataclasses.replace(st, levels=1, bootstrap=False)
+            if index in levelled:
+                st = levelled_settings(st)
+            if budget is not None:
+                if budget <= 0:
+                    res.outcome = Outcome.BUDGET
+                    res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
+                    break
+                st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
+            if level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
+                held = sensor_holds(driven, target(index), st, level_px, gravity_direction(tap) is not None)
+                st = held.settings
+                res.iterations += held.commands
+                res.recoveries += [f"element {index}: {line}" for line in
+                                   (held.levelled, held.height if held.moved_height else None) if line]
+            law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
+
+            def log(k, c, u, index=index):
+                if truth is not None:
+                    log_pose()
+                res.costs.append(float(c))
+                res.velocity_norms.append(float(np.linalg.norm(u)))
+                res.memory_index.append(index)
+                if on_iteration is not None:
+                    on_iteration(res.iterations + k, index, c, u)
+
+            if odometry is not None:
+                began.setdefault(index, odometry.moved)
+            r = positioning_task(driven, target(index), st, "navigability", log=False, law=law,
+                                 on_iteration=log, stop=stop)
+            res.iterations += r.iterations
+            res.time_s += r.iterations * st.dt
+            if last and r.final_registration is not None:
+                res.final_registration = r.final_registration
+            res.restarts += [f"element {index}: {d['reason']}" for d in r.restarts]
+            if budget is not None:
+                budget -= r.iterations
+            if not r.converged:
+                res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
                 break
-            st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
-        if level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
-            held = sensor_holds(driven, target(index), st, level_px, gravity_direction(tap) is not None)
-            st = held.settings
-            res.iterations += held.commands
-            res.recoveries += [f"element {index}: {line}" for line in
-                               (held.levelled, held.height if held.moved_height else None) if line]
-        law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
-
-        def log(k, c, u, index=index):
-            if truth is not None:
-                log_pose()
-            res.costs.append(float(c))
-            res.velocity_norms.append(float(np.linalg.norm(u)))
-            res.memory_index.append(index)
-            if on_iteration is not None:
-                on_iteration(res.iterations + k, index, c, u)
-
-        if odometry is not None:
-            began.setdefault(index, odometry.moved)
-        r = positioning_task(driven, target(index), st, "navigability", log=False, law=law,
-                             on_iteration=log, stop=stop)
-        res.iterations += r.iterations
-        res.time_s += r.iterations * st.dt
-        if last and r.final_registration is not None:
-            res.final_registration = r.final_registration
-        res.restarts += [f"element {index}: {d['reason']}" for d in r.restarts]
-        if budget is not None:
-            budget -= r.iterations
-        if not r.converged:
-            res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
-            break
-        level = (None if level_px is None or index in levelled
-                 else level_twist(driven, target(index), st.dof, level_px, st.dt))
-        if level is not None or (level_px is not None and index not in levelled
-                                 and off_height(driven, target(index), st.dof, level_px)):
-            # the attitude hold: levelled (or off its height), the element's task again without
-            # roll and pitch
-            levelled.add(index)
-            if level is not None:
-                res.recoveries.append(f"element {index}: {level[1]}, the task again without roll and pitch")
-                driven.command(level[0], st.dt)
-                res.iterations += 1
-            continue
-        floor = floors[index] if floors is not None and lost_target is not None else None
-        why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
-            odometry, began[index], positions, index, target(index), altitude_tolerance))
-        if not why:
-            why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
-                        lost_ratio if access.lost_check else None, lost_contrast, floor)
-            if why and (here := _found_here(tap.frame, target(index), st.feature)):
-                res.lost_overrides.append(f"element {index}: {why}; but {here}")
-                why = None
-        if not why and last and access.lost_check and lost_ratio is not None:
-            why = _arrival(tap.frame, target(index), st.feature, res) or _refused(r.final_registration)
-        if scaled and index not in recovered:
-            # The element's coarse stages took the robot to another scale: back to where its task
-            # began, and the task again on its finest level.
-            recovered.add(index)
-            finest.add(index)
-            res.recoveries.append(f"element {index}: {why}; back to where its task began, on the finest "
-                                  "level")
-            odometry.go_to(began[index], st.dt)
-            continue
-        if why and settings.bootstrap and index not in recovered and tap.frame is not None:
-            twist, decision = bootstrap_twist(target(index), tap.frame,
-                                              dataclasses.replace(st, bootstrap_max=None))
-            if twist is not None:  # the recovery: register, move, run the element's task again
-                recovered.add(index)
-                res.recoveries.append(f"element {index}: {why}; {decision['reason']}")
-                driven.command(twist, st.dt)
+            level = (None if level_px is None or index in levelled
+                     else level_twist(driven, target(index), st.dof, level_px, st.dt))
+            if level is not None or (level_px is not None and index not in levelled
+                                     and off_height(driven, target(index), st.dof, level_px)):
+                # the attitude hold: levelled (or off its height), the element's task again without
+                # roll and pitch
+                levelled.add(index)
+                if level is not None:
+                    res.recoveries.append(f"element {index}: {level[1]}, the task again without roll "
+                                          "and pitch")
+                    driven.command(level[0], st.dt)
+                    res.iterations += 1
                 continue
-        if why:
-            res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
-            break
-        if last:
-            res.completed, res.outcome = True, Outcome.COMPLETED
-            res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
-            break
-        index += 1
-        res.memory_updates += 1
-        res.switch_iterations.append(res.iterations)
+            floor = floors[index] if floors is not None and lost_target is not None else None
+            why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
+                odometry, began[index], positions, index, target(index), altitude_tolerance))
+            if not why:
+                why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
+                            lost_ratio if access.lost_check else None, lost_contrast, floor)
+                if why and (here := _found_here(tap.frame, target(index), st.feature)):
+                    res.lost_overrides.append(f"element {index}: {why}; but {here}")
+                    why = None
+            if not why and last and access.lost_check and lost_ratio is not None:
+                why = _arrival(tap.frame, target(index), st.feature, res) or _refused(r.final_registration)
+            if scaled and index not in recovered:
+                # The element's coarse stages took the robot to another scale: back to where its task
+                # began, and the task again on its finest level.
+                recovered.add(index)
+                finest.add(index)
+                res.recoveries.append(f"element {index}: {why}; back to where its task began, on the finest "
+                                      "level")
+                odometry.go_to(began[index], st.dt)
+                continue
+            if why and settings.bootstrap and index not in recovered and tap.frame is not None:
+                twist, decision = bootstrap_twist(target(index), tap.frame,
+                                                  dataclasses.replace(st, bootstrap_max=None))
+                if twist is not None:  # the recovery: register, move, run the element's task again
+                    recovered.add(index)
+                    res.recoveries.append(f"element {index}: {why}; {decision['reason']}")
+                    driven.command(twist, st.dt)
+                    continue
+            if why:
+                res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
+                break
+            if last:
+                res.completed, res.outcome = True, Outcome.COMPLETED
+                res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
+                break
+            index += 1
+            res.memory_updates += 1
+            res.switch_iterations.append(res.iterations)
+    except (KeyboardInterrupt, Terminated) as exc:  # the partial result goes with the exception
+        interrupted = exc
+        res.outcome = Outcome.INTERRUPTED
+        res.reason = (f"interrupted ({'SIGTERM' if isinstance(exc, Terminated) else 'SIGINT'}) at "
+                      f"element {index}/{n - 1}")
     res.seconds = time.perf_counter() - t0
     res.reached_goal = res.completed
     if truth is not None:
@@ -610,6 +618,9 @@ def hybrid_servo_navigation(
             res.final_position_error = float(dpos)
             res.final_rotation_error = float(np.max(drot))
         res.distance_travelled = path_length(res.trajectory)
+    if interrupted is not None:
+        interrupted.result = res  # what the caller writes before it stops (navigate, fly)
+        raise interrupted
     return res
 
 

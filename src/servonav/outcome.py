@@ -24,7 +24,8 @@ class Outcome(str, enum.Enum):
     ``FALSE_CONVERGENCE`` (‖u‖ near ε_v far from the goal: the navigation could switch there),
     ``FAULT`` (the robot reported a fault: reach, joint limit, hover failure), ``BUDGET`` (ε_t or the
     mission's iteration bound ran out), ``LOST`` (navigation: converged in a false minimum, see the
-    lost check), ``NOT_STARTED`` (a leg that never ran).
+    lost check), ``NOT_STARTED`` (a leg that never ran), ``INTERRUPTED`` (SIGTERM or SIGINT stopped
+    the run; what it had done is written before the command ends).
     """
 
     CONVERGED = "converged"
@@ -39,6 +40,7 @@ class Outcome(str, enum.Enum):
     BUDGET = "budget"
     LOST = "lost"
     NOT_STARTED = "not started"
+    INTERRUPTED = "interrupted"
 
     @property
     def success(self) -> bool:

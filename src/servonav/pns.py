@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 
 from .control import dof_indices
-from .errors import InputError
+from .errors import InputError, Terminated
 from .geometry import matrix_to_pose
 from .memory import SensoryMemory, camera_sensor, feature_info
 from .navigation import (
@@ -243,11 +243,17 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     st = mission.settings
     goal = mission.goals[route[-1] if route else -1]
     budget = max_iterations or st.eps_t * len(memory)
+    interrupted = None
     with in_file(mission):
-        res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
-                                      truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
-                                      on_iteration=on_iteration, altitude_tolerance=altitude_tolerance,
-                                      level_px=level_px)
+        try:
+            res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
+                                          truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
+                                          on_iteration=on_iteration, altitude_tolerance=altitude_tolerance,
+                                          level_px=level_px)
+        except (KeyboardInterrupt, Terminated) as exc:  # stopped: its record goes with the exception
+            if not hasattr(exc, "result"):
+                raise
+            res, interrupted = exc.result, exc
     tol = goal_tolerance(st)
     evaluate_arrival(res, tol)
     res.goal_poses = [matrix_to_pose(g) for g in mission.goals]
@@ -261,6 +267,9 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
         "frames_dropped": getattr(world, "dropped", 0),
         "goal_distance_m": float(np.linalg.norm(goal[:3, 3] - start[:3, 3])),
     }
+    if interrupted is not None:
+        interrupted.data = out  # navigation.json of what was flown (apps/navigate writes it)
+        raise interrupted
     return res, out
 
 

@@ -60,13 +60,20 @@ def _folder_frames(path: Path, dt: float) -> Iterator[Frame]:
                 if not row or row[0].strip().startswith("#") or (k == 0 and row[0].strip() == "file"):
                     continue
                 try:
-                    times[row[0].strip()] = float(row[1])
+                    t = float(row[1])
                 except (IndexError, ValueError):
                     raise FramesError(f"{table}: line {k + 1}: expected 'file,seconds'") from None
-    t0 = None
+                if not np.isfinite(t):
+                    raise FramesError(f"{table}: line {k + 1}: time {row[1].strip()!r} is not a finite "
+                                      "number of seconds")
+                times[row[0].strip()] = t
+    t0 = prev = None
     for k, p in enumerate(files):
         t = times.get(p.name, k * dt)
-        t0 = t if t0 is None else t0
+        if prev is not None and t < prev:
+            raise FramesError(f"{table}: {p.name}: time {t:g} s is before the previous frame's {prev:g} s "
+                              "(frames are taken in name order)")
+        t0, prev = (t if t0 is None else t0), t
         try:
             grey, _ = read_texture(p)
         except SceneError as exc:
@@ -77,23 +84,6 @@ def _folder_frames(path: Path, dt: float) -> Iterator[Frame]:
 IMAGE_SCHEMA = "sensor_msgs/msg/Image"
 
 
-def _mcap_errors() -> tuple[type[BaseException], ...]:
-    """What a damaged MCAP file raises while it is read: a bad magic, a record past the end, a
-    checksum, a corrupt zstd or lz4 chunk, a record that does not decode."""
-    import struct
-
-    from mcap.exceptions import McapError
-
-    errors: list[type[BaseException]] = [McapError, ValueError, EOFError, OSError, struct.error, IndexError,
-                                         KeyError, UnicodeDecodeError]
-    for mod, name in (("zstandard", "ZstdError"), ("lz4.frame", "LZ4FrameError")):
-        try:
-            errors.append(getattr(__import__(mod, fromlist=[name]), name))
-        except (ImportError, AttributeError):
-            pass
-    return tuple(errors)
-
-
 def _mcap_frames(path: Path, topic: str) -> Iterator[Frame]:
     try:
         from mcap.reader import make_reader
@@ -101,7 +91,6 @@ def _mcap_frames(path: Path, topic: str) -> Iterator[Frame]:
     except ImportError:
         raise FramesError("reading MCAP needs mcap and mcap-ros2-support: pip install 'servonav[robot]'"
                           ) from None
-    damaged = _mcap_errors()
     with open(path, "rb") as f:
         t0 = None
         found = False
@@ -125,8 +114,8 @@ def _mcap_frames(path: Path, topic: str) -> Iterator[Frame]:
                 yield Frame(t - t0, image_from_msg(msg, path), f"{topic}#{message.sequence or 0}")
         except FramesError:
             raise
-        except damaged as exc:
-            why = str(exc).strip() or "it ends before its last record"
+        except Exception as exc:  # noqa: BLE001 - anything an untrusted file makes the decoders raise
+            why = " ".join(str(exc).split())[:200] or "it ends before its last record"  # one line
             raise FramesError(f"{path}: not a readable MCAP file ({type(exc).__name__}: {why})") from None
         if not found:
             raise FramesError(f"{path}: no message on topic {topic}")

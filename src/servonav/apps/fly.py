@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import Terminated
 from ..geometry import matrix_to_pose
 from ..gis import write_geojson
 from ..io import write_json
@@ -45,11 +46,18 @@ def run(args) -> int:
     except (OSError, ValueError) as exc:
         raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
     robot = link if rec is None else rec.wrap(link)
+    interrupted = None
     try:
         with in_file(m):
             res = hybrid_servo_navigation(robot, memory, m.camera, m.settings,
                                           switching=mission_access(m, args.switching),
                                           max_iterations=m.settings.eps_t * len(memory))
+    except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep the record of the flight, then stop
+        if not hasattr(exc, "result"):
+            if rec is not None:
+                rec.abort()
+            raise
+        res, interrupted = exc.result, exc
     finally:
         link.close()
     rate = link.frames / res.seconds if res.seconds > 0 else None
@@ -67,6 +75,8 @@ def run(args) -> int:
     write_geojson(out / "navigation.geojson", data)
     if rec is not None:
         rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+    if interrupted is not None:
+        raise interrupted
     print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "
           f"{link.frames} frames, {link.commands} setpoints"
           + (f", {rate:.1f} frames/s" if rate else ""))

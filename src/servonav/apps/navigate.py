@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ..errors import Terminated
 from ..gis import write_geojson
 from ..io import write_json
 from ..mcaplog import open_recorder
@@ -33,18 +34,30 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
                                 wrap_robot=wrap_robot)
 
 
-def run(args) -> int:
-    m = load_mission(args.mission, need="mission")
-    memory = mission_memory(m, args.memory)
-    rec = open_recorder(getattr(args, "mcap", None))
-    res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
-                                       None if rec is None else rec.wrap)
-    out = Path(args.out)
+def write_records(out: Path, res, data: dict, rec, memory) -> None:
+    """navigation.json, navigation.geojson and (``rec``) the MCAP log of a navigation, whole."""
     write_json(out / "navigation.json", data)
     write_geojson(out / "navigation.geojson", data)
     if rec is not None:
         counts = rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
         print(f"wrote {rec.path} ({sum(counts.values())} messages on {len(counts)} topics)")
+
+
+def run(args) -> int:
+    m = load_mission(args.mission, need="mission")
+    memory = mission_memory(m, args.memory)
+    rec = open_recorder(getattr(args, "mcap", None))
+    out = Path(args.out)
+    try:
+        res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
+                                           None if rec is None else rec.wrap)
+    except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep what was flown, then stop
+        if hasattr(exc, "data"):
+            write_records(out, exc.result, exc.data, rec, memory)
+        elif rec is not None:
+            rec.abort()
+        raise
+    write_records(out, res, data, rec, memory)
     print(verdict_line(m, res, data))
     if res.final_registration is not None:
         print(f"final registration at the last element: {res.final_registration['reason']}")
