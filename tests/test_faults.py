@@ -71,6 +71,16 @@ def check_complete(out: Path, command: str, allow_hidden: bool) -> None:
             assert len(SensoryMemory.load(entry)) >= 2
         elif entry.name == "edge_cache":  # the planner's append-only store of judged edges
             assert entry.is_dir()
+        elif entry.name == "routes":  # a route network: every route's memory whole
+            for route in entry.iterdir():
+                assert not route.name.startswith(".") or allow_hidden, route
+                if not route.name.startswith("."):
+                    assert len(SensoryMemory.load(route / "memory")) >= 2
+        elif entry.suffix == ".mcap":  # a robot log: closed, readable to its end
+            from mcap.reader import make_reader
+
+            with open(entry, "rb") as f:
+                assert sum(1 for _ in make_reader(f).iter_messages()) > 0
         else:
             assert entry.suffix in (".json", ".geojson"), entry
             json.loads(entry.read_text())
@@ -113,3 +123,44 @@ def test_signals_at_random_moments(folder, command, duration):
     assert rc == 0, err
     check_complete(out, command, allow_hidden=False)
     assert all(out.joinpath(name).exists() for name in OUTPUT[command])
+
+
+ROUTES = '\n[[routes]]\ngoals = [0, 1]\nname = "there"\n[[routes]]\ngoals = [1, 0]\nname = "back"\n'
+# the newer surfaces: (arguments, seconds the run takes about, outputs of a finished run)
+SURFACES = {
+    "navigate --mcap": (["navigate", "demo_quick.toml", "--memory", "planned/memory",
+                         "--mcap", "{out}/f.mcap"], 1.4, ("navigation.json", "f.mcap")),
+    "plan routes": (["plan", "routes.toml"], 4.0, ("routes.json", "plan.json", "routes")),
+    "vehicle": (["vehicle", "demo_quick.toml", "--image-port", "0", "--mavlink-port", "0", "--wait", "3",
+                 "--seconds", "1.5"], 1.5, ("vehicle.json",)),
+}
+
+
+@pytest.mark.parametrize("name", list(SURFACES))
+def test_signals_at_random_moments_of_the_newer_surfaces(folder, name):
+    """The same for a logged navigation, a route network's plan and the simulated vehicle: whole or
+    absent (the MCAP log closed and readable after SIGINT/SIGTERM), and the next run works."""
+    pytest.importorskip("mcap_ros2")
+    base, duration, outputs = SURFACES[name]
+    if not (folder / "routes.toml").exists():
+        (folder / "routes.toml").write_text((folder / "demo_quick.toml").read_text() + ROUTES)
+    rng = random.Random(f"faults-{name}")
+    out = folder / f"out-{name.replace(' ', '-')}"
+    args = [a.format(out=out.name) for a in base] + ["--out", out.name]
+    for sig in SIGNALS:
+        at = rng.uniform(0.6, duration)
+        rc, err = run(args, folder, at, sig)
+        deadline = time.time() + 5
+        while tagged() and time.time() < deadline:
+            time.sleep(0.05)
+        assert tagged() == [], f"{name}: processes left after {sig.name} at {at:.2f} s"
+        if rc in (130, 143):
+            assert rc == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], (sig, rc)
+            assert "Traceback" not in err, err
+        else:
+            assert rc in (0, -sig, 1), (sig, rc, err)
+        check_complete(out, name, allow_hidden=sig == signal.SIGKILL)
+    rc, err = run(args, folder)
+    assert rc == 0, err
+    check_complete(out, name, allow_hidden=False)
+    assert all(out.joinpath(o).exists() for o in outputs), sorted(p.name for p in out.iterdir())

@@ -267,3 +267,67 @@ def test_a_geotiff_with_a_transform_but_no_crs_is_said_to_be_taken_as_metres(tmp
     with pytest.warns(MissionWarning, match=r"scene\.texture: model\.tif has a geotransform but no CRS"):
         m = load_mission(p)
     assert m.frame.crs is None and m.scene.size_m == pytest.approx((200.0, 150.0))
+
+
+def _vehicle(planned: Path, out: Path, env: dict):
+    """A simulated vehicle on free ports: the process and the (MAVLink, images) addresses it prints."""
+    import re
+    import subprocess
+    import sys
+
+    p = subprocess.Popen([sys.executable, "-m", "servonav.cli", "vehicle", str(planned / "m.toml"),
+                          "--image-port", "0", "--mavlink-port", "0", "--wait", "20", "--seconds", "30",
+                          "--rate", "200", "--out", str(out)], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, env=env)
+    line = p.stdout.readline()
+    m = re.search(r"udpin:([\d.]+):(\d+), images tcp ([\d.]+):(\d+)", line)
+    assert m, line + p.stderr.read()
+    return p, f"udpout:{m.group(1)}:{m.group(2)}", f"{m.group(3)}:{m.group(4)}"
+
+
+@pytest.mark.parametrize("sig", ["SIGTERM", "SIGKILL"])
+def test_fly_stopped_at_a_seeded_moment_leaves_its_record_whole_or_absent(planned, tmp_path, sig):
+    import json
+    import random
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    pytest.importorskip("pymavlink")
+    pytest.importorskip("mcap_ros2")
+    from mcap.reader import make_reader
+
+    env = dict(os.environ, PYTHONPATH=str(HERE.parents[0] / "src"))
+    out = tmp_path / "fly"
+    for attempt in range(2):  # the second run, after the signal, must work
+        veh, mav, img = _vehicle(planned, tmp_path / f"veh{attempt}", env)
+        try:
+            p = subprocess.Popen([sys.executable, "-m", "servonav.cli", "fly", str(planned / "m.toml"),
+                                  "--memory", str(planned / "plan" / "memory"), "--mavlink", mav,
+                                  "--images", img, "--timeout", "5", "--mcap", str(out / "f.mcap"),
+                                  "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                                 text=True, env=env)
+            if attempt == 0:
+                time.sleep(random.Random(f"fly-{sig}").uniform(1.5, 2.5))
+                if p.poll() is None:
+                    p.send_signal(getattr(signal, sig))
+            _, err = p.communicate(timeout=120)
+        finally:
+            veh.kill()
+            veh.wait()
+        assert "Traceback" not in err, err
+        if attempt == 0 and p.returncode in (143, -9):
+            visible = [e for e in out.iterdir() if not e.name.startswith(".")] if out.exists() else []
+            for e in visible:  # whole or absent
+                if e.suffix == ".json":
+                    assert json.loads(e.read_text())["outcome"] in ("interrupted", "completed", "lost")
+                elif e.suffix == ".mcap":
+                    with open(e, "rb") as f:
+                        assert sum(1 for _ in make_reader(f).iter_messages()) > 0
+            if p.returncode == 143:
+                assert {e.name for e in visible} >= {"navigation.json", "f.mcap"}
+                assert not (out / ".f.mcap.tmp").exists()
+        else:
+            assert p.returncode == 0, err
+    assert json.loads((out / "navigation.json").read_text())["memory_size"] >= 2
