@@ -331,7 +331,8 @@ def readme_table() -> str:
     """The README's table, from real runs of ``servonav navigate`` on each bad input."""
     import tempfile
 
-    rows = ["| bad input | message (`servonav navigate mission.toml ...`, exit code 2) |", "|---|---|"]
+    rows = ["| bad input | message (`servonav navigate mission.toml ...` unless said, exit code 2) |",
+            "|---|---|"]
     with tempfile.TemporaryDirectory() as d:
         folder = Path(d)
         nav = ["navigate", "mission.toml", "--memory", "memory", "--out"]
@@ -349,7 +350,29 @@ def readme_table() -> str:
         for what, out in (("`--out \"\"`", ""), ("`--out` an existing file", "afile"),
                           ("`--out` where nothing can be written", "/proc/servonav-out")):
             rows.append(_row(folder, what, [*nav, out]))
+        shutil.rmtree(folder / "memory", ignore_errors=True)
+        _memory_for(folder)
+        for what, args in SURFACE_CASES(folder):
+            rows.append(_row(folder, what, args))
     return "\n".join(rows)
+
+
+def SURFACE_CASES(folder: Path) -> list[tuple[str, list[str]]]:
+    """The replay, fly and vehicle commands' bad input (files written in ``folder``)."""
+    (folder / "noise.mcap").write_bytes(bytes(range(256)) * 4)
+    (folder / "frames").mkdir(exist_ok=True)
+    cv2.imwrite(str(folder / "frames" / "a.png"), aerial_texture(160, 120, seed=1))
+    cv2.imwrite(str(folder / "frames" / "b.png"), aerial_texture(160, 120, seed=2))
+    (folder / "frames" / "times.csv").write_text("file,seconds\na.png,0.5\nb.png,0.1\n")
+    replay = ["replay", "mission.toml", "--memory", "memory", "--out", "out", "--frames"]
+    fly = ["fly", "mission.toml", "--memory", "memory", "--out", "out", "--images", "127.0.0.1:5600"]
+    vehicle = ["vehicle", "mission.toml", "--out", "out"]
+    return [("replay: an MCAP log that is not one", [*replay, "noise.mcap"]),
+            ("replay: frame times going backwards", [*replay, "frames"]),
+            ("fly: a MAVLink address that is none", [*fly, "--mavlink", "foo"]),
+            ("fly: a zero link timeout", [*fly, "--mavlink", "udpout:127.0.0.1:14540", "--timeout", "0"]),
+            ("vehicle: a frame rate of zero", [*vehicle, "--rate", "0"]),
+            ("vehicle: a port out of range", [*vehicle, "--mavlink-port", "99999"])]
 
 
 def _row(folder: Path, what: str, args: list[str]) -> str:
@@ -362,7 +385,11 @@ def _row(folder: Path, what: str, args: list[str]) -> str:
     os.chdir(folder)
     try:
         with contextlib.redirect_stderr(err):
-            rc = main(args)
+            try:
+                rc = main(args)
+            except SystemExit as exc:  # an option refused while parsing
+                rc = exc.code
+                err = io.StringIO(err.getvalue().strip().splitlines()[-1])  # argparse's usage line off
     finally:
         os.chdir(cwd)
     assert rc == 2, err.getvalue()
