@@ -251,3 +251,53 @@ def test_a_6dof_task_that_converges_tilted_is_levelled(scene, camera):
     assert tilt[True] < 0.2, tilt
     assert any("levelled" in line for line in out[True].recoveries), out[True].recoveries
     assert not any("levelled" in line for line in out[False].recoveries)
+
+
+def _dense_chain(scene, camera):
+    """Elements 8 mm apart with one more element a ground pixel (1.25 mm at 25 cm, f = 200 px) after
+    element 2, as a split edge or a detour leaves them."""
+    xs = [-0.1, -0.092, -0.084, -0.08275, -0.076, -0.068]
+    poses = [nadir(x, 0.0, 0.25) for x in xs]
+    return SensoryMemory([matrix_to_pose(M) for M in poses],
+                         [render(scene, camera, M)[0] for M in poses], {}, {}), poses
+
+
+def _place_verdict(scene, camera, mem, index, at, apart):
+    from servonav.navigation import NavigationResult, _lost, lost_targets
+
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    target, lost_target = memory_targets(mem, camera, st), lost_targets(mem, camera, st)
+    img, mask = render(scene, camera, at)
+    res = NavigationResult(False, "", costs=[0.1])
+    positions = np.asarray([p[:3] for p in mem.poses])
+    # floor -1: the place test (correlation above an unrelated place's) decides, not the ratio test
+    why = _lost((img, mask), target, lost_target, index, res, positions, apart, None, 0.8, 0.5, -1.0)
+    return why, res
+
+
+def test_the_place_test_does_not_tell_a_pixel_apart_from_its_element(scene, camera):
+    """At element 2, with element 3 one ground pixel further: a robot that converged 0.9 px off
+    element 2, towards element 3, is nearer element 3. Compared with element 3 the place test calls
+    it lost (a false alarm: 0.9 px is within every tolerance); compared with the nearest element at
+    least PLACE_APART_PX ground pixels away, element 4, it is at element 2."""
+    from servonav.navigation import PLACE_APART_PX, place_neighbour
+
+    mem, poses = _dense_chain(scene, camera)
+    g = 0.25 / camera.fx
+    positions = np.asarray([p[:3] for p in mem.poses])
+    assert place_neighbour(2, positions, PLACE_APART_PX * g) == 4  # element 3 is too near
+    assert place_neighbour(2, positions, 0.0) == 3
+    off = nadir(-0.084 + 0.9 * g, 0.0, 0.25)
+    why, _ = _place_verdict(scene, camera, mem, 2, off, apart=0.0)  # against element 3
+    assert why is not None and "nearer the neighbouring element" in why
+    why, res = _place_verdict(scene, camera, mem, 2, off, apart=PLACE_APART_PX * g)
+    assert why is None and res.place_correlations[-1] > 0.5
+
+
+def test_the_place_test_still_finds_a_robot_at_another_element(scene, camera):
+    """Converged on element 4's place while servoing to element 2: lost, with the dense rule too."""
+    from servonav.navigation import PLACE_APART_PX
+
+    mem, poses = _dense_chain(scene, camera)
+    why, _ = _place_verdict(scene, camera, mem, 2, poses[4], apart=PLACE_APART_PX * 0.25 / camera.fx)
+    assert why is not None and "nearer the neighbouring element" in why

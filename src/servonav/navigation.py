@@ -478,6 +478,7 @@ def hybrid_servo_navigation(
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
     sensor = navigation_sensor(sensor)
+    focal = getattr(getattr(sensor, "camera", None), "fx", None)  # the place test's ground pixel
     target = memory_targets(memory, sensor, settings)
     lost_target = sensor.lost_targets(memory, settings) if lost_ratio is not None else None
     calibration = memory.lost_calibration
@@ -569,7 +570,9 @@ def hybrid_servo_navigation(
             why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
                 odometry, began[index], positions, index, target(index), altitude_tolerance))
             if not why:
-                why = _lost(tap.frame, target, lost_target, index, res, positions, spacing, calibration,
+                apart = max(0.5 * spacing, PLACE_APART_PX * abs(float(positions[index][2])) / focal
+                            if focal else 0.0)
+                why = _lost(tap.frame, target, lost_target, index, res, positions, apart, calibration,
                             lost_ratio if access.lost_check else None, lost_contrast, floor)
                 if why and (here := _found_here(tap.frame, target(index), st.feature)):
                     res.lost_overrides.append(f"element {index}: {why}; but {here}")
@@ -689,25 +692,46 @@ def _altitude(odometry: Odometry, began: np.ndarray, positions: np.ndarray, inde
             f"changes the altitude by {planned:.3g} m, beyond {bound:.3g} m: converged at another scale)")
 
 
-def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,
-          spacing: float, calibration: list[float | None] | None, lost_ratio: float | None,
-          lost_contrast: float, floor: float | None = None) -> str | None:
-    """The lost check on the last frame of element ``index`` (see :func:`hybrid_servo_navigation`):
-    logs the neighbour-cost ratio, the place contrast and the place test's correlation and floor,
-    returns why the robot is lost or None."""
+def place_neighbour(index: int, positions: np.ndarray, apart: float) -> int:
+    """The element the lost check tells element ``index`` from: its neighbour
+    (:func:`neighbour_index`) or, where the memory is denser than ``apart`` metres there (a detour, a
+    split edge), the nearest element along the memory at least that far, after ``index`` first; the
+    neighbour where none is."""
     n = len(positions)
-    other = neighbour_index(index, n)
+    for j in [*range(index + 1, n), *range(index - 1, -1, -1)]:
+        if np.linalg.norm(positions[j] - positions[index]) >= apart:
+            return j
+    return neighbour_index(index, n)
+
+
+#: The place test compares elements at least this far apart [ground px at the element]: twice the
+#: field profile's goal tolerance (servonav.profiles), so that a robot that converged within it is
+#: never nearer the element it is compared with.
+PLACE_APART_PX = 4.0
+
+
+def _lost(frame, target, lost_target, index: int, res: NavigationResult, positions: np.ndarray,
+          apart: float, calibration: list[float | None] | None, lost_ratio: float | None,
+          lost_contrast: float, floor: float | None = None) -> str | None:
+    """The lost check on the last frame of element ``index`` (see :func:`hybrid_servo_navigation`),
+    against the element :func:`place_neighbour` picks at least ``apart`` metres away (two views a
+    pixel or two apart are one place to a servo across dates). Logs the neighbour-cost ratio, the
+    place contrast and the place test's correlation and floor, returns why the robot is lost or
+    None."""
+    n = len(positions)
+    other = place_neighbour(index, positions, apart) if n > 1 else index
     ratio = contrast = alpha = None
     c_k = c_o = None
     if (frame is not None and n > 1 and res.costs
-            and np.linalg.norm(positions[other] - positions[index]) >= 0.5 * spacing):
+            and np.linalg.norm(positions[other] - positions[index]) >= apart):
         c_other = frame_cost(target(other), frame)
         if c_other is not None:
             cost = res.costs[-1]
             ratio = cost / max(c_other, 1e-12)
             if lost_target is not None:
                 c_k, c_o = frame_cost(lost_target(index), frame), frame_cost(lost_target(other), frame)
-            c_m = calibration[index] if calibration is not None and lost_target is not None else None
+            c_m = (calibration[index] if calibration is not None and lost_target is not None
+                   and other == neighbour_index(index, n) else None)  # calibrated on the neighbour
             if c_m is not None and c_k is not None and c_o is not None:
                 contrast = place_contrast(c_k, c_o, c_m)
     if floor is not None and c_k is not None and c_o is not None:
