@@ -1,8 +1,11 @@
 import numpy as np
-from hypothesis import given, settings
-from hypothesis import strategies as st
+import pytest
 
-from servonav.geometry import (
+hypothesis = pytest.importorskip("hypothesis")  # the test extra: skip, not a collection error
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from servonav.geometry import (  # noqa: E402
     exponential_map,
     homogeneous,
     integrate,

@@ -301,3 +301,43 @@ def test_the_place_test_still_finds_a_robot_at_another_element(scene, camera):
     mem, poses = _dense_chain(scene, camera)
     why, _ = _place_verdict(scene, camera, mem, 2, poses[4], apart=PLACE_APART_PX * 0.25 / camera.fx)
     assert why is not None and "nearer the neighbouring element" in why
+
+
+def _verdict(scene, camera, mem, index, at, calibrated: bool):
+    """The lost check alone (no place floor: the calibrated contrast, else the neighbour-cost ratio,
+    decides) on the image seen at ``at``, with the servo's last cost that image's own."""
+    from servonav.navigation import NavigationResult, _lost, frame_cost, lost_targets
+
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    target, lost_target = memory_targets(mem, camera, st), lost_targets(mem, camera, st)
+    frame = render(scene, camera, at)
+    res = NavigationResult(False, "", costs=[frame_cost(target(index), frame)])
+    positions = np.asarray([p[:3] for p in mem.poses])
+    cal = neighbour_costs(mem, lost_target) if calibrated else None
+    return _lost(frame, target, lost_target, index, res, positions, 0.0, cal, 0.8, 0.5, None), res
+
+
+def test_the_calibrated_contrast_verdict_fires_on_a_false_minimum_only(scene, camera):
+    """At its element the seen contrast is the model's (≈ 1, not lost); halfway to the neighbour it is
+    about 0 (under lost_contrast 0.5: lost, said by the contrast)."""
+    mem, poses = _chain(scene, camera, step=0.01, n=4)
+    why, res = _verdict(scene, camera, mem, 1, poses[1], calibrated=True)
+    assert why is None and res.place_contrasts[-1] == pytest.approx(1.0, abs=0.05)
+    half = nadir(-0.09 + 0.005, 0.0, 0.25)
+    why, res = _verdict(scene, camera, mem, 1, half, calibrated=True)
+    assert res.place_contrasts[-1] < 0.5
+    assert why is not None and "differs" in why and "as the model predicts at element 1" in why
+
+
+def test_the_uncalibrated_ratio_verdict_fires_above_0_8(scene, camera):
+    """Without calibration: at the element the cost ratio to the neighbour is near 0 (not lost);
+    halfway it is about 1: above LOST_RATIO 0.8, lost, said by the ratio (a looser 1.25 would not)."""
+    from servonav.navigation import LOST_RATIO
+
+    assert LOST_RATIO == 0.8
+    mem, poses = _chain(scene, camera, step=0.01, n=4)
+    why, res = _verdict(scene, camera, mem, 1, poses[1], calibrated=False)
+    assert why is None and res.neighbour_ratios[-1] < 0.1
+    why, res = _verdict(scene, camera, mem, 1, nadir(-0.09 + 0.005, 0.0, 0.25), calibrated=False)
+    assert 0.8 < res.neighbour_ratios[-1] < 1.25, res.neighbour_ratios[-1]
+    assert why is not None and "x the cost to the neighbouring element, above 0.8" in why
