@@ -190,7 +190,10 @@ def test_teach_and_repeat_commands(mission, tmp_path):
     for k in NAV_KEYS:
         assert k in nav, k
     assert len(nav["legs"]) == 2
-    assert all({"reached_goal", "final_position_error_m"} <= set(leg) for leg in nav["legs"])
+    # measured (field profile): 0.05 mm and 1.5 mm; within 2 ground pixels (1/600 m at 25 cm, f = 150)
+    for leg in nav["legs"]:
+        assert leg["reached_goal"] and leg["final_position_error_m"] < 2 * 0.25 / 150, leg
+    assert nav["profile"] == "field" and nav["settings"]["servo.eps_d"]["source"] == "derived"
     _ok(servonav("report", str(teach)))
     assert (teach / "trajectory.png").is_file() and (teach / "memory_strip.png").is_file()
 

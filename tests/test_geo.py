@@ -214,7 +214,9 @@ def test_navigation_with_model_and_world_of_other_extent_and_pixel_size(tmp_path
     nav = json.loads((tmp_path / "nav" / "navigation.json").read_text())
     assert nav["frame"] == {"crs": UTM, "origin": [620100.0, 3350080.0]}
     assert nav["reached_goal"], nav["reason"]
-    assert nav["final_position_error_m"] < 1.0  # metres, at 50 m altitude
+    # 3.5 mm measured: the world resampled from the same truth, so the georeferences agree exactly;
+    # 5 cm is a tenth of the 0.5 m ground pixel (50 m, f = 100 px)
+    assert nav["final_position_error_m"] < 0.05
 
 
 def test_plain_picture_frame_is_null(tmp_path):

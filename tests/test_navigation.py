@@ -105,6 +105,10 @@ def test_outdated_mesh_is_a_measured_outcome(camera):
     mem, poses = line_memory(old, camera, spec, n=9, step=0.03, x0=-0.12)
     st = ServoSettings.make(dof=2, feature=spec, eps_t=300)
     res = navigate(World(new, camera), mem, poses, camera, st)
+    # measured: ZN completes the memory 0.109 m from the last goal (beyond 10 eps_d = 5 mm): a false
+    # completion the lost check does not see; the field profile's tests cover this world
+    assert res.outcome is Outcome.COMPLETED and res.memory_updates == 8, res.reason
+    assert 0.09 < res.final_position_error < 0.13
     assert res.reason and res.iterations > 0
     # The robot moved along the path (+X) from the first element, at least halfway to the last one:
     start, final = np.asarray(res.trajectory[0]), np.asarray(res.trajectory[-1])
