@@ -66,6 +66,53 @@ def demo_file(tmp: Path, profile: str, servo: str) -> Path:
     return path
 
 
+CROSS = "bench_crossdate's missions (NAIP 2009 model, each later summer, 3 goal pairs 800 m apart at 250 m)"
+THRESHOLD_LINES = re.compile(r"^(profile|feature|eps_d|eps_o|eps_t|eps_v|delta) = .*\n", re.M)
+
+
+def crossdate_rows(tmp: Path, profile: str, tifs: list[Path]) -> list[dict]:
+    """bench_crossdate's missions (c) in ``profile``, naming no threshold or method: planned on the 2009
+    tile, navigated in every later summer; one row per goal pair and year."""
+    from bench_crossdate import segment_mission, segments
+    from bench_outdated import naip_mission
+
+    from servonav.pns import navigate_mission, plan_mission
+
+    years = {t.stem.split("_")[-1][:4]: t for t in tifs}
+    model = years.pop("2009", None)
+    if model is None or not years:
+        return []
+    rows = []
+    for seg, (a, b) in enumerate(segments(3, 400.0)):
+        plan = memory = None
+        for year, world in sorted(years.items()):
+            path = segment_mission(naip_mission(tmp, model, world, 400.0), a, b, {})
+            path.write_text(f'profile = "{profile}"\n' + THRESHOLD_LINES.sub("", path.read_text()))
+            row = {"variant": profile, "mission": CROSS, "segment": seg, "year": year, "dof": 2}
+            try:
+                m = load_mission(path)
+                if plan is None:
+                    t0 = time.perf_counter()
+                    plan, memory = plan_mission(m)
+                    row["planning_s"] = time.perf_counter() - t0
+                if memory is None:
+                    rows.append(row | {"reached": False, "memory": 0, "reason": plan.reason})
+                    continue
+                res, nav = navigate_mission(m, memory)
+            except MissionError as exc:  # the thesis' constants at 250 m: refused before any work
+                rows.append(row | {"reached": False, "memory": 0, "reason": exc.reason})
+                continue
+            rows.append(row | {"reached": bool(res.reached_goal), "memory": len(memory),
+                               "final_error_m": res.final_position_error, "iterations": res.iterations,
+                               "navigation_s": res.seconds, "reason": res.reason,
+                               "ground_px_m": m.view.ground_px, "goal_tolerance_m": nav["goal_tolerance_m"],
+                               "d_min_m": plan.d_min, "lost": res.outcome.value == "lost"})
+            print(f"| {profile} | crossdate goals {seg}, {year} | {plan.d_min:.1f} m | {len(memory)} | "
+                  f"{row.get('planning_s', 0.0):.1f} | {'yes' if res.reached_goal else 'no'} | "
+                  f"{res.final_position_error:.2f} m | {res.iterations} | {res.seconds:.1f} |", flush=True)
+    return rows
+
+
 def user_mission(tmp: Path, profile: str, tifs: list[Path]) -> Path | None:
     """The user's NAIP mission (module doc) in ``profile``; None without the data."""
     import pyproj
@@ -146,6 +193,10 @@ def main() -> None:
                   f"{r['planning_s']:.1f} | {'yes' if r['reached'] else 'no'} | {err} | "
                   f"{r.get('iterations', 0)} | {r.get('navigation_s', 0.0):.1f} |", flush=True)
         save_rows(rows, args, time.perf_counter() - t_all)
+    for profile in ("thesis", "field"):
+        if tifs and not args.quick:
+            rows += crossdate_rows(Path(tempfile.mkdtemp(prefix="servonav-defaults-")), profile, tifs)
+            save_rows(rows, args, time.perf_counter() - t_all)
     print(f"\n{summary(rows)}\ntotal {time.perf_counter() - t_all:.0f} s")
 
 
@@ -155,7 +206,7 @@ def summary(rows: list[dict]) -> str:
     seconds."""
     parts, base = [], None
     for variant in dict.fromkeys(r["variant"] for r in rows):
-        rs = [r for r in rows if r["variant"] == variant and r["mission"] not in ("domains", USER)]
+        rs = [r for r in rows if r["variant"] == variant and r["mission"] not in ("domains", USER, CROSS)]
         if not rs:
             continue
         dom = next(r for r in rows if r["variant"] == variant and r["mission"] == "domains")
@@ -169,6 +220,15 @@ def summary(rows: list[dict]) -> str:
                      f"planning {high:.1f} s), median {its:.0f} "
                      f"iterations, d_min 2 DoF {dom['hybrid_d_min_m'] * 1e3:.0f} mm"
                      + (f", 6 DoF {six[0]['d_min_m'] * 1e3:.0f} mm" if six else ""))
+    for profile in ("thesis", "field"):
+        cs = [r for r in rows if r["mission"] == CROSS and r["variant"] == profile]
+        if cs:
+            ok = [r for r in cs if r["reached"]]
+            why = "" if ok else f" ({cs[0]['reason'][:90]})"
+            errs = sorted(r["final_error_m"] for r in ok)
+            lost = sum(r.get("lost", False) for r in cs)
+            parts.append(f"{CROSS}, {profile}: {len(ok)}/{len(cs)} reached within 2 ground px"
+                         + (f" (median {errs[len(errs) // 2]:.2f} m), {lost} lost" if ok else why))
     for r in rows:
         if r["mission"] in (USER, "demo"):
             err = r.get("final_error_m")
