@@ -317,7 +317,7 @@ def test_fly_stopped_at_a_seeded_moment_leaves_its_record_whole_or_absent(planne
             veh.kill()
             veh.wait()
         assert "Traceback" not in err, err
-        if attempt == 0 and p.returncode in (143, -9):
+        if attempt == 0 and p.returncode in (143, -9, -15):  # -15: before the handler (a slow start)
             visible = [e for e in out.iterdir() if not e.name.startswith(".")] if out.exists() else []
             for e in visible:  # whole or absent
                 if e.suffix == ".json":
