@@ -43,7 +43,8 @@ COMMANDS: dict[str, str] = {
 
 
 def _mission_arg(p: argparse.ArgumentParser, what: str = "MISSION") -> None:
-    p.add_argument("mission", metavar=f"{what}.toml", help=f"{what.lower()} file (TOML, see INTERFACE.md)")
+    p.add_argument("mission", metavar=f"{what}.toml",
+                   help=f"{what.lower()} file (TOML; servonav demo writes an example in OUT/input/)")
 
 
 def _mcap_arg(p: argparse.ArgumentParser) -> None:

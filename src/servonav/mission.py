@@ -1,7 +1,8 @@
 """Mission and task files (TOML): parse, validate, explain errors, build the run-time objects.
 
 Every problem is reported as one :class:`MissionError` line ``FILE: KEY: REASON`` before any work
-starts (the command line turns it into exit code 2). The schema is the one of ``INTERFACE.md``.
+starts (the command line turns it into exit code 2). The schema is the pydantic tables below; a key
+the file does not name gets its profile's value (:mod:`servonav.profiles`).
 """
 
 from __future__ import annotations

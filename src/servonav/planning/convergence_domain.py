@@ -7,7 +7,7 @@ tasks start at δ, 2δ, 3δ, … from ξ_C towards the measurement of ξ_C, unti
 Directions (unit vectors in the world frame, the orientation of ξ_C kept):
 
 * m = 2: the 8 directions of the horizontal plane, j = 0 along +X (east), then counter-clockwise
-  every 45° (thesis fig. 6.4, Table 6.1, INTERFACE.md). The lattice itself is aligned with the
+  every 45° (thesis fig. 6.4, Table 6.1; domain.json's extents_m). The lattice itself is aligned with the
   start -> goal segment; d_min bounds its spacing in every direction, so the two frames need not
   coincide (for a mission along +X they do).
 * m = 3: the same ring (z = 0) first, then +Z followed by the ring of the upper layer
