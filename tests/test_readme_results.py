@@ -49,3 +49,21 @@ def test_save_and_render_round_trip(tmp_path, monkeypatch):
         results.save("bench_y", [], summary="a | b", what="x")
     with pytest.raises(ValueError):
         readme.render("no markers", [])
+
+
+def test_the_staleness_report_counts_commits_since_the_measured_code_changed():
+    import subprocess
+
+    stale = _module("stale")
+    head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                          text=True).stdout.strip()
+    if not head:
+        pytest.skip("not a git checkout")
+    assert stale.staleness({"name": "bench_servo", "git_revision": head}) == (0, "current")
+    assert stale.staleness({"name": "bench_servo", "git_revision": head + "+dirty"})[1] == \
+        "measured on uncommitted code"
+    assert stale.staleness({"name": "bench_servo", "git_revision": "unknown"})[0] is None
+    first = subprocess.run(["git", "rev-list", "--max-parents=0", "HEAD"], cwd=ROOT, capture_output=True,
+                           text=True).stdout.split()[0]
+    n, verdict = stale.staleness({"name": "bench_servo", "git_revision": first[:7]})
+    assert n > 0 and verdict.startswith("stale: ")
