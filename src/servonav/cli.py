@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
         if what is not None:
             _mission_arg(p, what)
         if written is not None:
-            p.add_argument("--out", required=True, help=f"output folder; {written} is written there")
+            p.add_argument("--out", required=True, help=f"output folder, where it writes {written}")
         return p
 
     p = add("demo", what=None)
@@ -91,7 +91,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "images to world images (thesis Table 6.1)")
     p.add_argument("--dof", default=None, help="override [servo] dof (2, 4, 6 or names)")
 
-    add("plan", "memory/ and plan.json")
+    add("plan", "memory/, plan.json and plan.geojson (routes/ and routes.json for a route network)")
 
     p = add("navigate", "navigation.json")
     _memory_args(p, "memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "

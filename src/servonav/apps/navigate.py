@@ -40,7 +40,8 @@ def write_records(out: Path, res, data: dict, rec, memory) -> None:
     write_geojson(out / "navigation.geojson", data)
     if rec is not None:
         counts = rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
-        print(f"wrote {rec.path} ({sum(counts.values())} messages on {len(counts)} topics)")
+        used = {t: c for t, c in counts.items() if c}
+        print(f"wrote {rec.path} ({sum(used.values())} messages on {len(used)} topics: {', '.join(used)})")
 
 
 def run(args) -> int:

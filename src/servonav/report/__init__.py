@@ -175,5 +175,6 @@ def _comparison_images(mission, nav: dict, k: int = 4):
         virt, _ = render(mission.scene, mission.camera, pose_to_matrix(mem[el]))
         onboard, _ = world.view(pose_to_matrix(traj[j]))
         err = float(np.linalg.norm(traj[j, :3] - mem[el, :3]))
-        out.append((virt, onboard, f"element {el} ({err * 1e3:.1f} mm)"))
+        near = f"{err:.2f} m" if abs(float(mem[el, 2])) >= 1.0 else f"{err * 1e3:.1f} mm"
+        out.append((virt, onboard, f"element {el}\nrobot {near} from it"))
     return out

@@ -326,12 +326,15 @@ def comparison_figure(
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(3, n, figsize=(cell * n + 0.6, 3 * cell * h / w + 0.5), squeeze=False)
         im = None
-        for j, (virt, onboard, lab) in enumerate(triples):
-            diff = zn(onboard) - zn(virt)
+        diffs = [zn(onboard) - zn(virt) for virt, onboard, _ in triples]
+        finite = np.concatenate([np.abs(d[np.isfinite(d)]) for d in diffs])
+        lim = float(np.percentile(finite, 99)) if finite.size else 1.0  # one symmetric scale for all
+        lim = max(lim, 1e-3)
+        for j, ((virt, onboard, lab), diff) in enumerate(zip(triples, diffs, strict=True)):
             for i, (img, kw) in enumerate((
                 (virt, {"cmap": "gray", "vmin": 0, "vmax": 255}),
                 (onboard, {"cmap": "gray", "vmin": 0, "vmax": 255}),
-                (diff, {"cmap": "RdBu_r", "vmin": -3, "vmax": 3}),
+                (diff, {"cmap": "RdBu_r", "vmin": -lim, "vmax": lim}),
             )):
                 ax = axes[i, j]
                 shown = ax.imshow(_grey(img), interpolation="nearest", **kw)
@@ -344,7 +347,9 @@ def comparison_figure(
             axes[i, 0].set_ylabel(name)
         fig.subplots_adjust(wspace=0.04, hspace=0.06, right=0.9)
         cax = fig.add_axes([0.915, 0.12, 0.015, 0.22])
-        fig.colorbar(im, cax=cax).ax.tick_params(labelsize=7)
+        bar = fig.colorbar(im, cax=cax)
+        bar.ax.tick_params(labelsize=7)
+        bar.set_label("ZN difference [std]", fontsize=7)
         if title:
             fig.suptitle(title)
         return _save(fig, path)

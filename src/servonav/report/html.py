@@ -63,8 +63,9 @@ def _value_cell(key: str, v) -> str:
                           if not isinstance(x, (list, dict)))
         return f"<td>{inner}</td>"
     if isinstance(v, list):
-        if v and all(isinstance(x, dict) for x in v):  # e.g. repeat legs
-            parts = ["; ".join(f"{html.escape(str(k))}: {_fmt(x)}" for k, x in d.items()) for d in v]
+        if v and all(isinstance(x, dict) for x in v):  # e.g. repeat legs, plan pairs: their figures
+            parts = ["; ".join(f"{html.escape(str(k))}: {_fmt(x)}" for k, x in d.items()
+                               if not isinstance(x, (list, dict))) for d in v]
             return "<td>" + "<br>".join(f"{i}: {p}" for i, p in enumerate(parts)) + "</td>"
         if len(v) <= 8 and all(isinstance(x, (int, float)) or x is None for x in v):
             return '<td class="num">[' + ", ".join(_fmt(x) for x in v) + "]</td>"
