@@ -67,3 +67,32 @@ def test_the_staleness_report_counts_commits_since_the_measured_code_changed():
                            text=True).stdout.split()[0]
     n, verdict = stale.staleness({"name": "bench_servo", "git_revision": first[:7]})
     assert n > 0 and verdict.startswith("stale: ")
+
+
+@pytest.mark.parametrize("name", ["bench_defaults", "bench_missions", "bench_outdated", "bench_switching"])
+def test_a_summary_is_what_its_rows_say(name, monkeypatch):
+    """For the benchmarks whose summary is a function of their rows, the summary in the results file
+    (the README's cell) is recomputed from the rows: a figure edited in a row, or in the summary,
+    fails here."""
+    doc = json.loads((ROOT / "benchmarks" / "results" / f"{name}.json").read_text())
+    monkeypatch.syspath_prepend(str(ROOT / "benchmarks"))
+    mod = _module(name)
+    if hasattr(mod, "os"):  # a summary that names the machine's CPUs names the recorded ones
+        monkeypatch.setattr(mod.os, "cpu_count", lambda: doc["machine"]["cpus"])
+    args = (doc["meta"]["wind_std_m_s"],) if name == "bench_switching" else ()
+    assert mod.summary(doc["rows"], *args) == doc["summary"]
+
+
+def test_an_edited_row_figure_fails_the_check():
+    doc = json.loads((ROOT / "benchmarks" / "results" / "bench_defaults.json").read_text())
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        mod = _module("bench_defaults")
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    rows = [dict(r) for r in doc["rows"]]
+    row = next(r for r in rows if r.get("memory"))
+    row["memory"] = 999
+    assert mod.summary(rows) != mod.summary(doc["rows"])
