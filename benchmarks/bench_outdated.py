@@ -36,6 +36,7 @@ from servonav.features import FeatureSpec
 from servonav.geometry import nadir, pose_to_matrix
 from servonav.mission import load_mission
 from servonav.pns import navigate_mission, plan_mission
+from servonav.profiles import FIELD_THRESHOLDS, View
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, current_error, make_target
@@ -64,7 +65,7 @@ fx = {fx}
 feature = "zn"
 dof = 2
 eps_d = {eps_d}
-eps_o = 0.001
+eps_o = {eps_o}
 eps_t = 400
 eps_v = {eps_v}
 [planning]
@@ -92,7 +93,7 @@ def demo_mission(tmp: Path, amount: float, half: float, delta: float) -> Path:
         model=DATA / "demo.png", model_size=size, world=world, world_size=size,
         robot="reach_m = 0.67\nbase = [0.0, 0.0, -0.2]\ntilt_limit_rad = 0.1", width=160, height=120,
         fx=150.0,
-        eps_d=0.0005, eps_v=0.0002,
+        eps_d=0.0005, eps_o=0.001, eps_v=0.0002,
         delta=delta, x0=-half, x1=half, xs=-half + 0.003, ys=0.002, z=0.25))
     return p
 
@@ -104,12 +105,21 @@ def naip_mission(tmp: Path, model: Path, world: Path, half: float, scale: int = 
     """NAIP model year against a world year: the thesis lengths scaled by NAIP_SCALE (0.25 m -> 250 m),
     a 160 x 120 camera of focal NAIP_FX px, or ``scale`` times as many pixels each way (the same view)."""
     s = NAIP_SCALE
+    th = field_thresholds(0.25 * s, NAIP_FX)  # the 160 x 120 view's, for every ``scale`` (same view)
     p = tmp / f"naip_{world.stem}{'' if scale == 1 else f'_x{scale}'}.toml"
     p.write_text(TEMPLATE.format(model=model, model_size="", world=world, world_size="", robot="",
                                  width=160 * scale, height=120 * scale, fx=NAIP_FX * scale,
-                                 eps_d=0.0005 * s, eps_v=0.0002 * s, delta=0.002 * s, x0=-half, x1=half,
-                                 xs=-half + 0.003 * s, ys=0.002 * s, z=0.25 * s))
+                                 eps_d=th["eps_d"], eps_o=th["eps_o"], eps_v=th["eps_v"], delta=th["delta"],
+                                 x0=-half, x1=half, xs=-half + 0.003 * s, ys=0.002 * s, z=0.25 * s))
     return p
+
+
+def field_thresholds(altitude_m: float, fx: float) -> dict[str, float]:
+    """The thresholds the field profile derives for a view at ``altitude_m`` with focal ``fx`` px
+    (servonav.profiles): these missions name the thesis profile and the methods one by one, with the
+    thresholds a user's mission would get."""
+    view = View(altitude_m, fx, 160, 120)
+    return {k: view.to_si(t.field, "px", t.kind) for (_, k), t in FIELD_THRESHOLDS.items()}
 
 
 def run(path: Path, label: str, scale_mm: float = 1.0) -> list[dict]:

@@ -101,28 +101,36 @@ def folder(tmp_path_factory):
 
 @pytest.mark.parametrize("command,duration", [("plan", 3.0), ("navigate", 1.4), ("teach", 1.0)])
 def test_signals_at_random_moments(folder, command, duration):
-    rng = random.Random(f"faults-{command}")
     extra = ["--memory", "planned/memory"] if command == "navigate" else []
     out = folder / f"out-{command}"
-    args = [command, "demo_quick.toml", *extra, "--out", out.name]
+    signals_then_rerun([command, "demo_quick.toml", *extra, "--out", out.name], folder, out, command,
+                       duration, OUTPUT[command])
+
+
+def signals_then_rerun(args: list[str], folder: Path, out: Path, label: str, duration: float,
+                       outputs) -> None:
+    """Run ``args`` once per signal of SIGNALS, sent at a seeded moment within ``duration`` s: no
+    process of ours left, 130/143 with one last line (or finished, killed, or signalled before the
+    handler), ``out`` whole or absent; then a run to the end that writes ``outputs``."""
+    rng = random.Random(f"faults-{label}")
     for sig in SIGNALS:
         at = rng.uniform(0.6, duration)
         rc, err = run(args, folder, at, sig)
         deadline = time.time() + 5
         while tagged() and time.time() < deadline:
             time.sleep(0.05)
-        assert tagged() == [], f"{command}: processes left after {sig.name} at {at:.2f} s"
+        assert tagged() == [], f"{label}: processes left after {sig.name} at {at:.2f} s"
         if rc in (130, 143):
             assert rc == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], (sig, rc)
             assert err.strip().splitlines()[-1].endswith("interrupted" if rc == 130 else "terminated"), err
             assert "Traceback" not in err, err
         else:  # finished first (0), or killed: SIGKILL (-9), or a signal before the handler (-15, 1)
             assert rc in (0, -sig, 1), (sig, rc, err)
-        check_complete(out, command, allow_hidden=sig == signal.SIGKILL)
+        check_complete(out, label, allow_hidden=sig == signal.SIGKILL)
     rc, err = run(args, folder)
     assert rc == 0, err
-    check_complete(out, command, allow_hidden=False)
-    assert all(out.joinpath(name).exists() for name in OUTPUT[command])
+    check_complete(out, label, allow_hidden=False)
+    assert all(out.joinpath(name).exists() for name in outputs), sorted(p.name for p in out.iterdir())
 
 
 ROUTES = '\n[[routes]]\ngoals = [0, 1]\nname = "there"\n[[routes]]\ngoals = [1, 0]\nname = "back"\n'
@@ -144,23 +152,6 @@ def test_signals_at_random_moments_of_the_newer_surfaces(folder, name):
     base, duration, outputs = SURFACES[name]
     if not (folder / "routes.toml").exists():
         (folder / "routes.toml").write_text((folder / "demo_quick.toml").read_text() + ROUTES)
-    rng = random.Random(f"faults-{name}")
     out = folder / f"out-{name.replace(' ', '-')}"
     args = [a.format(out=out.name) for a in base] + ["--out", out.name]
-    for sig in SIGNALS:
-        at = rng.uniform(0.6, duration)
-        rc, err = run(args, folder, at, sig)
-        deadline = time.time() + 5
-        while tagged() and time.time() < deadline:
-            time.sleep(0.05)
-        assert tagged() == [], f"{name}: processes left after {sig.name} at {at:.2f} s"
-        if rc in (130, 143):
-            assert rc == {signal.SIGINT: 130, signal.SIGTERM: 143}[sig], (sig, rc)
-            assert "Traceback" not in err, err
-        else:
-            assert rc in (0, -sig, 1), (sig, rc, err)
-        check_complete(out, name, allow_hidden=sig == signal.SIGKILL)
-    rc, err = run(args, folder)
-    assert rc == 0, err
-    check_complete(out, name, allow_hidden=False)
-    assert all(out.joinpath(o).exists() for o in outputs), sorted(p.name for p in out.iterdir())
+    signals_then_rerun(args, folder, out, name, duration, outputs)

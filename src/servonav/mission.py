@@ -687,13 +687,10 @@ def _table_keys() -> list[str]:
     """Every ``table.key`` of a mission file (and the root keys)."""
     out = []
     for name, f in MissionFile.model_fields.items():
-        model = f.annotation
-        args = [a for a in getattr(model, "__args__", ()) if isinstance(a, type)]
-        model = next((a for a in [model, *args] if isinstance(a, type) and issubclass(a, BaseModel)), None)
-        if model is None and hasattr(f.annotation, "__args__"):  # list[GoalTable]
-            inner = [a for a in f.annotation.__args__ if isinstance(a, type) and issubclass(a, BaseModel)]
-            model = inner[0] if inner else None
-        out += [f"{name}.{k}" for k in model.model_fields] if model is not None else [name]
+        ann = f.annotation  # a table, an optional one (X | None) or an array of tables (list[X])
+        tables = [a for a in (ann, *getattr(ann, "__args__", ()))
+                  if isinstance(a, type) and not hasattr(a, "__origin__") and issubclass(a, BaseModel)]
+        out += [f"{name}.{k}" for k in tables[0].model_fields] if tables else [name]
     return out
 
 
@@ -760,7 +757,7 @@ def apply_profile(m: Mission) -> None:
             if (t, k) not in named:
                 up[t][k] = v
     view = m.view = mission_view(m)
-    thesis = {"servo": ServoSettings(), "planning": PlanParams()}
+    thesis = {"servo": _SERVO, "planning": _PLAN}  # the schema's defaults: the thesis' constants
     eff: dict[str, dict] = {}
     for (t, k), th in FIELD_THRESHOLDS.items():
         given = getattr(getattr(raw, t), k)

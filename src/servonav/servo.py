@@ -771,10 +771,10 @@ def _task(
         res.iterations = k + 1
         if on_iteration is not None:
             on_iteration(k, prev_cost, u)
+        un = float(np.linalg.norm(u))
         if fine and frame is not None:
-            closest[0] = min(closest[0], float(np.linalg.norm(u)))
-        if (criterion == "navigability" and fine and frame is not None
-                and np.linalg.norm(u) < settings.eps_v):
+            closest[0] = min(closest[0], un)
+        if criterion == "navigability" and fine and frame is not None and un < settings.eps_v:
             if settings.final_registration != "none":
                 if restart is not None and restart.open:  # a restart's trial ends here
                     if restart.judge(prev_cost, robot, res, settings.dt):
@@ -809,7 +809,6 @@ def _task(
                 res.end(Outcome.DIVERGED, f"moved away: {dpos / max(d_start, 1e-12):.1f} times the "
                         "starting error, the cost not below its start (planning.early_exit)")
                 break
-            un = float(np.linalg.norm(u))
             if (settings.false_convergence and fine and frame is not None
                     and un < settings.false_convergence_margin * settings.eps_v
                     and un * settings.dt < 0.2 * dpos):
