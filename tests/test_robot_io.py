@@ -283,3 +283,29 @@ def test_mcap_records_the_sensors_the_navigation_read(tmp_path, scene, camera):
     assert len(stamps) == len(set(stamps)) >= 2
     g = values["/gravity"][-1]
     assert (g.header.frame_id, g.vector.z) == ("camera", pytest.approx(1.0))
+
+
+@pytest.mark.parametrize("moment", ["while flying", "while the log is closed"])
+def test_a_log_stopped_at_any_moment_is_whole_or_absent(tmp_path, monkeypatch, moment):
+    """A signal while the run records, or while the log's summary is written, leaves no
+    half-written file and no temporary: the log is absent, never half."""
+    pytest.importorskip("mcap_ros2")
+    from servonav import mcaplog
+
+    path = tmp_path / "f.mcap"
+    if moment == "while the log is closed":
+        def stopped(self, *args, **kwargs):
+            self.write("/cost", {"data": 1.0}, 0.0)
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(mcaplog.McapRecorder, "finish", stopped)
+    with pytest.raises(KeyboardInterrupt), mcaplog.recording(path) as rec:
+        rec.write("/cost", {"data": 0.5}, 0.0)
+        if moment == "while flying":
+            raise KeyboardInterrupt
+        rec.finish([0.5], [0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
+    monkeypatch.undo()
+    with mcaplog.recording(path) as rec:  # and the next run writes its log whole
+        rec.finish([0.5], [0])
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap"]

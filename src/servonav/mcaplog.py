@@ -21,7 +21,8 @@ up, metres from ``frame.origin`` in ``frame.crs``).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -128,16 +129,24 @@ def vector_msg(v: Sequence[float], t: float, frame_id: str = "camera") -> dict:
             "vector": dict(zip("xyz", (float(x) for x in v), strict=True))}
 
 
-def open_recorder(path: str | Path | None) -> McapRecorder | None:
-    """The recorder of ``--mcap FILE`` (None without it); a missing package is bad input (exit 2)."""
+@contextmanager
+def recording(path: str | Path | None) -> Iterator[McapRecorder | None]:
+    """The recorder of ``--mcap FILE`` (None without it) for the block: a log the block did not
+    :meth:`~McapRecorder.finish` (an error, or a signal while it was written) is removed on the way
+    out, never left half-written. A missing package is bad input (exit 2)."""
     if path is None:
-        return None
+        yield None
+        return
     from .mission import MissionError
 
     reason = unavailable_reason()
     if reason:
         raise MissionError("--mcap", "", reason)
-    return McapRecorder(path)
+    rec = McapRecorder(path)
+    try:
+        yield rec
+    finally:
+        rec.abort()
 
 
 class McapRecorder:
@@ -154,8 +163,13 @@ class McapRecorder:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._tmp = self.path.with_name(f".{self.path.name}.tmp")
         self._file = open(self._tmp, "wb")  # noqa: SIM115 (closed in finish)
-        self._writer = Writer(self._file)
-        self._schemas = {name: self._writer.register_msgdef(name, text) for name, text in SCHEMAS.items()}
+        try:
+            self._writer = Writer(self._file)
+            self._schemas = {name: self._writer.register_msgdef(name, text)
+                             for name, text in SCHEMAS.items()}
+        except BaseException:  # a signal (or a write error) while the header is written: nothing left
+            self.abort()
+            raise
         self.time = 0.0
         self.iteration_times: list[float] = []  # robot time of every image() call
         self.counts = dict.fromkeys(TOPICS, 0)
@@ -170,7 +184,8 @@ class McapRecorder:
         return _RecordingRobot(robot, self, truth)
 
     def abort(self) -> None:
-        """Close and remove the log of a run that recorded nothing worth keeping."""
+        """Close and remove the log of a run that recorded nothing worth keeping (after
+        :meth:`finish`, nothing: the log is in place)."""
         if not self._file.closed:
             self._file.close()
         self._tmp.unlink(missing_ok=True)

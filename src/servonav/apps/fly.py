@@ -16,7 +16,7 @@ from ..errors import Terminated
 from ..geometry import matrix_to_pose
 from ..gis import write_geojson
 from ..io import write_json
-from ..mcaplog import open_recorder
+from ..mcaplog import recording
 from ..mission import MissionError, load_mission
 from ..navigation import hybrid_servo_navigation
 from ..pns import in_file, mission_access, mission_memory
@@ -39,42 +39,40 @@ def run(args) -> int:
     images = parse_address(args.images, "--images")
     if not np.isfinite(args.home_height):
         raise MissionError("--home-height", "", f"expected a finite height in metres, got {args.home_height}")
-    rec = open_recorder(args.mcap)
-    try:
-        link = LinkRobot(args.mavlink, images, m.camera.shape, timeout_s=args.timeout,
-                         altimeter=args.altimeter, home_height_m=args.home_height, imu=args.imu)
-    except (OSError, ValueError) as exc:
-        raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
-    robot = link if rec is None else rec.wrap(link)
-    interrupted = None
-    try:
-        with in_file(m):
-            res = hybrid_servo_navigation(robot, memory, m.camera, m.settings,
-                                          switching=mission_access(m, args.switching),
-                                          max_iterations=m.settings.eps_t * len(memory))
-    except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep the record of the flight, then stop
-        if not hasattr(exc, "result"):
-            if rec is not None:
-                rec.abort()
-            raise
-        res, interrupted = exc.result, exc
-    finally:
-        link.close()
-    rate = link.frames / res.seconds if res.seconds > 0 else None
-    data = res.to_json() | {
-        "mission": str(m.path.resolve()), "frame": m.frame.to_json(), "ground_truth": False, **m.stamp(),
-        "goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
-        "memory_size": len(memory),
-        "link": {"mavlink": args.mavlink, "images": args.images, "frames": link.frames,
-                 "frames_skipped": link.skipped, "commands": link.commands, "frames_per_s": rate,
-                 "fault": link.fault, "altimeter": args.altimeter, "home_height_m": args.home_height,
-                 "imu": args.imu, "telemetry": link.telemetry},
-    }
-    out = Path(args.out)
-    write_json(out / "navigation.json", data)
-    write_geojson(out / "navigation.geojson", data)
-    if rec is not None:
-        rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+    with recording(args.mcap) as rec:
+        try:
+            link = LinkRobot(args.mavlink, images, m.camera.shape, timeout_s=args.timeout,
+                             altimeter=args.altimeter, home_height_m=args.home_height, imu=args.imu)
+        except (OSError, ValueError) as exc:
+            raise MissionError("--images", "", f"cannot reach the vehicle at {args.images}: {exc}") from None
+        robot = link if rec is None else rec.wrap(link)
+        interrupted = None
+        try:
+            with in_file(m):
+                res = hybrid_servo_navigation(robot, memory, m.camera, m.settings,
+                                              switching=mission_access(m, args.switching),
+                                              max_iterations=m.settings.eps_t * len(memory))
+        except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep the record of the flight, then stop
+            if not hasattr(exc, "result"):
+                raise
+            res, interrupted = exc.result, exc
+        finally:
+            link.close()
+        rate = link.frames / res.seconds if res.seconds > 0 else None
+        data = res.to_json() | {
+            "mission": str(m.path.resolve()), "frame": m.frame.to_json(), "ground_truth": False, **m.stamp(),
+            "goal_poses": [matrix_to_pose(g).tolist() for g in m.goals],
+            "memory_size": len(memory),
+            "link": {"mavlink": args.mavlink, "images": args.images, "frames": link.frames,
+                     "frames_skipped": link.skipped, "commands": link.commands, "frames_per_s": rate,
+                     "fault": link.fault, "altimeter": args.altimeter, "home_height_m": args.home_height,
+                     "imu": args.imu, "telemetry": link.telemetry},
+        }
+        out = Path(args.out)
+        write_json(out / "navigation.json", data)
+        write_geojson(out / "navigation.geojson", data)
+        if rec is not None:
+            rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
     if interrupted is not None:
         raise interrupted
     print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "

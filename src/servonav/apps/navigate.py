@@ -13,7 +13,7 @@ from pathlib import Path
 from ..errors import Terminated
 from ..gis import write_geojson
 from ..io import write_json
-from ..mcaplog import open_recorder
+from ..mcaplog import recording
 from ..mission import load_mission
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
@@ -47,18 +47,16 @@ def write_records(out: Path, res, data: dict, rec, memory) -> None:
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
     memory = mission_memory(m, args.memory)
-    rec = open_recorder(getattr(args, "mcap", None))
     out = Path(args.out)
-    try:
-        res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
-                                           None if rec is None else rec.wrap)
-    except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep what was flown, then stop
-        if hasattr(exc, "data"):
-            write_records(out, exc.result, exc.data, rec, memory)
-        elif rec is not None:
-            rec.abort()
-        raise
-    write_records(out, res, data, rec, memory)
+    with recording(getattr(args, "mcap", None)) as rec:
+        try:
+            res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
+                                               None if rec is None else rec.wrap)
+        except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep what was flown, then stop
+            if hasattr(exc, "data"):
+                write_records(out, exc.result, exc.data, rec, memory)
+            raise
+        write_records(out, res, data, rec, memory)
     print(verdict_line(m, res, data))
     if res.final_registration is not None:
         print(f"final registration at the last element: {res.final_registration['reason']}")

@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
-from ..mcaplog import open_recorder
+from ..mcaplog import recording
 from ..mission import load_mission
 from ..pns import mission_memory
 from ..progress import progress
@@ -23,22 +23,22 @@ from . import length_text
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
     memory = mission_memory(m, args.memory, ptr_feature(m, warn=True))
-    rec = open_recorder(getattr(args, "mcap", None))
-    n_legs, n = (2 if args.round_trip else 1), len(memory)
-    with progress("repeating", total=n_legs * n) as update:
-        state = {"at": 0}
+    with recording(getattr(args, "mcap", None)) as rec:
+        n_legs, n = (2 if args.round_trip else 1), len(memory)
+        with progress("repeating", total=n_legs * n) as update:
+            state = {"at": 0}
 
-        def tick(leg: int, index: int) -> None:
-            at = leg * n + index
-            if at != state["at"]:
-                update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, element {index}/{n - 1}")
-                state["at"] = at
+            def tick(leg: int, index: int) -> None:
+                at = leg * n + index
+                if at != state["at"]:
+                    update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, element {index}/{n - 1}")
+                    state["at"] = at
 
-        res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
-    out = Path(args.out)
-    write_json(out / "navigation.json", data)
-    if rec is not None:
-        rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
+            res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
+        out = Path(args.out)
+        write_json(out / "navigation.json", data)
+        if rec is not None:
+            rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
     scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import write_json
-from ..mcaplog import open_recorder
+from ..mcaplog import recording
 from ..mission import load_mission
 from ..pns import mission_robot, mission_world
 from ..servo import LEVEL_PX, make_target, positioning_task
@@ -22,16 +22,16 @@ def run(args) -> int:
     source = world if config == "real" else model
     img, mask = source.view(m.desired)
     target = make_target(m.settings, m.camera, img, mask, m.desired)
-    rec = open_recorder(getattr(args, "mcap", None))
-    robot = mission_robot(m, world, m.initial)
-    if rec is not None:
-        robot = rec.wrap(robot)
-    # the robot's own IMU and altimeter take the DoF they measure (the navigation's sensor holds;
-    # without either the holds do nothing)
-    res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose,
-                           level_px=LEVEL_PX)
-    if rec is not None:
-        rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
+    with recording(getattr(args, "mcap", None)) as rec:
+        robot = mission_robot(m, world, m.initial)
+        if rec is not None:
+            robot = rec.wrap(robot)
+        # the robot's own IMU and altimeter take the DoF they measure (the navigation's sensor holds;
+        # without either the holds do nothing)
+        res = positioning_task(robot, target, m.settings, "evaluation", m.desired, robot.true_pose,
+                               level_px=LEVEL_PX)
+        if rec is not None:
+            rec.finish(res.costs, [0] * len(res.costs), desired=lambda i: img)
     out = Path(args.out)
     data = res.to_json() | {"config": config, "task": str(Path(args.mission).resolve()),
                             "frame": m.frame.to_json(), **m.stamp()}
