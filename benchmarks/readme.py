@@ -1,11 +1,12 @@
-"""Regenerate the README's Results table from ``benchmarks/results/*.json``.
+"""Regenerate the README's headline results from ``benchmarks/results/*.json``.
 
     python benchmarks/readme.py          # rewrite the table in README.md
     python benchmarks/readme.py --check  # exit 1 if README.md is not what the files say
 
-The table sits between the ``<!-- results:begin -->`` and ``<!-- results:end -->`` markers; one row per
-results file (ordered by ``ORDER``, then by name), each row stating the machine, date and revision the
-figures came from.
+The tables sit between the ``<!-- results:begin -->`` and ``<!-- results:end -->`` markers: a few headline
+questions, methods as rows and figures as columns, each computed from its benchmark's rows and stating the
+machine, date and revision they came from. Every benchmark has its own page on the documentation site
+(``docs/gen_results.py``).
 """
 
 from __future__ import annotations
@@ -39,17 +40,107 @@ def _where(doc: dict) -> str:
             f"rev {doc.get('git_revision', '?')}")
 
 
+def _median(values) -> float | None:
+    values = sorted(v for v in values if v is not None)
+    return values[len(values) // 2] if values else None
+
+
+FIELD_KEYS = "bootstrap + pyramid MIND + final registration, domain_ratio 0.5"
+CROSSDATE = [("ZN (the thesis' feature)", "ZN", "ZN"), ("GZN", "GZN", "GZN"),
+             ("pyramid MIND", "pyramid MIND", "pyramid MIND"),
+             ("+ bootstrap", "bootstrap + pyramid MIND", "bootstrap + pyramid MIND"),
+             ("+ final registration (CFOG)", "bootstrap + pyramid MIND + final registration",
+              "bootstrap + pyramid MIND + final registration"),
+             ("+ domain_ratio 0.5 = the field profile", "bootstrap + pyramid MIND + final registration",
+              FIELD_KEYS),
+             ("field profile, 4 DoF", None, FIELD_KEYS + ", 4 DoF"),
+             ("field profile, 6 DoF", None, FIELD_KEYS + ", 6 DoF")]
+
+
+def crossdate_table(doc: dict) -> list[str]:
+    """Methods as rows: single tasks from a quarter view off, planned missions within 2 ground px."""
+    rows = doc["rows"]
+    meta = doc.get("meta", {})
+    w, h = meta.get("image", ["?", "?"])
+    out = [f"**A model from another date** (`bench_crossdate`: NAIP 2009 model, each later summer its "
+           f"world; {w}×{h} px at {meta.get('altitude_m', '?')} m, 2 DoF unless stated, "
+           f"{meta.get('workers', '?')} worker):", "",
+           "| method | single tasks within 2 ground px (start 1/4 view off) | missions reached within 2 "
+           "ground px | median final error | lost |", "|---|---|---|---|---|"]
+    for label, single, mission in CROSSDATE:
+        s = [r["success"] for r in rows if r.get("part") == "single" and r["method"] == single
+             and r.get("offset_fraction") == 0.25]
+        ms = [r for r in rows if r.get("part") == "mission" and r["method"] == mission]
+        if not ms:
+            continue
+        err = _median(r["final_error_m"] for r in ms)
+        out.append(f"| {label} | {f'{100 * sum(s) / len(s):.0f} %' if s else 'n/a'} | "
+                   f"{sum(bool(r['reached_2px']) for r in ms)}/{len(ms)} | "
+                   f"{'n/a' if err is None else f'{err:.1f} m'} | {sum(bool(r['lost']) for r in ms)} |")
+    return out
+
+
+def _short(text: str, n: int = 70) -> str:
+    return text if len(text) <= n else text[:n].rsplit(" ", 1)[0] + " …"
+
+
+def defaults_table(doc: dict) -> list[str]:
+    """The two profiles on the thesis-scale missions and on a mission that names no threshold."""
+    rows = doc["rows"]
+    user = next((r["mission"] for r in rows if str(r.get("mission", "")).startswith("NAIP user")), None)
+    out = ["**Which defaults** (`bench_defaults`: the seven thesis-scale missions at 160×120 and the "
+           "320×240 demo, 2 DoF unless stated, 2 workers; the NAIP mission at 160×120 names only map, "
+           "camera, DoF and goals):", "",
+           "| profile | missions and demo reached | memory images | planning + navigation | "
+           "NAIP user mission | demo final error |", "|---|---|---|---|---|---|"]
+    base = None
+    for variant in ("thesis", "field"):
+        rs = [r for r in rows if r.get("variant") == variant and r.get("segment") is None
+              and r.get("mission") not in ("domains", user)]
+        dom = [r for r in rows if r.get("variant") == variant and r.get("mission") == "domains"]
+        if not rs:
+            continue
+        secs = sum(r["planning_s"] + r.get("navigation_s", 0.0) for r in rs + dom)
+        base = base or secs
+        u = next((r for r in rows if r.get("variant") == variant and r.get("mission") == user), None)
+        demo = next((r for r in rows if r.get("variant") == variant and r.get("mission") == "demo"), None)
+        naip = ("n/a" if u is None else f"reached, {u['final_error_m']:.2f} m" if u["reached"]
+                else "not reached: " + _short(u["reason"]))
+        dem = "n/a" if demo is None else f"{demo['final_error_m'] * 1e3:.3g} mm"
+        out.append(f"| {variant} | {sum(bool(r['reached']) for r in rs)}/{len(rs)} | "
+                   f"{sum(r['memory'] for r in rs)} | {secs:.0f} s ({secs / base:.2f}x) | {naip} | {dem} |")
+    return out
+
+
+def thesis_table(doc: dict) -> list[str]:
+    """bench_planning's first mission beside the thesis' figures, each side's image, DoF and workers."""
+    thesis = doc.get("meta", {}).get("thesis")
+    ours = doc["rows"][0] if doc["rows"] else None
+    if not thesis or not ours:
+        return []
+    return ["**Against the thesis** (`bench_planning`: a 500 m mission at 150 m over a 4 × 3 km aerial "
+            "texture, kinggraph-2):", "",
+            "| who | image | DoF | workers | lattice nodes | memory images | planning time |",
+            "|---|---|---|---|---|---|---|",
+            f"| thesis | {thesis['image'].replace('x', '×')} | {thesis['dof']} | {thesis['workers']} | "
+            f"{thesis['nodes']} | {thesis['memory']} | {thesis['planning_s']:.1f} s |",
+            f"| servonav | {ours['image'].replace('x', '×')} | {ours['dof']} | {ours['workers']} | "
+            f"{ours['nodes']} | {ours['memory']} | {ours['planning_s']:.1f} s |"]
+
+
 def table(docs: list[dict]) -> str:
+    by = {d["name"]: d for d in docs}
     lines = [BEGIN,
              "<!-- generated by `python benchmarks/readme.py` from benchmarks/results/*.json; "
-             "do not edit by hand -->",
-             "",
-             "| benchmark | what it shows | measured | run on |",
-             "|---|---|---|---|"]
-    for d in docs:
-        lines.append(f"| `{d['name']}` | {d['what']} | {d['summary']} | {_where(d)} |")
-    if not docs:
-        lines.append("| (none yet) | | | |")
+             "do not edit by hand -->", ""]
+    for name, make in (("bench_defaults", defaults_table), ("bench_crossdate", crossdate_table),
+                       ("bench_planning", thesis_table)):
+        if name in by:
+            part = make(by[name])
+            if part:
+                lines += part + ["", f"<sub>{_where(by[name])}</sub>", ""]
+    lines.append(f"{len(docs)} benchmark{'' if len(docs) == 1 else 's'} in all, each with its page of tables "
+                 "and plots on the documentation site (Results).")
     lines += ["", END]
     return "\n".join(lines)
 

@@ -1,7 +1,8 @@
 """Mission-file validation: every bad input is refused before any work with one line naming the file,
 the key and the reason (exit code 2, no traceback); GeoTIFF textures carry their own GSD.
 
-``python tests/test_mission.py`` prints the README's "bad input -> message" table from real runs.
+``python tests/test_mission.py`` rewrites the "bad input -> message" table of the error catalogue
+(``docs/reference/errors.md``, between its ``errors:begin`` and ``errors:end`` markers) from real runs.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import numpy as np
 import pytest
 
 from servonav.cli import main
+from servonav.io import write_bytes_atomic
 from servonav.mission import MissionError, load_mission
 from servonav.scene import PlanarScene, read_texture
 from servonav.synth import aerial_texture
@@ -327,8 +329,12 @@ def test_naip_geotiff_reads_its_gsd():
     assert grey.ndim == 2 and grey.shape[0] > 100 and gsd == pytest.approx(5.0, rel=0.05)
 
 
-def readme_table() -> str:
-    """The README's table, from real runs of ``servonav navigate`` on each bad input."""
+ERRORS_PAGE = Path(__file__).resolve().parents[1] / "docs" / "reference" / "errors.md"
+BEGIN, END = "<!-- errors:begin -->", "<!-- errors:end -->"
+
+
+def errors_table() -> str:
+    """The error catalogue's table, from real runs of ``servonav navigate`` on each bad input."""
     import tempfile
 
     rows = ["| bad input | message (`servonav navigate mission.toml ...` unless said, exit code 2) |",
@@ -376,7 +382,7 @@ def SURFACE_CASES(folder: Path) -> list[tuple[str, list[str]]]:
 
 
 def _row(folder: Path, what: str, args: list[str]) -> str:
-    """The README row of the command line ``args`` run in ``folder`` (in this process)."""
+    """The table row of the command line ``args`` run in ``folder`` (in this process)."""
     import contextlib
     import io
     import os
@@ -393,10 +399,20 @@ def _row(folder: Path, what: str, args: list[str]) -> str:
     finally:
         os.chdir(cwd)
     assert rc == 2, err.getvalue()
-    msg = err.getvalue().strip().replace("|", "\\|")
+    msg = err.getvalue().strip()
     for where in {str(folder.resolve()), str(folder)}:
         msg = msg.replace(where, "/path/to")
-    return f"| {what} | `{msg}` |"
+    return f"| {what} | {_code(msg)} |"
+
+
+def _code(text: str) -> str:
+    """``text`` as code in a table cell: a code span, or where it holds a "|" (which ends a cell on
+    GitHub, and whose escape a code span shows on the site) an HTML ``<code>`` with the bar as &#124;."""
+    import html
+
+    if "|" not in text:
+        return f"`{text}`"
+    return "<code>" + html.escape(text, quote=False).replace("|", "&#124;") + "</code>"
 
 
 def test_local_xy_goals_are_nadir_views_with_their_yaw(tmp_path):
@@ -430,11 +446,27 @@ def test_local_xy_goals_are_nadir_views_with_their_yaw(tmp_path):
         assert exc.value.key.startswith("goals[1]")
 
 
-def test_readme_table_is_what_the_commands_say():
-    """The README's bad-input table is this file's real runs (``python tests/test_mission.py``)."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    assert readme_table() in readme, "README bad-input table is stale: run python tests/test_mission.py"
+def with_table(page: str, table: str) -> str:
+    """``page`` with ``table`` between its markers (each marker once, ``BEGIN`` first)."""
+    head, sep, rest = page.partition(BEGIN)
+    _, end, tail = rest.partition(END)
+    assert sep and end and BEGIN not in tail, f"{ERRORS_PAGE}: needs one {BEGIN} and one {END} after it"
+    return f"{head}{BEGIN}\n{table}\n{END}{tail}"
+
+
+def write_errors_page() -> Path:
+    """Rewrite the table of ``docs/reference/errors.md`` from real runs (atomically: the page is the old
+    one or the new one at every moment)."""
+    page = with_table(ERRORS_PAGE.read_text(encoding="utf-8"), errors_table())
+    return write_bytes_atomic(ERRORS_PAGE, page.encode("utf-8"))
+
+
+def test_error_catalogue_is_what_the_commands_say():
+    """The error catalogue's bad-input table is this file's real runs (``python tests/test_mission.py``)."""
+    page = ERRORS_PAGE.read_text(encoding="utf-8")
+    assert with_table(page, errors_table()) == page, \
+        "docs/reference/errors.md: the bad-input table is stale: run python tests/test_mission.py"
 
 
 if __name__ == "__main__":
-    print(readme_table())
+    print(f"wrote {write_errors_page()}")

@@ -41,8 +41,14 @@ def test_save_and_render_round_trip(tmp_path, monkeypatch):
     results.save("bench_x", [{"n": np.int64(3), "t": np.float32(0.5)}], summary="3 in 0.5 s", what="a test")
     doc = json.loads((tmp_path / "bench_x.json").read_text())
     assert doc["rows"] == [{"n": 3, "t": 0.5}] and doc["machine"]["cpus"] >= 1
+    thesis = {"nodes": 1369, "memory": 37, "planning_s": 145.1, "image": "640x512", "dof": 2, "workers": 1}
+    results.save("bench_planning", [{"nodes": np.int64(1369), "memory": 37, "planning_s": 1.25,
+                                     "image": "320x240", "dof": 2, "workers": 2}],
+                 summary="37 images", what="planning", meta={"thesis": thesis})
     out = readme.render(f"intro\n{readme.BEGIN}\nold\n{readme.END}\ntail\n", readme.load_results(tmp_path))
-    assert "| `bench_x` | a test | 3 in 0.5 s |" in out
+    assert "| thesis | 640×512 | 2 | 1 | 1369 | 37 | 145.1 s |" in out
+    assert "| servonav | 320×240 | 2 | 2 | 1369 | 37 | 1.2 s |" in out
+    assert "2 benchmarks in all" in out
     assert out.startswith("intro\n") and out.endswith("tail\n")
     assert "old" not in out
     with pytest.raises(ValueError):

@@ -231,7 +231,7 @@ def test_a_lost_alarm_gets_one_recovery_by_the_bootstrap(shipped_scene):
     start = poses[0].copy()
     start[:2, 3] += (0.047, 0.047)
     plain = run(start, False)
-    assert not plain.completed and "element 0/2: lost" in plain.reason and not plain.recoveries
+    assert not plain.completed and "element 0 of 0–2: lost" in plain.reason and not plain.recoveries
     res = run(start, True)
     assert res.completed and res.final_position_error < 1e-3
     assert len(res.recoveries) == 1 and res.recoveries[0].startswith("element 0: lost")

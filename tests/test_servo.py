@@ -97,3 +97,55 @@ def test_visp_photometric_scenario():
     r = ours("zn")
     assert r["converged"] and r["iterations"] <= 250
     assert r["position_error_m"] < 5e-4 and r["rotation_error_rad"] < 5e-4
+
+
+# Each stopping criterion of the loop, pinned: the outcome it gives and the iteration it fires at,
+# with the others out of the way.
+def test_evaluation_criterion_needs_every_angle_within_eps_o(scene, camera):
+    """At the goal's position, but 0.02 rad off in yaw, which a 2-DoF task does not control: the
+    evaluation criterion (ε_d and each of the three angles under ε_o) never holds; the task stalls."""
+    goal = nadir(0.0, 0.0, 0.25)
+    start = goal @ pose_to_matrix(np.array([0, 0, 0, 0, 0, 0.02]))
+    res = run(scene, camera, start, goal, eps_t=60)
+    assert res.outcome is not Outcome.CONVERGED and not res.converged, res.reason
+    assert res.position_error < 1e-3  # the position alone would have passed ε_d
+
+
+def test_false_convergence_fires_where_the_command_crawls_far_from_the_goal(scene, camera):
+    """A gain so low that ‖u‖ is under 3 ε_v while the step is under a fifth of the 1 cm still to
+    go: with the planner's rule on, the task fails at its first iteration as a false convergence;
+    without it, it crawls on."""
+    goal = nadir(0.0, 0.0, 0.25)
+    start = nadir(0.01, 0.0, 0.25)
+    res = run(scene, camera, start, goal, gain=0.01, eps_v=1e-3, false_convergence=True, eps_t=50)
+    assert res.outcome is Outcome.FALSE_CONVERGENCE and res.iterations == 1, (res.outcome, res.reason)
+    off = run(scene, camera, start, goal, gain=0.01, eps_v=1e-3, false_convergence=False, eps_t=50)
+    assert off.outcome is not Outcome.FALSE_CONVERGENCE and off.iterations > 1
+
+
+def test_stall_fires_after_five_still_iterations(scene, camera):
+    """A command that moves the camera less than a hundredth of ε_d per iteration, far from the goal:
+    the task stops as stalled after 5 such iterations, not at its budget."""
+    goal = nadir(0.0, 0.0, 0.25)
+    res = run(scene, camera, nadir(0.01, 0.0, 0.25), goal, gain=1e-6, eps_t=200)
+    assert res.outcome is Outcome.STALLED and res.iterations == 5, (res.outcome, res.iterations)
+    assert "stalled" in res.reason and "mm from the goal" in res.reason
+
+
+def test_divergence_fires_after_patience_rising_costs(scene, camera):
+    """A command of the wrong sign (a negative gain is refused, so a robot that inverts it): the
+    cost rises every iteration and the task stops as diverged after ``patience`` of them."""
+    goal = nadir(0.0, 0.0, 0.25)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), eps_o=1e-3, patience=4, eps_t=200,
+                            gain=0.2)
+    view = lambda M: render(scene, camera, M)  # noqa: E731
+    target = make_target(st, camera, *view(goal), goal)
+
+    class Inverted(KinematicRobot):
+        def command(self, twist, dt):
+            super().command(-np.asarray(twist), dt)
+
+    robot = Inverted(view, nadir(0.004, 0.0, 0.25))
+    res = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose)
+    assert res.outcome is Outcome.DIVERGED, (res.outcome, res.reason)
+    assert res.iterations <= 4 + 2 and "4 iterations in a row" in res.reason

@@ -22,8 +22,8 @@ Features of a grey image ``I`` (``(height, width)`` float32, NaN = no data):
   inversion keeps the channels), Gaussian-smoothed over ``sigma`` pixels and with ``[1, 2, 1] / 4``
   across neighbouring orientations, then each pixel's channels divided by their norm; ZN-normalised
   as ``mind``. It describes where the edges run and which way, not how they look. As a registration
-  descriptor across dates it locates a view best of the features here (NAIP, 180 views of 2009
-  against later summers, from the goal: within 2 pixels 94 % against MIND's 87 %), which is what the
+  descriptor across dates it locates a view best of the features here (bench_crossdate's place and
+  registration questions, NAIP 2009 against later summers), which is what the
   positioning task's final registration uses it for (:mod:`servonav.servo`); its channels are second
   derivatives of the image for a servo's interaction matrix, which narrows its basin, so it is not
   the servo's feature of choice.
@@ -134,11 +134,15 @@ def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     ``V`` is kept within [1e-3, 1e3] times its mean over the image, so that a flat area (``V`` near 0:
     noise only) does not turn its noise into full-contrast structure. The channels are then smoothed
     by the same Gaussian: their image gradients, of which the interaction matrix is made, hold over a
-    wider basin (on the NAIP series, single tasks from a quarter of the view: 78 % → 83 %).
+    wider basin (bench_crossdate's single tasks from a quarter of the view).
     """
     filled = np.where(mask, image, 0.0).astype(np.float32)
-    d = np.stack([cv2.GaussianBlur((filled - _shifted(filled, du, dv)) ** 2, (0, 0), sigma)
-                  for du, dv in MIND_OFFSETS])
+    h, w = filled.shape
+    padded = np.pad(filled, 1, mode="edge")  # the offsets are one pixel: the edge replicated once
+    d = np.empty((MIND_CHANNELS, h, w), np.float32)
+    for i, (du, dv) in enumerate(MIND_OFFSETS):  # in place: the arithmetic of the textbook form
+        diff = filled - padded[1 + dv:1 + dv + h, 1 + du:1 + du + w]
+        cv2.GaussianBlur(np.multiply(diff, diff, out=diff), (0, 0), sigma, dst=d[i])
     v = d.mean(axis=0)
     valid = mask.copy()
     if not mask.all():
@@ -146,10 +150,16 @@ def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
         valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
     ref = float(v[valid].mean()) if valid.any() else 0.0
     v = np.clip(v, 1e-3 * ref + 1e-12, 1e3 * ref + 1e-12)
-    out = np.exp(-(d - d.min(axis=0, keepdims=True)) / v[None])  # max over the channels = 1
-    out = np.stack([cv2.GaussianBlur(c, (0, 0), sigma) for c in out])  # smooth for its gradients
-    out[:, ~valid] = 0.0
-    return out.astype(np.float32), valid
+    np.subtract(d, d.min(axis=0, keepdims=True), out=d)
+    np.negative(d, out=d)
+    np.divide(d, v[None], out=d)
+    np.exp(d, out=d)  # max over the channels = 1
+    out = np.empty_like(d)
+    for i in range(MIND_CHANNELS):  # smooth for its gradients
+        cv2.GaussianBlur(d[i], (0, 0), sigma, dst=out[i])
+    if not valid.all():
+        out[:, ~valid] = 0.0
+    return out, valid
 
 
 CFOG_PRESMOOTH = 0.8  # Gaussian σ [px] before the gradients (the image's noise, not its structure)

@@ -213,6 +213,11 @@ class McapRecorder:
         self._tmp.replace(self.path)
         return dict(self.counts)
 
+    def written(self) -> str:
+        """The line a command prints for its finished log: messages and the topics that carry them."""
+        used = {t: c for t, c in self.counts.items() if c}
+        return f"wrote {self.path} ({sum(used.values())} messages on {len(used)} topics: {', '.join(used)})"
+
 
 class _RecordingRobot:
     def __init__(self, robot, rec: McapRecorder, truth) -> None:

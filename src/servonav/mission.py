@@ -82,10 +82,19 @@ def _check_rects(rects: list[Rect]) -> list[Rect]:
 
 
 class SceneTable(_Strict):
-    texture: str
-    size_m: tuple[Positive, Positive] | None = None
-    gsd_m: Positive | None = None
-    textureless: list[Rect] = []
+    texture: str = Field(
+        description="image file of the model the plan renders, relative to the mission file: PNG, JPEG or "
+        "TIFF with size_m or gsd_m (the picture centred on the origin), or a GeoTIFF without them (its CRS, "
+        "transform and no-data are read; the local frame's origin is the raster's centre, X east, Y north)")
+    size_m: tuple[Positive, Positive] | None = Field(
+        None, description="the texture's extent on the ground, width × height (or gsd_m)",
+        json_schema_extra={"unit": "m"})
+    gsd_m: Positive | None = Field(
+        None, description="ground sampling distance: the ground size of one texture pixel (or size_m)",
+        json_schema_extra={"unit": "m"})
+    textureless: list[Rect] = Field(
+        [], description="rectangles [x0, y0, x1, y1] of the local frame made uniform: no texture there",
+        json_schema_extra={"unit": "m"})
 
     _rects = field_validator("textureless")(_check_rects)
 
@@ -99,10 +108,16 @@ class SceneTable(_Strict):
 class OccluderTable(_Strict):
     """A moving uniform patch (a 'pedestrian') crossing the view, in world metres."""
 
-    size_m: tuple[Positive, Positive] = (0.5, 0.5)
-    start: tuple[Finite, Finite] = (0.0, 0.0)
-    velocity: tuple[Finite, Finite] = (0.0, 0.0)  # m/s on the ground
-    value: Annotated[float, Field(ge=0, le=255), NotBool] = 0.0
+    size_m: tuple[Positive, Positive] = Field(
+        (0.5, 0.5), description="the patch's size on the ground, width × height",
+        json_schema_extra={"unit": "m"})
+    start: tuple[Finite, Finite] = Field(
+        (0.0, 0.0), description="the patch's centre [x, y] when the run starts",
+        json_schema_extra={"unit": "m"})
+    velocity: tuple[Finite, Finite] = Field(
+        (0.0, 0.0), description="its velocity on the ground", json_schema_extra={"unit": "m/s"})
+    value: Annotated[float, Field(ge=0, le=255), NotBool] = Field(
+        0.0, description="its uniform grey level", json_schema_extra={"unit": "grey levels"})
 
 
 Intensity = Annotated[float, Field(ge=0, le=2, allow_inf_nan=False), NotBool]
@@ -112,12 +127,15 @@ class LightingTable(_Strict):
     """``[world] lighting`` of the MuJoCo worlds (meanings in
     :class:`servonav.worlds.mujoco_common.Lighting`; intensities are fractions of full white)."""
 
-    ambient: Intensity = 0.3
-    diffuse: Intensity = 0.7
-    specular: Intensity = 0.0
-    direction: tuple[Finite, Finite, Finite] = (0.0, 0.0, -1.0)  # world frame, towards the ground
-    headlight: Intensity = 0.0
-    shadows: bool = False
+    ambient: Intensity = Field(0.3, description="ambient light, a fraction of full white")
+    diffuse: Intensity = Field(0.7, description="diffuse light: a pixel's grey level is texture × (ambient "
+                               "+ diffuse × max(0, n·l)) + the specular term, clipped")
+    specular: Intensity = Field(0.0, description="specular light")
+    direction: tuple[Finite, Finite, Finite] = Field(
+        (0.0, 0.0, -1.0), description="the light's direction [x, y, z] in the world frame, towards the "
+        "ground (z < 0); normalised")
+    headlight: Intensity = Field(0.0, description="MuJoCo's camera-attached light")
+    shadows: bool = Field(False, description="the light casts shadows")
 
     @field_validator("direction")
     @classmethod
@@ -127,41 +145,85 @@ class LightingTable(_Strict):
         return d
 
 
+ROBOTS = ("kinematic", "quadrotor", "mujoco-arm", "mujoco-drone")
+
+
 class WorldTable(_Strict):
-    texture: str | None = None
-    size_m: tuple[Positive, Positive] | None = None
-    gsd_m: Positive | None = None
-    gain: Positive = 1.0
-    offset: Finite = 0.0
-    gamma: Positive = 1.0
-    noise_std: NonNegative = 0.0
-    blur_sigma: NonNegative = 0.0
-    textureless: list[Rect] = []
-    robot: str = "kinematic"
-    seed: Annotated[int, Field(strict=True, ge=0, le=SEED_MAX)] = 0
-    drop_rate: Annotated[float, Field(ge=0, lt=1), NotBool] = 0.0
-    occluders: list[OccluderTable] = []
-    reach_m: Positive | None = None  # kinematic arm workspace: radius around base
-    base: tuple[Finite, Finite, Finite] | None = None
-    tilt_limit_rad: Positive | None = None  # kinematic arm wrist range: max optical-axis tilt from nadir
-    imu_std_deg: NonNegative | None = None  # an IMU reads gravity to this σ per axis (deg)
-    altimeter_std_m: NonNegative | None = None  # an altimeter reads the height to this σ (m)
-    latency_s: NonNegative | None = None
-    latency_std_s: NonNegative | None = None
-    wind_std: NonNegative | None = None
-    lighting: LightingTable = LightingTable()
-    joint_limits: dict[str, tuple[Finite, Finite]] = {}  # mujoco-arm: tightened joint ranges (rad)
-    gimbal: bool = True  # mujoco-drone: roll/pitch-stabilized camera
-    derotate: bool = False  # mujoco-drone, gimbal = false: warp frames to the level attitude (IMU)
+    texture: str | None = Field(
+        None, description="the world's image, relative to the mission file: another date or sensor of the "
+        "place (absent: the scene's texture, with the changes below); a GeoTIFF is placed by its own "
+        "georeference (another extent, pixel size or CRS)")
+    size_m: tuple[Positive, Positive] | None = Field(
+        None, description="the world texture's extent, width × height (absent: the scene's for a plain "
+        "picture), centred on the scene", json_schema_extra={"unit": "m"})
+    gsd_m: Positive | None = Field(
+        None, description="the world texture's ground sampling distance (or size_m)",
+        json_schema_extra={"unit": "m"})
+    gain: Positive = Field(1.0, description="photometric change: I' = 255 ((gain I + offset) / 255)^gamma, "
+                           "clipped to [0, 255]")
+    offset: Finite = Field(0.0, description="the offset of that change",
+                           json_schema_extra={"unit": "grey levels"})
+    gamma: Positive = Field(1.0, description="the gamma of that change")
+    noise_std: NonNegative = Field(0.0, description="σ of the additive Gaussian sensor noise",
+                                   json_schema_extra={"unit": "grey levels"})
+    blur_sigma: NonNegative = Field(0.0, description="σ of the optical (Gaussian) blur",
+                                    json_schema_extra={"unit": "px"})
+    textureless: list[Rect] = Field(
+        [], description="rectangles [x0, y0, x1, y1] of the local frame made uniform in the world",
+        json_schema_extra={"unit": "m"})
+    robot: str = Field(
+        "kinematic", description='the robot that carries the camera: "kinematic" (executes each command '
+        'exactly), "quadrotor" (the thesis\' Bebop 2 model: 4 DoF, attitude-driven, late images, drift), '
+        '"mujoco-arm" or "mujoco-drone" (MuJoCo, pip install servonav[mujoco])',
+        json_schema_extra={"enum": list(ROBOTS)})
+    seed: Annotated[int, Field(strict=True, ge=0, le=SEED_MAX)] = Field(
+        0, description="seed of the world's noise, dropped frames, latency, drift and gusts")
+    drop_rate: Annotated[float, Field(ge=0, lt=1), NotBool] = Field(
+        0.0, description="probability that a frame is dropped")
+    occluders: list[OccluderTable] = Field([], description="moving uniform patches crossing the view")
+    reach_m: Positive | None = Field(None, description="kinematic arm workspace: radius around base",
+                                     json_schema_extra={"unit": "m"})
+    base: tuple[Finite, Finite, Finite] | None = Field(
+        None, description="the arm's base [x, y, z] in the world frame (mujoco-arm, absent: placed to reach "
+        "every goal)", json_schema_extra={"unit": "m"})
+    tilt_limit_rad: Positive | None = Field(
+        None, description="kinematic arm wrist range: max optical-axis tilt from nadir",
+        json_schema_extra={"unit": "rad"})
+    imu_std_deg: NonNegative | None = Field(
+        None, description="the robot has an IMU reading gravity to this σ per axis: the attitude hold then "
+        "levels by it rather than by the navigation's odometry from the start; with an altimeter too, each "
+        "6-DoF task starts levelled and at its target's height and servoes x, y and yaw only",
+        json_schema_extra={"unit": "deg"})
+    altimeter_std_m: NonNegative | None = Field(
+        None, description="the robot has an altimeter reading the camera's height over the model's datum to "
+        "this σ: the altitude hold then brings each task to its target's height and servoes it without vz "
+        "(in navigate, fly and a lone servonav servo task: servo.json levelled, held_height, dof)",
+        json_schema_extra={"unit": "m"})
+    latency_s: NonNegative | None = Field(
+        None, description="image latency: each frame shows the pose of this long before (absent: none; the "
+        "quadrotor: the thesis' 183.9 ms)", json_schema_extra={"unit": "s"})
+    latency_std_s: NonNegative | None = Field(
+        None, description="σ of the latency (absent: 0; the quadrotor with its default latency: the "
+        "thesis' 11.3 ms)", json_schema_extra={"unit": "s"})
+    wind_std: NonNegative | None = Field(
+        None, description="σ of the gusts (a fast Ornstein-Uhlenbeck velocity, 1 s correlation; the hover "
+        "drift is a tenth of it)", json_schema_extra={"unit": "m/s"})
+    lighting: LightingTable = Field(LightingTable(), description="the MuJoCo worlds' light")
+    joint_limits: dict[str, tuple[Finite, Finite]] = Field(
+        {}, description="tightened joint ranges: joint name = [lower, upper]",
+        json_schema_extra={"unit": "rad"})
+    gimbal: bool = Field(True, description="the camera is on a roll/pitch-stabilized gimbal (false: fixed to "
+                         "the body)")
+    derotate: bool = Field(False, description="with gimbal = false: warp each frame to the level attitude "
+                           "(by the IMU)")
 
     _rects = field_validator("textureless")(_check_rects)
 
     @field_validator("robot")
     @classmethod
     def _robot(cls, v: str) -> str:
-        known = ("kinematic", "quadrotor", "mujoco-arm", "mujoco-drone")
-        if v not in known:
-            raise ValueError(f"unknown robot {v!r}; expected one of {', '.join(known)}")
+        if v not in ROBOTS:
+            raise ValueError(f"unknown robot {v!r}; expected one of {', '.join(ROBOTS)}")
         return v
 
     @model_validator(mode="after")
@@ -184,14 +246,22 @@ ROBOT_KEYS = {"reach_m": ("kinematic",), "tilt_limit_rad": ("kinematic",),
 
 
 class CameraTable(_Strict):
-    width: Annotated[int, Field(strict=True, gt=0, le=8192)]
-    height: Annotated[int, Field(strict=True, gt=0, le=8192)]
-    fx: Positive | None = None
-    fy: Positive | None = None
-    cx: Finite | None = None
-    cy: Finite | None = None
-    focal_mm: Positive | None = None
-    pixel_um: Positive | None = None
+    width: Annotated[int, Field(strict=True, gt=0, le=8192)] = Field(
+        description="image width", json_schema_extra={"unit": "px"})
+    height: Annotated[int, Field(strict=True, gt=0, le=8192)] = Field(
+        description="image height", json_schema_extra={"unit": "px"})
+    fx: Positive | None = Field(None, description="horizontal focal length (or focal_mm and pixel_um)",
+                                json_schema_extra={"unit": "px"})
+    fy: Positive | None = Field(None, description="vertical focal length (absent: fx)",
+                                json_schema_extra={"unit": "px"})
+    cx: Finite | None = Field(None, description="principal point's column (absent: the image centre, "
+                              "(width - 1) / 2)", json_schema_extra={"unit": "px"})
+    cy: Finite | None = Field(None, description="principal point's row (absent: (height - 1) / 2)",
+                              json_schema_extra={"unit": "px"})
+    focal_mm: Positive | None = Field(None, description="lens focal length, instead of fx and fy: fx = fy = "
+                                      "focal_mm / pixel_um", json_schema_extra={"unit": "mm"})
+    pixel_um: Positive | None = Field(None, description="pixel pitch (square pixels), with focal_mm",
+                                      json_schema_extra={"unit": "µm"})
 
     @model_validator(mode="after")
     def _focal(self):
@@ -219,39 +289,93 @@ _PLAN = PlanParams()  # and those of [planning]
 
 class ServoTable(_Strict):
     """The ``[servo]`` table; :meth:`to_settings` builds the :class:`~servonav.servo.ServoSettings`
-    (units and meanings there; its defaults are these)."""
+    (units and meanings there; its defaults are these). A threshold (``eps_d``, ``eps_o``, ``eps_v``,
+    ``goal_tolerance``) is a number in the SI unit or a string with a unit ("0.2 px", "5 cm"); None: the
+    profile's (:mod:`servonav.profiles`: the thesis' constant, or derived from the view)."""
 
-    feature: Literal["luminance", "zn", "gzn", "mind", "cfog"] = _SERVO.feature.kind
-    sigma: Annotated[float, Field(gt=0, le=8192, allow_inf_nan=False), NotBool] = \
-        _SERVO.feature.sigma  # GZN Gaussian σ, MIND patch σ, CFOG smoothing σ [px]
-    law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = _SERVO.law
-    gain: Positive = _SERVO.gain  # λ [1/s]
-    mu: NonNegative = _SERVO.mu  # LM damping [dimensionless]
-    mu_switch: Count | None = _SERVO.mu_switch  # LM: iterations before mu_final
-    mu_final: NonNegative = _SERVO.mu_final
-    dof: Int | list[str] = len(_SERVO.dof)  # a count or DoF names
-    # The thresholds: a number in the SI unit or a string with a unit ("0.2 px", "5 cm"); None: the
-    # profile's (servonav.profiles: the thesis' constant, or derived from the view)
-    eps_d: Length | None = None  # final position error [m]
-    eps_o: Angle | None = None  # each final rotation error [rad]
-    eps_t: Annotated[int, Field(strict=True, gt=0)] = _SERVO.eps_t  # iterations per task
-    eps_v: Speed | None = None  # ‖u‖ threshold, Eq. 4.5: unweighted norm of (v [m/s], ω [rad/s])
-    goal_tolerance: Length | None = None  # a navigation reached its goal within it [m]
-    dt: Positive = _SERVO.dt  # [s] per iteration
-    depth: Literal["plane", "constant"] = _SERVO.depth
-    constant_z: Positive | None = _SERVO.constant_z  # [m]
-    switching: Literal["velocity", "error", "cost", "blend"] = "velocity"  # memory access (navigation)
-    robust: Literal["none", "huber", "tukey"] = _SERVO.robust  # M-estimator in the control law (IRLS)
-    robust_c: Positive | None = _SERVO.robust_c  # its tuning constant [MAD units]
-    levels: Annotated[int, Field(strict=True, ge=1, le=8)] = _SERVO.levels  # coarse to fine: pyramid levels
-    bootstrap: bool = _SERVO.bootstrap  # one gated global registration when a task starts
-    bootstrap_psr: Positive = _SERVO.bootstrap_psr  # its least peak-to-sidelobe ratio [dimensionless]
-    # one registration when a task ends on ‖u‖ < ε_v, by this feature, and its largest shift [px]
-    final_registration: Literal["none", "zn", "gzn", "mind", "cfog"] = _SERVO.final_registration
-    final_registration_px: Positive = _SERVO.final_registration_px
-    # a final registration beyond that, within the bootstrap's bound, restarts the task from where it
-    # puts the robot (on trial: servo.py's module doc)
-    final_registration_restart: bool = _SERVO.final_registration_restart
+    feature: Literal["luminance", "zn", "gzn", "mind", "cfog"] = Field(
+        _SERVO.feature.kind, description='the photometric feature: "luminance" (grey levels), "zn" '
+        '(zero-mean, unit-std luminance: the thesis), "gzn" (ZN of a Gaussian-smoothed image: PT&R), '
+        '"mind" (modality independent neighbourhood descriptor: 8 channels per pixel, the shape of the '
+        'local structure, invariant to local contrast changes and inversions; for a model from another '
+        'date or sensor), "cfog" (channel features of orientated gradients: 9 channels, where the edges '
+        'run; a narrower basin than MIND\'s, the final registration\'s descriptor)')
+    sigma: Annotated[float, Field(gt=0, le=8192, allow_inf_nan=False), NotBool] = Field(
+        _SERVO.feature.sigma, description="the feature's Gaussian σ: GZN smoothing, MIND patch, CFOG "
+        "smoothing (luminance and ZN do not read it); at most the image's larger side",
+        json_schema_extra={"unit": "px"})
+    law: Literal["gauss-newton", "levenberg-marquardt", "gradient"] = Field(
+        _SERVO.law, description='the control law: "gauss-newton" (u = -λ L⁺ e), "levenberg-marquardt" '
+        '(damped by mu), "gradient"')
+    gain: Positive = Field(_SERVO.gain, description="λ of the control law", json_schema_extra={"unit": "1/s"})
+    mu: NonNegative = Field(_SERVO.mu, description="Levenberg–Marquardt damping, relative to diag(LᵀL)")
+    mu_switch: Count | None = Field(
+        _SERVO.mu_switch, description="Levenberg–Marquardt: mu_final after this many iterations (ViSP's "
+        "schedule; absent: mu throughout)", json_schema_extra={"unit": "iterations"})
+    mu_final: NonNegative = Field(_SERVO.mu_final, description="the damping after mu_switch iterations")
+    dof: Int | list[str] = Field(
+        len(_SERVO.dof), description="the controlled DoF of the camera-frame twist: a count (1 = vx, 2 = "
+        "vx vy, 3 = vx vy vz, 4 = vx vy vz wz, 6 = all) or a list of names among vx, vy, vz, wx, wy, wz")
+    eps_d: Length | None = Field(
+        None, description="evaluation criterion ε_d: the final position error (Euclidean, world frame) "
+        "under which a task converged", json_schema_extra={"unit": "m"})
+    eps_o: Angle | None = Field(
+        None, description="evaluation criterion ε_o: each final rotation error |θu_i| under which a task "
+        "converged", json_schema_extra={"unit": "rad"})
+    eps_t: Annotated[int, Field(strict=True, gt=0)] = Field(
+        _SERVO.eps_t, description="ε_t: the iteration bound of one positioning task",
+        json_schema_extra={"unit": "iterations"})
+    eps_v: Speed | None = Field(
+        None, description="navigability criterion ε_v (Eq. 4.5) on ‖u‖, the unweighted norm of the twist "
+        "(v [m/s], ω [rad/s]): a task stops below it, and a navigation switches to the next memory image "
+        '(switching = "velocity")', json_schema_extra={"unit": "m/s"})
+    goal_tolerance: Length | None = Field(
+        None, description="a navigation reached its goal when it completed the memory and its final true "
+        "position is within this distance of the last goal", json_schema_extra={"unit": "m"})
+    dt: Positive = Field(_SERVO.dt, description="the time the robot integrates each command for: seconds "
+                         "per servo iteration", json_schema_extra={"unit": "s"})
+    depth: Literal["plane", "constant"] = Field(
+        _SERVO.depth, description='the interaction matrix\'s depth: "plane" (the exact per-pixel depth of '
+        'the plane at the desired pose) or "constant" (constant_z)')
+    constant_z: Positive | None = Field(
+        _SERVO.constant_z, description='depth = "constant": that depth (absent: the camera\'s height at the '
+        'desired pose, or 1 m)', json_schema_extra={"unit": "m"})
+    switching: Literal["velocity", "error", "cost", "blend"] = Field(
+        "velocity", description='memory access in navigation: "velocity" (the thesis: ‖u‖ < ε_v), "error" '
+        '(PT&R: cost < ptr.eps_e), "cost" or "blend" (a look-ahead switch, without stopping); the command '
+        "line's --switching overrides it")
+    robust: Literal["none", "huber", "tukey"] = Field(
+        _SERVO.robust, description='M-estimator on the photometric error in the control law: "none", '
+        '"huber" or "tukey" (IRLS, one reweighting per iteration)')
+    robust_c: Positive | None = Field(
+        _SERVO.robust_c, description="the M-estimator's tuning constant (absent: 1.345 Huber, 4.685 Tukey)",
+        json_schema_extra={"unit": "MAD units"})
+    levels: Annotated[int, Field(strict=True, ge=1, le=8)] = Field(
+        _SERVO.levels, description="coarse to fine: Gaussian-pyramid levels of the feature in the one servo "
+        "loop (1 = the plain feature); a level hands over to the finer one when its command fell to a "
+        "tenth of its largest, its cost stopped falling for 3 images or it ran ε_t / levels iterations; "
+        "the coarse levels servo the task's DoF less roll and pitch, the finest level every DoF")
+    bootstrap: bool = Field(
+        _SERVO.bootstrap, description="one gated global registration when a task starts (the shift that "
+        "maximises the correlation of the servo's own feature; with vz and wz also yaw and scale), applied "
+        "as one twist only if its peak-to-sidelobe ratio reaches bootstrap_psr, the displacement is within "
+        "the memory spacing and the registered images match better; in navigation it also gives a lost "
+        "alarm one recovery per element")
+    bootstrap_psr: Positive = Field(
+        _SERVO.bootstrap_psr, description="the bootstrap's least peak-to-sidelobe ratio (4: the 95th "
+        "percentile of the ratio between unrelated views)")
+    final_registration: Literal["none", "zn", "gzn", "mind", "cfog"] = Field(
+        _SERVO.final_registration, description='beyond the thesis: when a task ends on ‖u‖ < ε_v, one '
+        'registration of the last image against the desired one by this feature ("none": off), applied as '
+        "one translation when its shift is at most final_registration_px (servonav servo judges its task "
+        "on the true pose, so it does nothing there)")
+    final_registration_px: Positive = Field(
+        _SERVO.final_registration_px, description="the final registration's largest shift applied",
+        json_schema_extra={"unit": "px"})
+    final_registration_restart: bool = Field(
+        _SERVO.final_registration_restart, description="beyond the thesis: a final registration beyond "
+        "final_registration_px but within the bootstrap's bound moves the robot by it and the task servoes "
+        "again, once (on trial; logged in restarts)")
 
     @field_validator("dof")
     @classmethod
@@ -275,30 +399,69 @@ class PlanningTable(_Strict):
     """The ``[planning]`` table; :meth:`to_params` builds the :class:`~servonav.planning.PlanParams`
     (meanings there; its defaults are these)."""
 
-    graph_dim: Annotated[int, Field(strict=True, ge=1, le=3)] = _PLAN.graph_dim
-    domain: Literal["virtual", "hybrid", "estimated"] | Positive = _PLAN.domain  # or d_min [m]
-    domain_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False), NotBool] = \
-        _PLAN.domain_ratio  # d_min = domain_ratio x the evaluated d_min
-    delta: Length | None = None  # domain probe step δ [m] (None: the profile's; units as [servo] eps_d)
-    # lattice half-width across the segment [fraction of its length]
-    margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False), NotBool] = _PLAN.margin
-    workers: Count = _PLAN.workers  # worker processes; 0 = all usable CPUs, more are capped
-    max_reinit: Count = _PLAN.max_reinit
-    # bound on one domain probe [steps of δ] (None: the profile's)
-    max_extent_steps: Annotated[int, Field(strict=True, gt=0)] | None = None
-    task_timeout_s: Positive = _PLAN.task_timeout_s  # the longest wait for a worker's next result [s]
-    max_nodes: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_nodes  # lattice nodes of one pair
-    max_tasks: Annotated[int, Field(strict=True, gt=0)] = _PLAN.max_tasks  # worst-case domain tasks
-    cost: Literal["distance", "memory", "energy"] = _PLAN.cost  # path cost (planning/kinggraph.py)
-    false_convergence: bool = _PLAN.false_convergence  # beyond the thesis: tasks also fail on it
-    refine: Literal["local", "reinit"] = _PLAN.refine  # graph update: split rejected edges, or thesis
-    refine_depth: Annotated[int, Field(ge=0, le=12)] = _PLAN.refine_depth  # splits of one lattice edge
-    edge_cache: bool = _PLAN.edge_cache  # keep judged edges in OUT/edge_cache/ (resume, extend)
-    engine: Literal["local", "ray"] = _PLAN.engine  # where evaluations run (planning/engine.py)
-    ray_address: str | None = _PLAN.ray_address  # engine "ray": cluster to join (None: a local one)
-    early_exit: bool = _PLAN.early_exit  # beyond the thesis: a planning task fails once it moved away
-    domain_reuse_m: NonNegative = _PLAN.domain_reuse_m  # > 0: pairs re-use a domain this close [m]
-    domain_search: Literal["sweep", "bisect"] = _PLAN.domain_search  # the planner's d_min search
+    graph_dim: Annotated[int, Field(strict=True, ge=1, le=3)] = Field(
+        _PLAN.graph_dim, description="the lattice's dimension: 1 (the segment), 2 (the kinggraph in the "
+        "plane), 3 (and altitude); the convergence domain has 3^graph_dim - 1 directions")
+    domain: Literal["virtual", "hybrid", "estimated"] | Positive = Field(
+        _PLAN.domain, description='how d_min is found: the "virtual" or "hybrid" convergence domain, '
+        '"estimated" (Eq. 6.2 / 7.1: r × the virtual d_min of the mission\'s DoF, r = hybrid / virtual d_min '
+        "at 2 DoF; needs a [world]), or d_min itself as a number", json_schema_extra={"unit": "m"})
+    domain_ratio: Annotated[float, Field(gt=0, le=1, allow_inf_nan=False), NotBool] = Field(
+        _PLAN.domain_ratio, description="beyond the thesis: d_min = domain_ratio × the evaluated d_min "
+        "(virtual, hybrid or estimated): Eq. 6.2's r given instead of measured, for a world that will "
+        "differ from the model more than the evaluation sees (a model from another date planned ex situ)")
+    delta: Length | None = Field(None, description="δ: the step of the convergence-domain probes",
+                                 json_schema_extra={"unit": "m"})
+    margin: Annotated[float, Field(ge=0, le=10, allow_inf_nan=False), NotBool] = Field(
+        _PLAN.margin, description="the lattice's half-width across the start→goal segment, as a fraction of "
+        "its length")
+    workers: Count = Field(_PLAN.workers, description="processes that judge edges and domains in parallel: "
+                           "0 = all usable CPUs; more than those are capped, with a warning")
+    max_reinit: Count = Field(_PLAN.max_reinit, description="re-initializations (one more node per side) "
+                              "before planning gives up")
+    max_extent_steps: Annotated[int, Field(strict=True, gt=0)] | None = Field(
+        None, description="the bound on one domain probe", json_schema_extra={"unit": "steps of δ"})
+    task_timeout_s: Positive = Field(
+        _PLAN.task_timeout_s, description="the longest wait for a worker's next result: past it the workers "
+        "are killed and the command says so (exit code 1) instead of hanging",
+        json_schema_extra={"unit": "s"})
+    max_nodes: Annotated[int, Field(strict=True, gt=0)] = Field(
+        _PLAN.max_nodes, description="the largest lattice of one goal pair, checked before any work",
+        json_schema_extra={"unit": "nodes"})
+    max_tasks: Annotated[int, Field(strict=True, gt=0)] = Field(
+        _PLAN.max_tasks, description="the worst-case positioning tasks of the convergence domains (goal-pair "
+        "centres × directions × max_extent_steps; teaching: candidate images), checked before any work",
+        json_schema_extra={"unit": "tasks"})
+    cost: Literal["distance", "memory", "energy"] = Field(
+        _PLAN.cost, description='the path cost: "distance" (Eq. 4.4), "memory" (fewest images), "energy" '
+        "(climbing costs more than level flight)")
+    false_convergence: bool = Field(
+        _PLAN.false_convergence, description="beyond the thesis: a planning task also fails where "
+        "‖u‖ < 3 ε_v far from its goal; false = the thesis' evaluation criteria (ε_d, ε_o, ε_t) alone")
+    refine: Literal["local", "reinit"] = Field(
+        _PLAN.refine, description='the graph update: "local" splits a rejected edge at its midpoint (at '
+        'most refine_depth times) before the thesis\' re-initialization; "reinit": the thesis alone')
+    refine_depth: Annotated[int, Field(ge=0, le=12)] = Field(
+        _PLAN.refine_depth, description="splits of one lattice edge at most (down to 1/2^refine_depth of it)")
+    edge_cache: bool = Field(
+        _PLAN.edge_cache, description="servonav plan keeps judged edges and domains in OUT/edge_cache/: a "
+        "killed, extended or repeated plan re-judges nothing")
+    engine: Literal["local", "ray"] = Field(
+        _PLAN.engine, description='where edge judgements and route plans run: "local" (a process pool) or '
+        '"ray" (Ray tasks, pip install servonav[ray]); the memories are the same bytes either way')
+    ray_address: str | None = Field(
+        _PLAN.ray_address, description='engine = "ray": the cluster to join (absent: a local Ray)')
+    early_exit: bool = Field(
+        _PLAN.early_exit, description="beyond the thesis: a planning task (edge or domain probe) fails as "
+        "soon as its position error exceeds 1.25 times its starting error; false = the thesis' criteria")
+    domain_reuse_m: NonNegative = Field(
+        _PLAN.domain_reuse_m, description="beyond the thesis: a goal pair whose centre lies within this "
+        "distance of a domain already evaluated re-uses its d_min (route networks); 0 = one domain per pair",
+        json_schema_extra={"unit": "m"})
+    domain_search: Literal["sweep", "bisect"] = Field(
+        _PLAN.domain_search, description='the planner\'s d_min search: "bisect" (all directions in '
+        "lock-step, steps 1, 2, 4, … δ until one fails, then bisection) or \"sweep\" (δ, 2δ, 3δ, …: the "
+        "thesis); servonav domain always sweeps every direction")
 
     def to_params(self) -> PlanParams:
         """The planner's parameters of this table."""
@@ -308,20 +471,23 @@ class PlanningTable(_Strict):
 class RouteTable(_Strict):
     """One route of a route network: indices of ``[[goals]]`` (planning/routes.py)."""
 
-    goals: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2)]
-    # a folder name under OUT/routes/: letters, digits, "_", "-" and ".", not starting with a dot
-    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$")] | None = None
+    goals: Annotated[list[Annotated[int, Field(ge=0)]], Field(min_length=2)] = Field(
+        description="the route's goals: indices of [[goals]] from 0, no goal twice in a row")
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}$")] | None = Field(
+        None, description='its folder under OUT/routes/: letters, digits, "_", "-" and ".", not starting '
+        "with a dot, unique without regard to case (absent: route000, route001, …)")
 
 
 class DepotTable(_Strict):
     """A depot: one route from ``goal`` to every other goal (and back with ``round_trip``)."""
 
-    goal: Annotated[int, Field(ge=0)] = 0
-    round_trip: bool = False
+    goal: Annotated[int, Field(ge=0)] = Field(0, description="the depot: an index of [[goals]]")
+    round_trip: bool = Field(False, description="each route comes back to the depot")
 
 
 class PoseTable(_Strict):
-    pose: Pose
+    pose: Pose = Field(description="[X, Y, Z, θux, θuy, θuz]: the camera's position and rotation vector θu "
+                       "in the world frame", json_schema_extra={"unit": "m, rad"})
 
 
 class GoalTable(_Strict):
@@ -331,15 +497,29 @@ class GoalTable(_Strict):
     ``altitude_m`` above the plane and ``yaw_deg`` (0 = camera x axis along +x / east,
     counter-clockwise). Converted by :func:`servonav.geo.goal_pose`."""
 
-    pose: Pose | None = None
-    x: Finite | None = None
-    y: Finite | None = None
-    easting: Finite | None = None
-    northing: Finite | None = None
-    lat: Annotated[float, Field(ge=-90, le=90), NotBool] | None = None
-    lon: Annotated[float, Field(ge=-180, le=180), NotBool] | None = None
-    altitude_m: Positive | None = None
-    yaw_deg: Finite | None = None
+    pose: Pose | None = Field(
+        None, description="[X, Y, Z, θux, θuy, θuz]: the camera's position and rotation vector θu in the "
+        "local frame ([x, y, z, π, 0, 0] looks straight down; [x, y, z, π, 0, 0.12] is a 4.4° tilt, not a "
+        "yaw: use yaw_deg)", json_schema_extra={"unit": "m, rad"})
+    x: Finite | None = Field(None, description="a nadir view over the point (x, y) of the local frame (the "
+                             "scene centred on the origin; any scene)", json_schema_extra={"unit": "m"})
+    y: Finite | None = Field(None, description="with x: the point's y", json_schema_extra={"unit": "m"})
+    easting: Finite | None = Field(None, description="a nadir view over the point (easting, northing) in the "
+                                   "scene raster's CRS (frame.crs; a georeferenced scene)",
+                                   json_schema_extra={"unit": "m"})
+    northing: Finite | None = Field(None, description="with easting: the point's northing",
+                                    json_schema_extra={"unit": "m"})
+    lat: Annotated[float, Field(ge=-90, le=90), NotBool] | None = Field(
+        None, description="a nadir view over the WGS84 point (lat, lon) (a georeferenced scene)",
+        json_schema_extra={"unit": "deg"})
+    lon: Annotated[float, Field(ge=-180, le=180), NotBool] | None = Field(
+        None, description="with lat: the point's longitude", json_schema_extra={"unit": "deg"})
+    altitude_m: Positive | None = Field(
+        None, description="with x/y, easting/northing or lat/lon (required there): the camera's height above "
+        "the scene plane", json_schema_extra={"unit": "m"})
+    yaw_deg: Finite | None = Field(
+        None, description="with x/y, easting/northing or lat/lon: the heading, counter-clockwise from the "
+        "camera's x axis along +x (grid east); absent: 0", json_schema_extra={"unit": "deg"})
 
     @model_validator(mode="after")
     def _one_form(self):
@@ -364,24 +544,38 @@ class GoalTable(_Strict):
         return self
 
 
+_GZN2 = {"unit": "GZN units²"}  # a per-pixel GZN cost e·e / n
+
+
 class PTRTable(_Strict):
     """Photometric Teach & Repeat parameters (thesis ch. 3)."""
 
-    step: Positive | None = None  # Δ between candidates [m] (None: one ground pixel, ptr.py)
-    # selection criterion (the thesis' ε_d of 3.4.2, renamed: not the metre ε_d of [servo]): keep a
-    # candidate when dC/ds < eps_slope, C = RMS GZN difference [GZN units per metre of line];
-    # None: eps_slope_px [GZN units per ground pixel, dimensionless] over the ground pixel (ptr.py)
-    eps_slope: Positive | None = None
-    eps_slope_px: Positive = 0.02
-    eps_e: Positive = 0.1  # update: per-pixel GZN cost threshold [GZN units², e·e / n]
-    floor_patience: Annotated[int, Field(ge=0)] = 10  # update also on the element's cost floor [images]
-    # positioning (3.6.1): hover while the per-pixel cost C <= eps_min, servo while eps_min < C < eps_max;
-    # C >= eps_max: failed [per-pixel GZN cost e·e / n, GZN units²]. Not the thesis' ratio
-    # (ptr.HOVER_RATIO x eps_max): with it the simulated quadrotor drifts out of the view
-    # (benchmarks/bench_ptr.py shows both).
-    eps_min: Positive = 0.01
-    eps_max: Positive = 1.5
-    settle: Annotated[int, Field(strict=True, ge=0)] = 20  # null twists after each memory update [iterations]
+    step: Positive | None = Field(
+        None, description="Δ: the spacing of the teaching candidates along the lines between the goals "
+        "(absent: one ground pixel)", json_schema_extra={"unit": "m"})
+    eps_slope: Positive | None = Field(
+        None, description="selection criterion (the thesis' ε_d of 3.4.2, renamed: not the metre ε_d of "
+        "[servo]; the old key eps_d still parses, deprecated): keep a candidate when dC/ds < eps_slope, C "
+        "the RMS GZN difference to the last kept image (absent: eps_slope_px over the ground pixel)",
+        json_schema_extra={"unit": "GZN units per m"})
+    eps_slope_px: Positive = Field(
+        0.02, description="the selection threshold per ground pixel (dimensionless), where eps_slope is "
+        "absent: the same at every scale", json_schema_extra={"unit": "GZN units per ground px"})
+    eps_e: Positive = Field(0.1, description="update criterion ε_e: repeat moves to the next memory image "
+                            "when the per-pixel GZN cost falls under it", json_schema_extra=_GZN2)
+    floor_patience: Annotated[int, Field(ge=0)] = Field(
+        10, description="update also once the element's cost stopped falling for this many images (a floor "
+        "at most 3 × the lowest met; the lost check then applies); 0 = ε_e only, the thesis",
+        json_schema_extra={"unit": "images"})
+    eps_min: Positive = Field(
+        0.01, description="positioning (3.6.1): hover while the per-pixel cost C ≤ eps_min, servo while "
+        "eps_min < C < eps_max (not the thesis' ratio ε_min / ε_max = 1.4e5 / 2e5: with it the simulated "
+        "quadrotor drifts out of the view)", json_schema_extra=_GZN2)
+    eps_max: Positive = Field(1.5, description="positioning: C ≥ eps_max is a failure",
+                              json_schema_extra=_GZN2)
+    settle: Annotated[int, Field(strict=True, ge=0)] = Field(
+        20, description="null twists after each memory update (thesis 3.5: 20)",
+        json_schema_extra={"unit": "iterations"})
 
     @model_validator(mode="before")
     @classmethod
@@ -397,19 +591,36 @@ class PTRTable(_Strict):
 
 
 class MissionFile(_Strict):
-    profile: Literal[PROFILES] = DEFAULT  # what the keys the file does not name get (servonav.profiles)
-    scene: SceneTable
-    world: WorldTable | None = None
-    camera: CameraTable
-    servo: ServoTable = ServoTable()
-    planning: PlanningTable = PlanningTable()
-    ptr: PTRTable = PTRTable()
-    goals: list[GoalTable] = []
-    routes: list[RouteTable] = []
-    depot: DepotTable | None = None
-    start: GoalTable | None = None
-    initial: PoseTable | None = None
-    desired: PoseTable | None = None
+    profile: Literal[PROFILES] = Field(
+        DEFAULT, description='what the keys the file does not name get (servonav.profiles): "field" (the '
+        'method for a real map from another date, thresholds derived from the view) or "thesis" (the '
+        "thesis' law, constants and criteria exactly)")
+    scene: SceneTable = Field(description="the model: the texture the plan renders")
+    world: WorldTable | None = Field(
+        None, description="the world the robot navigates in: another image of the place, its photometric "
+        "changes, the robot and its sensors (absent: the ideal model)")
+    camera: CameraTable = Field(description="the camera's image size and intrinsics")
+    servo: ServoTable = Field(ServoTable(), description="the positioning tasks: feature, control law, "
+                              "criteria (servonav.servo.ServoSettings)")
+    planning: PlanningTable = Field(PlanningTable(), description="the SNA path-planning stage "
+                                    "(servonav.planning.PlanParams)")
+    ptr: PTRTable = Field(PTRTable(), description="Photometric Teach & Repeat: servonav teach and repeat "
+                          "(thesis ch. 3)")
+    goals: list[GoalTable] = Field(
+        [], description="the mission's goals in order (a mission needs at least two): each one pose, x/y, "
+        "easting/northing or lat/lon")
+    routes: list[RouteTable] = Field(
+        [], description="a route network planned as one job: OUT/routes/NAME/memory per route and the index "
+        "OUT/routes.json; navigate --memory OUT/routes/NAME/memory drives that route")
+    depot: DepotTable | None = Field(
+        None, description="a depot: one route from the depot goal to every other goal (and back)")
+    start: GoalTable | None = Field(
+        None, description="where the robot starts in the world (absent: the first goal); its view may leave "
+        "the scene")
+    initial: PoseTable | None = Field(
+        None, description="a positioning task's start (the task file of servonav servo)")
+    desired: PoseTable | None = Field(
+        None, description="a positioning task's desired pose: the target image is taken there")
 
     @field_validator("servo")
     @classmethod

@@ -40,7 +40,7 @@ from .errors import MissionWarning, Terminated
 from .features import FeatureSpec, PyramidLevel, pixel_cost, pyramid_levels
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .memory import SensoryMemory
-from .outcome import Outcome
+from .outcome import Outcome, element_text
 from .registration import SCALE_HYPOTHESES, bootstrap_gate, feature_search, reduced
 from .robots import FrameTap, Odometry, altitude, gravity_direction
 from .servo import (
@@ -519,7 +519,7 @@ def hybrid_servo_navigation(
             if budget is not None:
                 if budget <= 0:
                     res.outcome = Outcome.BUDGET
-                    res.reason = f"mission iteration limit reached at element {index}/{n - 1}"
+                    res.reason = f"mission iteration limit reached at {element_text(index, n)}"
                     break
                 st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
             if level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
@@ -551,7 +551,7 @@ def hybrid_servo_navigation(
             if budget is not None:
                 budget -= r.iterations
             if not r.converged:
-                res.outcome, res.reason = r.outcome, f"element {index}/{n - 1}: {r.reason}"
+                res.outcome, res.reason = r.outcome, f"{element_text(index, n)}: {r.reason}"
                 break
             level = (None if level_px is None or index in levelled
                      else level_twist(driven, target(index), st.dof, level_px, st.dt))
@@ -597,11 +597,11 @@ def hybrid_servo_navigation(
                     driven.command(twist, st.dt)
                     continue
             if why:
-                res.outcome, res.reason = Outcome.LOST, f"element {index}/{n - 1}: {why}"
+                res.outcome, res.reason = Outcome.LOST, f"{element_text(index, n)}: {why}"
                 break
             if last:
                 res.completed, res.outcome = True, Outcome.COMPLETED
-                res.reason = f"mission complete: last element {index}/{n - 1} ({r.reason})"
+                res.reason = f"mission complete at the last element, {index} of 0–{n - 1} ({r.reason})"
                 break
             index += 1
             res.memory_updates += 1
@@ -610,7 +610,7 @@ def hybrid_servo_navigation(
         interrupted = exc
         res.outcome = Outcome.INTERRUPTED
         res.reason = (f"interrupted ({'SIGTERM' if isinstance(exc, Terminated) else 'SIGINT'}) at "
-                      f"element {index}/{n - 1}")
+                      f"{element_text(index, n)}")
     res.seconds = time.perf_counter() - t0
     res.reached_goal = res.completed
     if truth is not None:

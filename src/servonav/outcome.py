@@ -49,3 +49,9 @@ class Outcome(str, enum.Enum):
 
     def __str__(self) -> str:
         return self.value
+
+
+def element_text(index: int, n: int) -> str:
+    """Memory element ``index`` of a memory of ``n``, for a person: indices count from 0, as in the JSON
+    (``memory_index``), so the last of 48 is "element 47 of 0–47", never a puzzling "47/47"."""
+    return f"element {index} of 0–{n - 1}"

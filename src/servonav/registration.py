@@ -16,6 +16,8 @@ such that ``moving(p) ≈ reference(p - (du, dv))`` (the content moved by ``(du,
 
 from __future__ import annotations
 
+import hashlib
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 
 import cv2
@@ -166,6 +168,26 @@ def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
     return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, (2 * h, 2 * w), axes=(-2, -1)))
 
 
+_REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
+REFERENCE_CACHE = 4  # reference images whose spectra a process keeps (a domain's probes share one)
+
+
+def _reference_spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
+    """:func:`_spectra` of a reference image, kept for the next search against the same image (the
+    planner's domain probes and an element's recoveries register against one desired image):
+    keyed by the image's bytes, so a changed image is never served stale."""
+    image = np.ascontiguousarray(image, dtype=np.float32)
+    key = (spec, image.shape, hashlib.blake2b(image.tobytes(), digest_size=16).digest())
+    hit = _REFERENCE_SPECTRA.get(key)
+    if hit is None:
+        hit = _REFERENCE_SPECTRA[key] = _spectra(spec, image)
+        while len(_REFERENCE_SPECTRA) > REFERENCE_CACHE:
+            _REFERENCE_SPECTRA.popitem(last=False)
+    else:
+        _REFERENCE_SPECTRA.move_to_end(key)
+    return hit
+
+
 MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
 
 
@@ -202,14 +224,14 @@ def feature_search(
     their squares and their products are six zero-padded correlations, so every shift is exact
     (no wrap-around) and normalised over its own overlap. Phase correlation weights every
     frequency equally and reads grey levels; across dates a field changing crop or a lake
-    changing colour moves its peak, where the descriptor's correlation keeps it (on the NAIP
-    series, MIND: 92 % of ¼-view offsets found within 10 m against 43 % for phase correlation).
+    changing colour moves its peak, where the descriptor's correlation keeps it (bench_registration
+    and bench_crossdate measure both on the NAIP series).
     Requiring ``min_overlap`` keeps small overlaps, whose correlation is noisy, from winning.
     """
     reference, moving = np.asarray(reference), np.asarray(moving)
     if reference.shape != moving.shape or reference.ndim != 2:
         raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    return _search(_spectra(spec, reference), _spectra(spec, moving), min_overlap)
+    return _search(_reference_spectra(spec, reference), _spectra(spec, moving), min_overlap)
 
 
 def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
@@ -366,9 +388,9 @@ def similarity_registration(
     the :data:`FULL_RESOLUTION_HYPOTHESES` best again at full resolution, where the best one is
     registered): :func:`rotation_scale`'s log-polar estimate for both angles modulo π, and the grid
     :data:`YAW_HYPOTHESES` x :data:`SCALE_HYPOTHESES`. The log-polar estimate reads the grey
-    levels' amplitude spectra, which a change of season or sensor rewrites (NAIP cross-date, 36
-    4-DoF starts: yaw within 5° in under 10 % of them); the grid, scored by the servo's own
-    feature, finds it in 97 % (at full resolution).
+    levels' amplitude spectra, which a change of season or sensor rewrites, so that across dates it
+    seldom finds the yaw; the grid, scored by the servo's own feature, finds it far more often (at
+    full resolution).
     """
     spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:

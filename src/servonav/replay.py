@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .outcome import element_text
 from .scene import SceneError, read_texture, to_grey
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp")
@@ -195,7 +196,7 @@ def replay_frames(memory, frames: Iterator[Frame], camera, settings, access) -> 
     reason, outcome = res.reason, res.outcome.value
     if robot.fault and not res.completed:  # the log ended: not a fault of any robot
         at = costs[-1][1] if costs else 0
-        reason = (f"every recorded frame used ({len(robot.log)} frames) at element {at}/{len(memory) - 1}, "
+        reason = (f"every recorded frame used ({len(robot.log)} frames) at {element_text(at, len(memory))}, "
                   "before the memory was completed")
         outcome = "frames_exhausted"
     return {"frames_evaluated": len(rows), "completed": bool(res.completed), "reason": reason,

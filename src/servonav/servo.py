@@ -21,9 +21,8 @@ it (a translation on its peak's significance and the displacement the plan expec
 also on the servo's cost falling); the decision is logged in :attr:`ServoResult.bootstrap` either
 way. An applied bootstrap has put the robot within a pixel or two of the target, so the task then
 goes on on the finest level: the
-coarse levels of a coarse-to-fine task could only move it away (NAIP cross-date, pyramid MIND from a
-quarter of the view, bench_crossdate: 81 % of single tasks within 2 pixels when the coarse levels
-follow the bootstrap, 86 % when they are left out).
+coarse levels of a coarse-to-fine task could only move it away (bench_crossdate measures the single
+tasks both ways: its results page).
 
 **Final registration** (``final_registration``, beyond the thesis): when a task ends on the
 navigability criterion, one registration of the last image against the desired one with a structure
@@ -31,9 +30,8 @@ descriptor (``"cfog"``: :func:`servonav.features.cfog`), the shift that maximise
 becomes one translation twist, applied only when it is at most ``final_registration_px`` pixels (the
 task has converged: what is left is the servo's bias, not a distance to cover); the decision is
 logged in :attr:`ServoResult.final_registration`. Across dates the servo's minimum sits a few pixels
-off the place more often than a structure descriptor's correlation peak does (NAIP cross-date,
-bench_crossdate: single tasks from a quarter of the view 86 % -> 89 % within 2 pixels, 88 % -> 94 %
-within 3).
+off the place more often than a structure descriptor's correlation peak does (bench_crossdate's single
+tasks with and without it).
 
 **Restart** (``final_registration_restart``, beyond the thesis): where the final registration's
 shift is beyond ``final_registration_px`` (the task converged in a false minimum, its target
@@ -44,9 +42,8 @@ further than ``bootstrap_max`` from where it left, or, for a peak weaker than th
 (``bootstrap_psr``), when the servo's cost does not end lower than where the task had converged; a
 failed restart sends the robot back there (its own commands, integrated:
 :class:`~servonav.robots.Odometry`), where the final registration then refuses the shift as
-before. Each restart and its outcome is logged in :attr:`ServoResult.restarts`. NAIP cross-date,
-single tasks from a quarter of the view within 2 pixels: 89.7 -> 91.7 % of 360 (bench_crossdate's
-90: 89 -> 90 %, within 3 pixels 94 -> 96 %); chains 13 -> 14 of 18.
+before. Each restart and its outcome is logged in :attr:`ServoResult.restarts` (bench_crossdate's
+single tasks and chains with and without it).
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
@@ -165,6 +162,9 @@ class ServoSettings:
             the level-switch rule's relative cost change [fraction] and patience [iterations].
         bootstrap, bootstrap_psr, bootstrap_max: the start-of-task registration (module doc), its
             least peak-to-sidelobe ratio [dimensionless] and largest displacement [m] (None: any).
+        bootstrap_similarity: where the task controls wz, the bootstrap searches yaw (and, with vz,
+            scale) too; False: the translation only, for a hop the plan knows to be one (the
+            planner's tasks between poses of one attitude and height: planning/navigability.py).
         final_registration, final_registration_px: the end-of-task registration (module doc): the
             feature it registers with ("none": off) and its largest shift [px].
         final_registration_restart: a final registration beyond that bound restarts the task from
@@ -204,6 +204,7 @@ class ServoSettings:
     bootstrap: bool = False
     bootstrap_psr: float = 4.0
     bootstrap_max: float | None = None
+    bootstrap_similarity: bool = True
     # Final registration (module doc): when the task ends on ‖u‖ < ε_v, one registration by this
     # feature ("none": off), applied as one translation when it is within final_registration_px;
     # beyond it, within bootstrap_max, the restart (module doc).
@@ -970,7 +971,7 @@ class CoarseToFine:
 def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:
     """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
     ``settings`` (None if refused) and its decision (a dict, for the log)."""
-    similarity = 5 in settings.dof  # wz: yaw too, and scale where the task controls vz
+    similarity = 5 in settings.dof and settings.bootstrap_similarity  # wz: yaw too, scale with vz
     return _registration_twist(target, frame, settings, settings.feature, similarity,
                                settings.bootstrap_psr, settings.bootstrap_max, check_cost=similarity,
                                scale=2 in settings.dof)

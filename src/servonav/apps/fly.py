@@ -73,6 +73,7 @@ def run(args) -> int:
         write_geojson(out / "navigation.geojson", data)
         if rec is not None:
             rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+            print(rec.written())
     if interrupted is not None:
         raise interrupted
     print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "

@@ -15,6 +15,7 @@ from ..gis import write_geojson
 from ..io import write_json
 from ..mcaplog import recording
 from ..mission import load_mission
+from ..outcome import element_text
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
 from . import cross_date_hint, verdict_line
@@ -27,7 +28,7 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
 
         def tick(k, index, cost, u):
             if index != state["index"]:
-                update(index - state["index"], info=f"element {index}/{len(memory) - 1}")
+                update(index - state["index"], info=element_text(index, len(memory)))
                 state["index"] = index
 
         return navigate_mission(mission, memory, switching=switching, on_iteration=tick,
@@ -39,9 +40,8 @@ def write_records(out: Path, res, data: dict, rec, memory) -> None:
     write_json(out / "navigation.json", data)
     write_geojson(out / "navigation.geojson", data)
     if rec is not None:
-        counts = rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
-        used = {t: c for t, c in counts.items() if c}
-        print(f"wrote {rec.path} ({sum(used.values())} messages on {len(used)} topics: {', '.join(used)})")
+        rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
+        print(rec.written())
 
 
 def run(args) -> int:

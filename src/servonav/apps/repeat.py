@@ -14,6 +14,7 @@ from pathlib import Path
 from ..io import write_json
 from ..mcaplog import recording
 from ..mission import load_mission
+from ..outcome import element_text
 from ..pns import mission_memory
 from ..progress import progress
 from ..ptr_root import ptr_feature, repeat_mission
@@ -31,7 +32,7 @@ def run(args) -> int:
             def tick(leg: int, index: int) -> None:
                 at = leg * n + index
                 if at != state["at"]:
-                    update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, element {index}/{n - 1}")
+                    update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, {element_text(index, n)}")
                     state["at"] = at
 
             res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
@@ -39,6 +40,7 @@ def run(args) -> int:
         write_json(out / "navigation.json", data)
         if rec is not None:
             rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
+            print(rec.written())
     scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]

@@ -84,7 +84,11 @@ class ServoNavigability:
         st = self.settings
         if st.bootstrap and st.bootstrap_max is None:  # the gate navigation will apply on this edge
             pos = np.stack([wMc_a[:3, 3], wMc_b[:3, 3]])
-            st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(pos, 1, 0.0))
+            # a hop of one attitude and height is a translation: no yaw or scale to search for
+            same = (np.allclose(wMc_a[:3, :3], wMc_b[:3, :3], atol=1e-9)
+                    and abs(wMc_a[2, 3] - wMc_b[2, 3]) <= 1e-9 * max(1.0, abs(wMc_b[2, 3])))
+            st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(pos, 1, 0.0),
+                                     bootstrap_similarity=not same)
         res = positioning_task(robot, target, st, "evaluation", wMc_b, robot.true_pose, log=False)
         unusable = res.iterations == 0 and res.outcome is Outcome.SINGULAR
         return Verdict(bool(res.converged), res.reason, res.iterations, res.position_error,

@@ -187,6 +187,10 @@ def cost_velocity_figure(
     c = np.asarray([np.nan if v is None else v for v in costs], dtype=float)
     u = np.asarray([np.nan if v is None else v for v in velocity_norms], dtype=float)
     rows = 3 if memory_index else 2
+    if memory_index:  # the switches where the logged element changes (switch_iterations also
+        # counts the registrations' one-shot moves, which have no logged cost)
+        switch_iterations = [k for k in range(1, len(memory_index))
+                             if memory_index[k] != memory_index[k - 1]]
     ratios = [3, 3, 1.4][:rows]
     with plt.rc_context(STYLE):
         fig, axes = plt.subplots(rows, 1, figsize=(6.4, 0.62 * sum(ratios) + 0.3), sharex=True,

@@ -1,0 +1,164 @@
+"""Deliberate bugs in the core, one at a time: which ones the behaviour tests catch.
+
+    python benchmarks/mutants.py               # every mutant, against the core's behaviour tests
+    python benchmarks/mutants.py --list        # the mutants only
+    python benchmarks/mutants.py --only lost   # the mutants whose name holds "lost"
+
+Each mutant is one edit of one line of ``src/servonav`` (an operator flipped, a term dropped, a
+threshold loosened, a check skipped), applied to a copy of the checkout in a temporary folder; the
+tests named in ``TESTS`` run against that copy (``pytest -x``, stopping at the first failure). A mutant
+is *killed* when a test fails, *survives* when all pass, and is *invalid* when its text is no longer
+in the file (the code moved: update the mutant). A survivor is either a missing test or an equivalent
+mutant (the same behaviour): ``EQUIVALENT`` states why for those. The kill rate per module is saved in
+``results/mutants.json``.
+
+We chose a list of hand-written mutants over a generic tool (mutmut, cosmic-ray) because the behaviour
+tests take tens of seconds each: a generic tool's thousands of mutants of the core would take days on a
+small machine, where these target the decisions that matter (which check fired, which term of an
+interaction matrix, which pixels leave LᵀL).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _results import save  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigation.py",
+         "tests/test_robust.py", "tests/test_control.py",
+         "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py"]
+
+# name -> (file under src/servonav, the exact text, its mutant)
+MUTANTS: dict[str, tuple[str, str, str]] = {
+    "lost: calibrated place-contrast verdict flipped": (
+        "navigation.py", "        if contrast < lost_contrast:", "        if contrast > lost_contrast:"),
+    "lost: uncalibrated cost-ratio threshold 0.8 -> 1.25": (
+        "navigation.py", "LOST_RATIO = 0.8 ", "LOST_RATIO = 1.25 "),
+    "lost: uncalibrated ratio verdict flipped": (
+        "navigation.py", "    if ratio > lost_ratio:", "    if ratio < lost_ratio:"),
+    "lost: place test floor comparison flipped": (
+        "navigation.py", "        if alpha <= floor:", "        if alpha > floor:"),
+    "lost: nearer-the-neighbour test dropped": (
+        "navigation.py", "        if c_k >= c_o:", "        if False:"),
+    "lost: place contrast without the appearance correlation": (
+        "navigation.py", "    return (cost_neighbour - cost) / (alpha * model_neighbour_cost)",
+        "    return (cost_neighbour - cost) / model_neighbour_cost"),
+    "control: lost pixels kept in LᵀL": (
+        "control.py", "            if lost.any():", "            if False:"),
+    "features: ZN interaction matrix without the Ĩ·mean(Ĩ L) term": (
+        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
+        "    out[mask] = ((Lv - mean_L) / std).astype(np.float32)"),
+    "features: ZN interaction matrix without the mean(L) term": (
+        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
+        "    out[mask] = ((Lv - sv[:, None] * mean_sL) / std).astype(np.float32)"),
+    "features: ZN interaction matrix not divided by σ": (
+        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
+        "    out[mask] = (Lv - mean_L - sv[:, None] * mean_sL).astype(np.float32)"),
+    "control: the command's sign flipped": (
+        "control.py", "        u[self.dof] = -self.gain * (solver @ g)",
+        "        u[self.dof] = self.gain * (solver @ g)"),
+    "servo: navigability criterion 10x looser": (
+        "servo.py", "and frame is not None and un < settings.eps_v:",
+        "and frame is not None and un < 10 * settings.eps_v:"),
+    "servo: evaluation criterion 10x looser in position": (
+        "servo.py", "            if dpos < settings.eps_d and np.all(drot < settings.eps_o):",
+        "            if dpos < 10 * settings.eps_d and np.all(drot < settings.eps_o):"),
+    "servo: evaluation criterion on any angle instead of each": (
+        "servo.py", "            if dpos < settings.eps_d and np.all(drot < settings.eps_o):",
+        "            if dpos < settings.eps_d and np.any(drot < settings.eps_o):"),
+    "servo: false convergence never fires": (
+        "servo.py", "                    and un * settings.dt < 0.2 * dpos):",
+        "                    and un * settings.dt < 0.0 * dpos):"),
+    "servo: stall never fires": (
+        "servo.py", "            if stalled >= 5:", "            if stalled >= 5000:"),
+    "servo: divergence never fires": (
+        "servo.py", "            if rising >= settings.patience:", "            if rising >= 10 ** 9:"),
+    "planning: A* heuristic inflated (not admissible)": (
+        "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
+        "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),
+    "planning: A* keeps the longer way": (
+        "planning/astar.py", "            if nd < dist.get(v, float(\"inf\")):",
+        "            if nd > dist.get(v, 0.0):"),
+}
+# name -> why it behaves as the original (a survivor that is not a missing test)
+EQUIVALENT: dict[str, str] = {}
+
+
+def module_of(name: str) -> str:
+    return MUTANTS[name][0].removesuffix(".py").replace("/", ".")
+
+
+def run_one(name: str, work: Path, timeout: float) -> tuple[str, float, str]:
+    """Apply mutant ``name`` in ``work`` (a copy of the checkout), run the tests, restore."""
+    rel, old, new = MUTANTS[name]
+    path = work / "src" / "servonav" / rel
+    text = path.read_text()
+    if text.count(old) != 1:
+        return "invalid", 0.0, f"the text is {'not' if old not in text else 'more than once'} in {rel}"
+    path.write_text(text.replace(old, new))
+    t = time.perf_counter()
+    try:
+        r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *TESTS],
+                           cwd=work, capture_output=True, text=True, timeout=timeout,
+                           env={"PYTHONPATH": str(work / "src"), "PATH": "/usr/bin:/bin",
+                                "HOME": str(work), "MUJOCO_GL": "egl"})
+        failed = [line for line in r.stdout.splitlines() if line.startswith("FAILED")]
+        verdict = "killed" if r.returncode != 0 else "survived"
+        by = failed[0].removeprefix("FAILED ").split(" - ")[0] if failed else ""
+    except subprocess.TimeoutExpired:
+        verdict, by = "killed", f"timed out after {timeout:.0f} s"
+    finally:
+        path.write_text(text)
+    return verdict, time.perf_counter() - t, by
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--list", action="store_true", help="list the mutants and stop")
+    ap.add_argument("--only", default="", help="run the mutants whose name contains this")
+    ap.add_argument("--timeout", type=float, default=900.0, help="seconds per mutant")
+    args = ap.parse_args()
+    names = [n for n in MUTANTS if args.only in n]
+    if args.list:
+        print("\n".join(names))
+        return 0
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="servonav-mutants-") as tmp:
+        work = Path(tmp) / "checkout"
+        shutil.copytree(ROOT, work, ignore=shutil.ignore_patterns(".git", "*.egg-info", "__pycache__",
+                                                                  "site", "out", ".pytest_cache"))
+        print(f"{'mutant':62} {'verdict':9} {'s':>6}  first failing test")
+        for name in names:
+            verdict, secs, by = run_one(name, work, args.timeout)
+            if verdict == "survived" and name in EQUIVALENT:
+                verdict, by = "equivalent", EQUIVALENT[name]
+            rows.append({"mutant": name, "module": module_of(name), "verdict": verdict,
+                         "seconds": secs, "killed_by": by})
+            print(f"{name:62} {verdict:9} {secs:6.1f}  {by}", flush=True)
+    modules = {}
+    for r in rows:
+        m = modules.setdefault(r["module"], [0, 0])
+        if r["verdict"] != "invalid" and r["verdict"] != "equivalent":
+            m[0] += r["verdict"] == "killed"
+            m[1] += 1
+    print("\nkill rate per module: " + ", ".join(f"{m} {k}/{n}" for m, (k, n) in modules.items()))
+    if not args.only:
+        save("mutants", rows, what="deliberate bugs in the core (one line each) against the behaviour tests: "
+             "which test kills each",
+             summary="killed per module: " + ", ".join(f"{m} {k}/{n}" for m, (k, n) in modules.items())
+             + f"; {sum(r['verdict'] == 'survived' for r in rows)} surviving, "
+             f"{sum(r['verdict'] == 'invalid' for r in rows)} invalid",
+             meta={"tests": TESTS})
+    return 0 if all(r["verdict"] in ("killed", "equivalent") for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
