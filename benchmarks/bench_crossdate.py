@@ -66,9 +66,10 @@ from bench_outdated import NAIP, NAIP_FX, NAIP_SCALE, naip_mission  # noqa: E402
 from servonav.camera import Camera  # noqa: E402
 from servonav.features import FeatureSpec  # noqa: E402
 from servonav.geometry import matrix_to_pose, nadir, pose_to_matrix  # noqa: E402
+from servonav.lost import lost_targets, place_floors  # noqa: E402
 from servonav.memory import SensoryMemory, camera_sensor, feature_info  # noqa: E402
 from servonav.mission import load_mission  # noqa: E402
-from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors  # noqa: E402
+from servonav.navigation import hybrid_servo_navigation  # noqa: E402
 from servonav.pns import (
     navigate_mission,  # noqa: E402
     plan_mission,  # noqa: E402

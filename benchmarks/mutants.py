@@ -39,17 +39,17 @@ TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigati
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
     "lost: calibrated place-contrast verdict flipped": (
-        "navigation.py", "        if contrast < lost_contrast:", "        if contrast > lost_contrast:"),
+        "lost.py", "        if contrast < lost_contrast:", "        if contrast > lost_contrast:"),
     "lost: uncalibrated cost-ratio threshold 0.8 -> 1.25": (
-        "navigation.py", "LOST_RATIO = 0.8 ", "LOST_RATIO = 1.25 "),
+        "lost.py", "LOST_RATIO = 0.8 ", "LOST_RATIO = 1.25 "),
     "lost: uncalibrated ratio verdict flipped": (
-        "navigation.py", "    if ratio > lost_ratio:", "    if ratio < lost_ratio:"),
+        "lost.py", "    if ratio > lost_ratio:", "    if ratio < lost_ratio:"),
     "lost: place test floor comparison flipped": (
-        "navigation.py", "        if alpha <= floor:", "        if alpha > floor:"),
+        "lost.py", "        if alpha <= floor:", "        if alpha > floor:"),
     "lost: nearer-the-neighbour test dropped": (
-        "navigation.py", "        if c_k >= c_o:", "        if False:"),
+        "lost.py", "        if c_k >= c_o:", "        if False:"),
     "lost: place contrast without the appearance correlation": (
-        "navigation.py", "    return (cost_neighbour - cost) / (alpha * model_neighbour_cost)",
+        "lost.py", "    return (cost_neighbour - cost) / (alpha * model_neighbour_cost)",
         "    return (cost_neighbour - cost) / model_neighbour_cost"),
     "control: lost pixels kept in LᵀL": (
         "control.py", "            if lost.any():", "            if False:"),

@@ -20,6 +20,10 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from readme import HEADLINES  # noqa: E402
+
+README_SOURCES = tuple(HEADLINES)
 RESULTS = ROOT / "benchmarks" / "results"
 
 
@@ -59,6 +63,9 @@ def main() -> int:
         if verdict != "current":
             stale.append(doc)
     print(f"\n{len(stale)} of {len(docs)} results files are not current")
+    headline = [d["name"] for d in stale if d["name"] in README_SOURCES]
+    print(f"the README's headline results ({', '.join(README_SOURCES)}): "
+          + (f"{len(headline)} not current ({', '.join(headline)})" if headline else "all current"))
     if args.rerun:
         for doc in docs if args.all else stale:
             cmd = shlex.split(str(doc.get("command") or f"{doc['name']}.py"))

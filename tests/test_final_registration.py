@@ -235,9 +235,9 @@ def test_a_refused_final_registration_at_the_goal_is_not_an_arrival(shipped_scen
     registration finds the goal beyond final_registration_px with no restart to go there: the robot
     is not at the goal, the navigation says lost, naming the registration (the arrival gap test,
     which would also see this, disabled); with the restart it completes at the goal."""
-    import servonav.navigation as nav
+    import servonav.lost as lost
 
-    monkeypatch.setattr(nav, "ARRIVAL_GAP", np.inf)
+    monkeypatch.setattr(lost, "ARRIVAL_GAP", np.inf)
     out = _one_image_navigation(shipped_scene, changed_shipped_world)
     assert not out[False].completed and "registers" in out[False].reason, out[False].reason
     assert out[False].final_position_error > 10 * PX

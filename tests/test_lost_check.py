@@ -10,9 +10,10 @@ import pytest
 from servonav.camera import Camera
 from servonav.features import FeatureSpec
 from servonav.geometry import matrix_to_pose, nadir
+from servonav.lost import neighbour_costs, place_contrast
 from servonav.memory import SensoryMemory
 from servonav.mission import MissionError
-from servonav.navigation import hybrid_servo_navigation, memory_targets, neighbour_costs, place_contrast
+from servonav.navigation import hybrid_servo_navigation, memory_targets
 from servonav.render import render
 from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings
@@ -93,7 +94,7 @@ def wide_scene():
 
 
 def _floored_chain(scene, camera, n=6, step=0.02):
-    from servonav.navigation import lost_targets, place_floors
+    from servonav.lost import lost_targets, place_floors
 
     mem, poses = _chain(scene, camera, step=step, n=n)
     st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
@@ -164,7 +165,7 @@ def test_arrival_check_reads_the_more_significant_registration(shipped_scene, ch
     of the view) from the goal: ZN's own correlation surface peaks there too (it would report an
     arrival), MIND's places the goal image elsewhere with the more significant peak, and its
     verdict (not here) is the one read."""
-    import servonav.navigation as nav
+    import servonav.lost as lost
 
     cam = Camera(160, 120, 150.0, 150.0)
     goal = nadir(0.1, 0.05, 0.25)
@@ -179,7 +180,7 @@ def test_arrival_check_reads_the_more_significant_registration(shipped_scene, ch
 
     res = run()
     assert not res.completed and "goal image aligns" in res.reason and res.final_position_error > 0.02
-    monkeypatch.setattr(nav, "ARRIVAL_FEATURE", FeatureSpec("zn"))  # the servo's feature alone
+    monkeypatch.setattr(lost, "ARRIVAL_FEATURE", FeatureSpec("zn"))  # the servo's feature alone
     alone = run()
     assert alone.completed and alone.arrival_gap < 1.0 and alone.final_position_error > 0.02
 
@@ -263,7 +264,8 @@ def _dense_chain(scene, camera):
 
 
 def _place_verdict(scene, camera, mem, index, at, apart):
-    from servonav.navigation import NavigationResult, _lost, lost_targets
+    from servonav.lost import lost_targets, lost_verdict
+    from servonav.navigation import NavigationResult
 
     st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
     target, lost_target = memory_targets(mem, camera, st), lost_targets(mem, camera, st)
@@ -271,7 +273,7 @@ def _place_verdict(scene, camera, mem, index, at, apart):
     res = NavigationResult(False, "", costs=[0.1])
     positions = np.asarray([p[:3] for p in mem.poses])
     # floor -1: the place test (correlation above an unrelated place's) decides, not the ratio test
-    why = _lost((img, mask), target, lost_target, index, res, positions, apart, None, 0.8, 0.5, -1.0)
+    why = lost_verdict((img, mask), target, lost_target, index, res, positions, apart, None, 0.8, 0.5, -1.0)
     return why, res
 
 
@@ -280,7 +282,7 @@ def test_the_place_test_does_not_tell_a_pixel_apart_from_its_element(scene, came
     element 2, towards element 3, is nearer element 3. Compared with element 3 the place test calls
     it lost (a false alarm: 0.9 px is within every tolerance); compared with the nearest element at
     least PLACE_APART_PX ground pixels away, element 4, it is at element 2."""
-    from servonav.navigation import PLACE_APART_PX, place_neighbour
+    from servonav.lost import PLACE_APART_PX, place_neighbour
 
     mem, poses = _dense_chain(scene, camera)
     g = 0.25 / camera.fx
@@ -296,7 +298,7 @@ def test_the_place_test_does_not_tell_a_pixel_apart_from_its_element(scene, came
 
 def test_the_place_test_still_finds_a_robot_at_another_element(scene, camera):
     """Converged on element 4's place while servoing to element 2: lost, with the dense rule too."""
-    from servonav.navigation import PLACE_APART_PX
+    from servonav.lost import PLACE_APART_PX
 
     mem, poses = _dense_chain(scene, camera)
     why, _ = _place_verdict(scene, camera, mem, 2, poses[4], apart=PLACE_APART_PX * 0.25 / camera.fx)
@@ -306,7 +308,8 @@ def test_the_place_test_still_finds_a_robot_at_another_element(scene, camera):
 def _verdict(scene, camera, mem, index, at, calibrated: bool):
     """The lost check alone (no place floor: the calibrated contrast, else the neighbour-cost ratio,
     decides) on the image seen at ``at``, with the servo's last cost that image's own."""
-    from servonav.navigation import NavigationResult, _lost, frame_cost, lost_targets
+    from servonav.lost import frame_cost, lost_targets, lost_verdict
+    from servonav.navigation import NavigationResult
 
     st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
     target, lost_target = memory_targets(mem, camera, st), lost_targets(mem, camera, st)
@@ -314,7 +317,7 @@ def _verdict(scene, camera, mem, index, at, calibrated: bool):
     res = NavigationResult(False, "", costs=[frame_cost(target(index), frame)])
     positions = np.asarray([p[:3] for p in mem.poses])
     cal = neighbour_costs(mem, lost_target) if calibrated else None
-    return _lost(frame, target, lost_target, index, res, positions, 0.0, cal, 0.8, 0.5, None), res
+    return lost_verdict(frame, target, lost_target, index, res, positions, 0.0, cal, 0.8, 0.5, None), res
 
 
 def test_the_calibrated_contrast_verdict_fires_on_a_false_minimum_only(scene, camera):
@@ -332,7 +335,7 @@ def test_the_calibrated_contrast_verdict_fires_on_a_false_minimum_only(scene, ca
 def test_the_uncalibrated_ratio_verdict_fires_above_0_8(scene, camera):
     """Without calibration: at the element the cost ratio to the neighbour is near 0 (not lost);
     halfway it is about 1: above LOST_RATIO 0.8, lost, said by the ratio (a looser 1.25 would not)."""
-    from servonav.navigation import LOST_RATIO
+    from servonav.lost import LOST_RATIO
 
     assert LOST_RATIO == 0.8
     mem, poses = _chain(scene, camera, step=0.01, n=4)

@@ -188,8 +188,9 @@ def test_bootstrap_carries_a_memory_chain_across_changed_appearance(shipped_scen
     whose tiles were re-contrasted and half inverted, pyramid MIND: each element's bootstrap (gated
     by the hop) registers the view and the robot arrives; without it the pyramid alone loses the
     chain and ends far from the last element."""
+    from servonav.lost import lost_targets, place_floors
     from servonav.memory import SensoryMemory, camera_sensor, feature_info
-    from servonav.navigation import hybrid_servo_navigation, lost_targets, place_floors
+    from servonav.navigation import hybrid_servo_navigation
 
     world = changed_shipped_world
     poses = [nadir(x, -0.05 + 0.1 * np.sin(4 * x), 0.25) for x in np.arange(-0.3, 0.3 + 1e-9, 0.08)]

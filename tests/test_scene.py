@@ -65,3 +65,16 @@ def test_camera_from_focal_mm():
     assert (cam.cx, cam.cy) == (319.5, 255.5)
     with pytest.raises(ValueError):
         Camera(10, 10, -1.0, 1.0)
+
+
+def test_camera_projects_a_point_onto_the_pixel_of_its_ray():
+    """Eq. 2.10-2.13: a camera-frame point on pixel (u, v)'s ray, at any depth, projects to (u, v);
+    the principal point and each focal length matter (a swapped fx/fy or cx/cy fails)."""
+    cam = Camera(width=8, height=6, fx=200.0, fy=150.0, cx=3.2, cy=2.7)
+    x, y = cam.normalized_grid
+    z = np.linspace(0.5, 50.0, x.size).reshape(x.shape)
+    pts = np.stack([x * z, y * z, z], axis=-1).reshape(-1, 3)
+    uv = cam.project(pts)
+    v, u = np.mgrid[0:6, 0:8]
+    assert np.allclose(uv, np.stack([u.ravel(), v.ravel()], axis=1), atol=1e-9)
+    assert np.allclose(cam.project([0.0, 0.0, 2.0]), [[3.2, 2.7]])

@@ -50,3 +50,41 @@ class InputError(ValueError):
 class Terminated(BaseException):
     """SIGTERM arrived: unwinds like KeyboardInterrupt (cleanup runs, workers are stopped; the command
     line raises it in the main thread)."""
+
+
+def _format_loc(loc: tuple) -> str:
+    out = ""
+    for part in loc:
+        if isinstance(part, int):
+            out += f"[{part}]"
+        elif part in ("function-after", "function-before", "tagged-union") or str(part).startswith(
+            ("int", "float", "str", "list", "tuple", "literal")
+        ) and out:
+            continue
+        else:
+            out += ("." if out else "") + str(part)
+    return out or "(top level)"
+
+
+def validation_error(exc, prefix: str = "") -> InputError:
+    """The first error of a pydantic validation (``exc``: a ``pydantic.ValidationError``) as an
+    :class:`InputError` naming the dotted key (under ``prefix``, e.g. ``"world.lighting"``) and the
+    reason."""
+    err = exc.errors()[0]
+    key = _format_loc(err["loc"])
+    if prefix:
+        key = prefix if key == "(top level)" else f"{prefix}.{key}"
+    msg = err["msg"].removeprefix("Value error, ")
+    if msg.startswith(SUBKEY):  # a table validator naming one of its keys
+        sub, msg = msg[len(SUBKEY):].split(SUBKEY + " ", 1)
+        return InputError(f"{key}.{sub}", msg)
+    if err["type"] == "extra_forbidden":
+        msg = "unknown key"
+    elif err["type"] == "missing" and err["loc"] and isinstance(err["loc"][-1], int):
+        key = _format_loc(err["loc"][:-1])  # a tuple with too few items
+        msg = f"too few values: item {err['loc'][-1]} is missing"
+    elif err["type"] == "missing":
+        msg = "missing required key"
+    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
+        msg = f"{msg} (got {err['input']!r})"
+    return InputError(key, msg)

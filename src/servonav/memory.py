@@ -28,7 +28,7 @@ from typing import Annotated, Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from .errors import SUBKEY, MissionError
+from .errors import SUBKEY, MissionError, validation_error
 from .io import atomic_directory, write_bytes_atomic
 from .resources import available_bytes, human_bytes
 
@@ -245,8 +245,6 @@ class SensoryMemory:
         try:
             man = _Manifest.model_validate(raw)
         except ValidationError as exc:
-            from .mission import validation_error
-
             raise validation_error(exc).in_file(mpath) from None
         n = len(man.elements)
         if len(man.poses) != n:

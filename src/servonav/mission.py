@@ -33,11 +33,11 @@ from pydantic import (
 
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
-from .errors import SUBKEY, InputError, MissionError, MissionWarning
+from .errors import SUBKEY, InputError, MissionError, MissionWarning, validation_error
 from .features import FeatureSpec
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import inverse, matrix_to_pose, pose_to_matrix
-from .planning.stage import PlanParams
+from .plan_params import PlanParams
 from .profiles import (
     DEFAULT,
     EXTENT_VIEW,
@@ -712,43 +712,6 @@ class Mission:
         return hashlib.sha256(json.dumps(self.digest_parts(), sort_keys=True).encode()).hexdigest()
 
 
-def _format_loc(loc: tuple) -> str:
-    out = ""
-    for part in loc:
-        if isinstance(part, int):
-            out += f"[{part}]"
-        elif part in ("function-after", "function-before", "tagged-union") or str(part).startswith(
-            ("int", "float", "str", "list", "tuple", "literal")
-        ) and out:
-            continue
-        else:
-            out += ("." if out else "") + str(part)
-    return out or "(top level)"
-
-
-def validation_error(exc: ValidationError, prefix: str = "") -> InputError:
-    """The first error of a pydantic validation as an :class:`InputError` naming the dotted key
-    (under ``prefix``, e.g. ``"world.lighting"``) and the reason."""
-    err = exc.errors()[0]
-    key = _format_loc(err["loc"])
-    if prefix:
-        key = prefix if key == "(top level)" else f"{prefix}.{key}"
-    msg = err["msg"].removeprefix("Value error, ")
-    if msg.startswith(SUBKEY):  # a table validator naming one of its keys
-        sub, msg = msg[len(SUBKEY):].split(SUBKEY + " ", 1)
-        return InputError(f"{key}.{sub}", msg)
-    if err["type"] == "extra_forbidden":
-        msg = "unknown key"
-    elif err["type"] == "missing" and err["loc"] and isinstance(err["loc"][-1], int):
-        key = _format_loc(err["loc"][:-1])  # a tuple with too few items
-        msg = f"too few values: item {err['loc'][-1]} is missing"
-    elif err["type"] == "missing":
-        msg = "missing required key"
-    elif "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
-        msg = f"{msg} (got {err['input']!r})"
-    return InputError(key, msg)
-
-
 def regular_file(path: Path, key: str, what: str = "file", report: Path | None = None) -> Path:
     """``path`` if it is a regular file (symbolic links followed); otherwise a :class:`MissionError`
     (on ``report``, default ``path``) saying why: not found, a symbolic-link loop, a folder, a FIFO..."""
@@ -1173,7 +1136,3 @@ def _pose(path, key, pose, scene: PlanarScene, camera: Camera, strict: bool = Tr
             f"{w:.4g} x {h:.4g} m centred on the origin{on_map})",
         )
     return wMc
-
-
-def finite_or_none(v: float | None) -> float | None:
-    return None if v is None or not math.isfinite(v) else float(v)

@@ -31,6 +31,7 @@ import numpy as np
 from .control import dof_indices
 from .errors import InputError, Terminated
 from .geometry import matrix_to_pose
+from .lost import neighbour_costs, place_floors
 from .memory import SensoryMemory, camera_sensor, feature_info
 from .navigation import (
     ALTITUDE_TOLERANCE,
@@ -41,8 +42,6 @@ from .navigation import (
     goal_tolerance,
     hybrid_servo_navigation,
     memory_access,
-    neighbour_costs,
-    place_floors,
 )
 from .planning.convergence_domain import DomainResult
 from .planning.edges import EdgeStore

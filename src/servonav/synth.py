@@ -102,17 +102,3 @@ def demo_textures() -> tuple[np.ndarray, np.ndarray]:
     t = DEMO_TEXTURE
     return (aerial_texture(t["width"], t["height"], t["seed"]),
             aerial_texture(t["width"], t["height"], t["seed"], newer=True, change_amount=t["change_amount"]))
-
-
-def write_demo_data(folder) -> list:
-    """Write the demo textures as ``demo.png`` and ``demo_newer.png`` into ``folder``."""
-    from pathlib import Path
-
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    out = []
-    for name, img in zip(("demo.png", "demo_newer.png"), demo_textures(), strict=True):
-        p = folder / name
-        cv2.imwrite(str(p), img, [cv2.IMWRITE_PNG_COMPRESSION, 9])
-        out.append(p)
-    return out

@@ -38,11 +38,11 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
+from ..plan_params import CLIMB_WEIGHT
 from .tessellate import Lattice
 
 COSTS = ("distance", "memory", "energy")
 TIE = 1e-6  # "memory": distance tie-break per lattice step (in images)
-CLIMB_WEIGHT = 4.0  # "energy": cost of one metre of climb, in metres of level flight
 
 
 class KingGraph:
@@ -176,10 +176,6 @@ class KingGraph:
             if all(x != b for x, _ in out):
                 out.append((b, self._cost_between(self.position(a), self.position(b))))
         return m
-
-    def edge_length(self, u: int, v: int) -> float:
-        """Euclidean length (m) of the edge ``u -> v``."""
-        return float(np.linalg.norm(self.position(v) - self.position(u)))
 
     def _cost_between(self, pa: np.ndarray, pb: np.ndarray) -> float:
         """Weight of a straight move between two positions (split edges)."""

@@ -38,10 +38,10 @@ from itertools import count
 from typing import Any
 
 from ..errors import MissionWarning
+from ..plan_params import DEADLINE_S
 
 _CONTEXTS: dict[int, Any] = {}
 _IDS = count()
-DEADLINE_S = 600.0  # default: no result for this long -> the workers are stuck (planning.task_timeout_s)
 _PR_SET_PDEATHSIG = 1
 
 

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..memory import SensoryMemory
 from .edges import EdgeStore
-from .virtual_memory import build_memory, pose_key
+from .virtual_memory import build_memory
 
 
 @dataclass(frozen=True)
@@ -142,8 +142,3 @@ def routes_index(plans: list[RoutePlan], seconds: float, engine: str, workers: i
                 "edges_split", "edges_cached")},
         } for p in plans],
     }
-
-
-def unique_pose_count(plans: list[RoutePlan]) -> int:
-    """Distinct memory poses over every route (shared goals counted once)."""
-    return len({pose_key(M) for p in plans for M in p.result.path_poses})

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from ..io import write_bytes_atomic
+from .outputs import FIGURES, load_outputs, make_figures
 
 _ORDER = ("plan", "navigation", "domain", "teach", "servo")
 _SKIP_LISTS = True  # long per-iteration lists are summarised by their length
@@ -156,8 +157,6 @@ def _summary(outputs: dict[str, dict]) -> str:
 
 def write_report(folder: str | Path, title: str = "servonav report", make: bool = True) -> Path:
     """Write ``folder/report.html``: figures (drawn first when missing, if ``make``) and JSON tables."""
-    from . import FIGURES, load_outputs, make_figures
-
     folder = Path(folder)
     if make:
         make_figures(folder)

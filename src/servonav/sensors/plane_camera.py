@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from ..camera import Camera
+from ..lost import lost_targets
 from ..render import render, view_outside
 from ..scene import PlanarScene
 from ..servo import ServoSettings, Target, make_target
@@ -44,10 +45,8 @@ class CameraSensor:
         return make_target(settings, self.camera, measurement, mask, wMc)
 
     def lost_targets(self, memory, settings: ServoSettings):
-        """The calibrated lost check's targets (:func:`servonav.navigation.lost_targets`) for a
+        """The calibrated lost check's targets (:func:`servonav.lost.lost_targets`) for a
         normalised feature (ZN, GZN, MIND); None otherwise."""
-        from ..navigation import lost_targets
-
         return lost_targets(memory, self.camera, settings) if settings.feature.normalized else None
 
     def description(self) -> dict[str, Any]:

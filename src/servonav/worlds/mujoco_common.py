@@ -98,7 +98,8 @@ class Lighting:
         Raises:
             InputError: ``world.lighting.<key>`` and the reason, for a dict that does not validate.
         """
-        from ..mission import LightingTable, validation_error
+        from ..errors import validation_error
+        from ..mission import LightingTable
 
         if not isinstance(table, LightingTable):
             try:

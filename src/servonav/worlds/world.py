@@ -89,11 +89,6 @@ class World:
         self.frames = 0
         self.dropped = 0
 
-    @property
-    def is_ideal(self) -> bool:
-        return ((self.gain, self.offset, self.gamma, self.noise_std, self.blur_sigma, self.drop_rate)
-                == (1, 0, 1, 0, 0, 0) and not self.occluders)
-
     def photometric(self, img: np.ndarray) -> np.ndarray:
         """Illumination change then clipping to the sensor range."""
         if (self.gain, self.offset, self.gamma) == (1.0, 0.0, 1.0):
