@@ -35,8 +35,9 @@ def test_readme_is_short_and_keeps_the_two_set_up_commands():
     long = [i + 1 for i, line in enumerate(lines) if len(line) > 400]
     assert not long, f"README.md lines over 400 characters: {long}"
     commands = [line.strip() for line in lines if line.startswith("    pip install")]
-    assert commands[:2] == ['pip install -e . && servonav demo --out out/demo',
-                            'pip install -e ".[test,mujoco,robot]" && python -m pytest -q tests']
+    assert commands == ['pip install -e . && servonav demo --out out/demo',
+                        'pip install -e ".[test,mujoco,robot]" && python -m pytest -q tests']
+    assert "    mkdocs build --strict" in lines  # the site's one command
 
 
 def test_nothing_a_user_reads_names_files_outside_the_repository():
