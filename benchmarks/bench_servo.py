@@ -10,6 +10,15 @@
    Gauss-Newton. Where ``libvisp-dev`` is installed, ViSP 3.5
    runs the same scenario in the same command (benchmarks/visp/photometric_reference.cpp).
 2. Median milliseconds per iteration for render / feature / control at 320x240 and 640x512.
+3. The field profile's servo against plain ZN (``--profiles``): Klimt at 160x120, 320x240 and 640x480
+   (f = 435, 870, 1740 px: the same 0.37 x 0.28 m view 1 m above the print), 6 DoF, from one start
+   5 cm and 2.9° off (``START``); both tasks judged by the same evaluation criteria (0.5 mm, 0.5 mrad)
+   in the same process. ZN: Gauss-Newton on the thesis' feature. Field: the field profile's method
+   keys (pyramid MIND, 4 levels, the bootstrap; its CFOG final registration, which acts only on the
+   navigability criterion, is timed as one call on the converged image). Per size: iterations, ms
+   per iteration, the whole task, the stages of one finest-level iteration (feature + error,
+   control), the bootstrap and the final registration, and the frames per second a navigation at
+   that rate sustains.
 """
 
 from __future__ import annotations
@@ -103,11 +112,71 @@ def stage_times(width: int, height: int, repeats: int) -> dict:
     return {k: 1e3 * statistics.median(v) for k, v in t.items()}
 
 
+# part 3's start in the desired camera's frame: 5 cm along the optical axis and 2.9° of yaw (plain ZN
+# with Gauss-Newton in 6 DoF leaves the print from 5 mm of lateral offset on this scene: the columns
+# of vx and wy, vy and wx, nearly coincide for a plane seen 1 m away)
+START = (0.0, 0.0, 0.05, 0.0, 0.0, 0.05)
+
+
+def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
+    """Part 3 of the module doc at one image size: the ZN row and the field row."""
+    from servonav.profiles import FIELD_METHOD
+    from servonav.servo import bootstrap_twist, final_registration_twist
+
+    f = 1740.0 * width / 640
+    cam = Camera(width, height, f, f)
+    scene = PlanarScene(read_texture(KLIMT)[0], (0.6, 0.43))
+    view = lambda M: render(scene, cam, M)  # noqa: E731
+    goal = pose_to_matrix([0, 0, 1, np.pi, 0, 0])
+    start = goal @ pose_to_matrix(START)
+    base = dict(dof=6, gain=1.0, eps_d=5e-4, eps_o=5e-4, eps_t=1500, patience=10_000)
+    method = {key: v for (table, key), v in FIELD_METHOD.items() if table == "servo"}
+    field = {"feature": FeatureSpec(method.pop("feature")), **method}
+    out = []
+    for name, kw in (("zn", {"feature": FeatureSpec("zn")}), ("field", field)):
+        st = ServoSettings.make(**base, **kw)
+        target = make_target(st, cam, *view(goal), goal)
+        robot = KinematicRobot(view, start)
+        r = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False)
+        law = target.law(st)
+        img, mask = view(start)
+        feat, ctrl = [], []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            e, _ = current_error(target, img, mask)
+            t1 = time.perf_counter()
+            law.velocity(e, None)
+            feat.append(t1 - t0)
+            ctrl.append(time.perf_counter() - t1)
+        row = {"table": "field against zn", "image": f"{width}x{height}", "dof": 6, "workers": 1,
+               "who": name, "converged": r.converged, "iterations": r.iterations,
+               "ms_per_iteration": r.ms_per_iteration, "task_s": r.seconds,
+               "position_error_m": r.position_error,
+               "feature_ms": 1e3 * statistics.median(feat), "control_ms": 1e3 * statistics.median(ctrl)}
+        if name == "field":
+            t0 = time.perf_counter()
+            bootstrap_twist(target, (img, mask), st)
+            row["bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
+            near = view(r.final_wMc if r.final_wMc is not None else goal)
+            t0 = time.perf_counter()
+            final_registration_twist(target, near, st)
+            row["final_registration_ms"] = 1e3 * (time.perf_counter() - t0)
+        row["frames_per_s"] = 1e3 / max(r.ms_per_iteration, 1e-9)
+        out.append(row)
+    zn, fd = out
+    fd["per_iteration_vs_zn"] = fd["ms_per_iteration"] / zn["ms_per_iteration"]
+    fd["task_vs_zn"] = (fd["task_s"] + 1e-3 * fd["final_registration_ms"]) / zn["task_s"]
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=50)
     ap.add_argument("--no-visp", action="store_true")
+    ap.add_argument("--profiles", action="store_true", help="part 3 only: the field servo against ZN")
     args = ap.parse_args()
+    if args.profiles:
+        return profiles_table(args.repeats)
 
     print("## ViSP photometric servoing scenario (6 DoF, success = 0.5 mm and 0.5 mrad)\n")
     rows, ref, stages = [], None, {}
@@ -156,6 +225,37 @@ def main() -> None:
          what="ViSP's photometric-servoing scenario (Klimt, 6 DoF, to 0.5 mm / 0.5 mrad), ViSP 3.5 run "
               "in the same command; ms per iteration by stage",
          meta={"repeats": args.repeats})
+
+
+def profiles_table(repeats: int) -> None:
+    """Part 3: print and save ``results/bench_servo_profiles.json``."""
+    if not KLIMT.is_file():
+        print(f"skipped: {KLIMT} not found (`apt-get install visp-images-data`)")
+        return
+    print("## The field servo against plain ZN (Klimt, 6 DoF, start 5 cm and 2.9° off, one process)\n")
+    print("| image | servo | converged | iterations | ms/iteration | task s | feature + error ms | "
+          "control ms | bootstrap ms | final registration ms | frames/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for w, h in ((160, 120), (320, 240), (640, 480)):
+        for r in field_against_zn(w, h, repeats):
+            rows.append(r)
+            print(f"| {r['image']} | {r['who']} | {r['converged']} | {r['iterations']} | "
+                  f"{r['ms_per_iteration']:.2f} | {r['task_s']:.3f} | {r['feature_ms']:.2f} | "
+                  f"{r['control_ms']:.2f} | {r.get('bootstrap_ms', float('nan')):.0f} | "
+                  f"{r.get('final_registration_ms', float('nan')):.0f} | {r['frames_per_s']:.0f} |",
+                  flush=True)
+    zn_its = {r["image"]: r["iterations"] for r in rows if r["who"] == "zn"}
+    summary = "; ".join(
+        f"{r['image'].replace('x', '×')}: field {r['ms_per_iteration']:.1f} ms per iteration "
+        f"({r['per_iteration_vs_zn']:.1f}x ZN), whole task {r['task_vs_zn']:.1f}x ZN's ({r['iterations']} "
+        f"against the ZN task's {zn_its[r['image']]} iterations)" for r in rows if r["who"] == "field")
+    print(f"\n{summary}")
+    save("bench_servo_profiles", rows, summary=summary + " (6 DoF, one process)",
+         what="the field profile's servo (pyramid MIND, 4 levels, bootstrap, CFOG final registration) "
+              "against plain ZN on ViSP's Klimt scene at 160×120, 320×240 and 640×480, per iteration, per "
+              "stage and to converge",
+         meta={"repeats": repeats, "start_offset": list(START)})
 
 
 if __name__ == "__main__":

@@ -39,7 +39,8 @@ def staleness(doc: dict) -> tuple[int | None, str]:
     base = rev.removesuffix("+dirty")
     if not base or base == "unknown" or not _git("rev-parse", "--verify", "--quiet", f"{base}^{{commit}}"):
         return None, "revision not in this history"
-    paths = ["src/servonav", f"benchmarks/{doc['name']}.py"]
+    script = Path(shlex.split(str(doc.get("command") or f"{doc['name']}.py"))[0]).name  # its own script
+    paths = ["src/servonav", f"benchmarks/{script}"]
     n = int(_git("rev-list", "--count", f"{base}..HEAD", "--", *paths) or 0)
     if n:
         return n, f"stale: {n} commit{'s' if n > 1 else ''} since changed its code"

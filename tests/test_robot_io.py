@@ -309,3 +309,36 @@ def test_a_log_stopped_at_any_moment_is_whole_or_absent(tmp_path, monkeypatch, m
     with mcaplog.recording(path) as rec:  # and the next run writes its log whole
         rec.finish([0.5], [0])
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap"]
+
+
+def test_a_signal_while_the_records_are_written_waits_until_they_are_whole(tmp_path):
+    """SIGTERM arriving while navigation.json and the MCAP log are written (the run over) is delivered
+    once both are whole: the command still stops (Terminated), with both records complete."""
+    pytest.importorskip("mcap_ros2")
+    import os
+    import signal
+
+    from servonav import mcaplog
+    from servonav.apps.navigate import write_records
+    from servonav.cli import _sigterm_unwinds
+    from servonav.errors import Terminated
+
+    class Res:
+        costs, memory_index = [0.5, 0.25], [0, 0]
+
+    class Memory:
+        measurements = [np.zeros((4, 4), np.float32)]
+
+    class Recorder(mcaplog.McapRecorder):
+        def finish(self, *args, **kwargs):
+            os.kill(os.getpid(), signal.SIGTERM)  # mid-way through the log's summary
+            return super().finish(*args, **kwargs)
+
+    rec = Recorder(tmp_path / "f.mcap")
+    with pytest.raises(Terminated), _sigterm_unwinds():
+        write_records(tmp_path, Res(), {"outcome": "completed", "trajectory": []}, rec, Memory())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap", "navigation.geojson", "navigation.json"]
+    from mcap.reader import make_reader
+
+    with open(tmp_path / "f.mcap", "rb") as f:
+        assert sum(1 for _ in make_reader(f).iter_messages()) == 5  # 2 costs, 2 indices, 1 desired image

@@ -8,6 +8,7 @@ import os
 import shutil
 import signal
 import tempfile
+import threading
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -107,18 +108,28 @@ def clean_stale(path: str | Path) -> list[Path]:
 
 
 @contextmanager
-def _signals_held():
-    """SIGINT/SIGTERM held (delivered on exit) around a few syscalls that must not be split."""
-    sigs = {signal.SIGINT, signal.SIGTERM}
-    try:
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, sigs)
-    except (AttributeError, ValueError, OSError):
+def signals_held():
+    """SIGINT/SIGTERM held (delivered on exit) around work that must not be split: a few syscalls
+    here, the records a command writes once its run has ended (the JSON and the robot log, whole).
+
+    The handlers are swapped for ones that only note the signal, then restored and the signal raised
+    again, so the command still stops, after the block. (Blocking the signal instead would hold it
+    for this thread only: the kernel hands a process's signal to any thread that does not block it,
+    the robot link's and the progress display's included, and Python runs the handler at once.)
+    Outside the main thread, where handlers cannot be set, nothing is held."""
+    if threading.current_thread() is not threading.main_thread():
         yield
         return
+    got: list[int] = []
+    old = {s: signal.signal(s, lambda signum, frame: got.append(signum))
+           for s in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        for s, handler in old.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(got):
+            signal.raise_signal(s)  # now, to the command's own handler
 
 
 @contextmanager
@@ -180,7 +191,7 @@ def atomic_directory(path: str | Path):
         _as_umask_allows(tmp, folder=True)
         yield tmp
         old = path.with_name(f"{_tmp_prefix(path.name)}old")
-        with _signals_held(), _folder_lock(path.parent):
+        with signals_held(), _folder_lock(path.parent):
             moved = False
             if path.exists() or path.is_symlink():
                 os.replace(path, old)

@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import Terminated
 from ..geometry import matrix_to_pose
 from ..gis import write_geojson
-from ..io import write_json
+from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import MissionError, load_mission
 from ..navigation import hybrid_servo_navigation
@@ -69,10 +69,12 @@ def run(args) -> int:
                      "imu": args.imu, "telemetry": link.telemetry},
         }
         out = Path(args.out)
-        write_json(out / "navigation.json", data)
-        write_geojson(out / "navigation.geojson", data)
+        with signals_held():  # the records whole: a signal now waits until they are written
+            write_json(out / "navigation.json", data)
+            write_geojson(out / "navigation.geojson", data)
+            if rec is not None:
+                rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
         if rec is not None:
-            rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
             print(rec.written())
     if interrupted is not None:
         raise interrupted

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..errors import Terminated
 from ..gis import write_geojson
-from ..io import write_json
+from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import load_mission
 from ..outcome import element_text
@@ -36,11 +36,14 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
 
 
 def write_records(out: Path, res, data: dict, rec, memory) -> None:
-    """navigation.json, navigation.geojson and (``rec``) the MCAP log of a navigation, whole."""
-    write_json(out / "navigation.json", data)
-    write_geojson(out / "navigation.geojson", data)
+    """navigation.json, navigation.geojson and (``rec``) the MCAP log of a navigation, whole: a signal
+    while they are written waits until they are."""
+    with signals_held():
+        write_json(out / "navigation.json", data)
+        write_geojson(out / "navigation.geojson", data)
+        if rec is not None:
+            rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
     if rec is not None:
-        rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
         print(rec.written())
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import write_json
+from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import load_mission
 from ..outcome import element_text
@@ -37,9 +37,11 @@ def run(args) -> int:
 
             res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
         out = Path(args.out)
-        write_json(out / "navigation.json", data)
+        with signals_held():  # the records whole: a signal now waits until they are written
+            write_json(out / "navigation.json", data)
+            if rec is not None:
+                rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
         if rec is not None:
-            rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
             print(rec.written())
     scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
