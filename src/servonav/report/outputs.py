@@ -5,9 +5,17 @@
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from ..camera import Camera
+    from ..memory import SensoryMemory
+    from ..mission import Mission
+    from ..scene import PlanarScene
 
 #: File name -> caption, in report order.
 FIGURES: dict[str, str] = {
@@ -75,64 +83,125 @@ def make_figures(folder: str | Path, overwrite: bool = False) -> list[Path]:
 
     Returns the paths written. A figure whose data is absent is skipped, never faked.
     """
-    from . import figures as F
-
     folder = Path(folder)
     outputs = load_outputs(folder)
     mission = _load_context(outputs)
     scene = mission.scene if mission is not None else None
     camera = mission.camera if mission is not None else None
-    written: list[Path] = []
+    nav = outputs.get("navigation")
 
     def want(name: str) -> Path | None:
         p = folder / name
         return p if overwrite or not p.exists() else None
 
+    drawn = [
+        _trajectory_png(want, outputs, scene, camera),
+        _navigation_costs_png(want, nav, mission.settings.eps_v if mission is not None else None),
+        _servo_costs_png(want, outputs.get("servo")),
+        _domain_png(want, outputs, scene),
+        _memory_strip_png(want, folder),
+        _comparison_png(want, mission, nav),
+    ]
+    return [p for p in drawn if p is not None]
+
+
+#: ``want(name)``: the path to draw figure ``name`` at, or None to keep the one on disk.
+_Want = Callable[[str], Path | None]
+
+
+def _trajectory_png(want: _Want, outputs: dict[str, dict], scene: PlanarScene | None,
+                    camera: Camera | None) -> Path | None:
+    """trajectory.png from plan.json (or teach.json) and navigation.json."""
+    from . import figures as F
+
     plan = outputs.get("plan") or outputs.get("teach")
     nav = outputs.get("navigation")
-    if (plan or nav) and (p := want("trajectory.png")):
-        kind = "teach" if "teach" in outputs and "plan" not in outputs else "plan"
-        title = f"Navigation ({'reached' if nav.get('reached_goal') else 'did not reach'} the goal)" \
-            if nav else f"Planned path ({kind})"
-        written.append(F.trajectory_figure(p, scene, camera, plan, nav, title=title))
-    if nav and nav.get("costs") and (p := want("cost_velocity.png")):
-        eps_v = mission.settings.eps_v if mission is not None else None
-        written.append(F.cost_velocity_figure(
-            p, nav["costs"], nav.get("velocity_norms") or [], nav.get("switch_iterations") or [],
-            nav.get("memory_index"), eps_v=eps_v))
-    servo = outputs.get("servo")
-    if servo and servo.get("costs") and (p := want("servo_cost_velocity.png")):
-        written.append(F.cost_velocity_figure(p, servo["costs"], _norms(servo.get("velocities")),
-                                              title=f"Positioning task ({servo.get('config', '')})"))
-    domains = {}
+    if not (plan or nav) or not (p := want("trajectory.png")):
+        return None
+    kind = "teach" if "teach" in outputs and "plan" not in outputs else "plan"
+    title = f"Navigation ({'reached' if nav.get('reached_goal') else 'did not reach'} the goal)" \
+        if nav else f"Planned path ({kind})"
+    return F.trajectory_figure(p, scene, camera, plan, nav, title=title)
+
+
+def _navigation_costs_png(want: _Want, nav: dict | None, eps_v: float | None) -> Path | None:
+    """cost_velocity.png from navigation.json, with the line of ``eps_v`` when the mission is known."""
+    from . import figures as F
+
+    if not nav or not nav.get("costs") or not (p := want("cost_velocity.png")):
+        return None
+    return F.cost_velocity_figure(
+        p, nav["costs"], nav.get("velocity_norms") or [], nav.get("switch_iterations") or [],
+        nav.get("memory_index"), eps_v=eps_v)
+
+
+def _servo_costs_png(want: _Want, servo: dict | None) -> Path | None:
+    """servo_cost_velocity.png from servo.json."""
+    from . import figures as F
+
+    if not servo or not servo.get("costs") or not (p := want("servo_cost_velocity.png")):
+        return None
+    return F.cost_velocity_figure(p, servo["costs"], _norms(servo.get("velocities")),
+                                  title=f"Positioning task ({servo.get('config', '')})")
+
+
+def _domains(outputs: dict[str, dict]) -> dict[str, dict]:
+    """The convergence domains of domain.json and of plan.json's pairs, by figure label."""
     candidates = [("", outputs.get("domain"))]
     pairs = (outputs.get("plan") or {}).get("pairs") or []
     candidates += [(f"pair {i}: " if len(pairs) > 1 else "", p.get("domain")) for i, p in enumerate(pairs)]
+    domains = {}
     for prefix, dom in candidates:
         if isinstance(dom, dict) and dom.get("extents_m"):
             dof = dom.get("dof")
             ndof = len(dof) if isinstance(dof, list) else dof or 2
             domains[f"{prefix}{dom.get('config', 'virtual')} {ndof} DoF"] = dom
-    if domains and (p := want("domain.png")):
-        written.append(F.domain_figure(p, domains, scene))
-    memory = None
-    if (folder / "memory" / "manifest.json").is_file():
-        from ..memory import SensoryMemory
+    return domains
 
-        try:
-            memory = SensoryMemory.load(folder / "memory")
-        except Exception:  # a damaged memory is reported by the commands, not by the report
-            memory = None
-    if memory is not None and len(memory) and (p := want("memory_strip.png")):
-        idx = _spread(len(memory), 12)
-        imgs = [_display(memory.measurements[i]) for i in idx]
-        written.append(F.memory_strip_figure(p, imgs, [rf"$I^*_{{{i}}}$" for i in idx]))
-    if nav and mission is not None and nav.get("memory_poses") and nav.get("trajectory") and \
-            (p := want("comparison.png")):
-        triples = _comparison_images(mission, nav)
-        if triples:
-            written.append(F.comparison_figure(p, triples))
-    return written
+
+def _domain_png(want: _Want, outputs: dict[str, dict], scene: PlanarScene | None) -> Path | None:
+    """domain.png from domain.json and plan.json's pairs."""
+    from . import figures as F
+
+    domains = _domains(outputs)
+    if not domains or not (p := want("domain.png")):
+        return None
+    return F.domain_figure(p, domains, scene)
+
+
+def _load_memory(folder: Path) -> SensoryMemory | None:
+    """The memory of ``folder`` (``folder/memory``), or None if absent or damaged."""
+    if not (folder / "memory" / "manifest.json").is_file():
+        return None
+    from ..memory import SensoryMemory
+
+    try:
+        return SensoryMemory.load(folder / "memory")
+    except Exception:  # a damaged memory is reported by the commands, not by the report
+        return None
+
+
+def _memory_strip_png(want: _Want, folder: Path) -> Path | None:
+    """memory_strip.png: up to 12 memory elements spread along the path."""
+    from . import figures as F
+
+    memory = _load_memory(folder)
+    if memory is None or not len(memory) or not (p := want("memory_strip.png")):
+        return None
+    idx = _spread(len(memory), 12)
+    imgs = [_display(memory.measurements[i]) for i in idx]
+    return F.memory_strip_figure(p, imgs, [rf"$I^*_{{{i}}}$" for i in idx])
+
+
+def _comparison_png(want: _Want, mission: Mission | None, nav: dict | None) -> Path | None:
+    """comparison.png: virtual and onboard images of the elements served (needs the mission)."""
+    from . import figures as F
+
+    if not nav or mission is None or not nav.get("memory_poses") or not nav.get("trajectory") or \
+            not (p := want("comparison.png")):
+        return None
+    triples = _comparison_images(mission, nav)
+    return F.comparison_figure(p, triples) if triples else None
 
 
 def _display(m: np.ndarray) -> np.ndarray:
