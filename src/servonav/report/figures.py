@@ -114,6 +114,28 @@ def trajectory_figure(
     memory = _xy(navigation.get("memory_poses") or plan.get("path_poses"))
     traj = _xy(navigation.get("trajectory"))
     lattice = _xy(plan.get("lattice_positions"))
+    box = _trajectory_box(scene, camera, goal_poses, goals, memory, traj, lattice)
+    with plt.rc_context(STYLE):
+        fig, ax = plt.subplots(figsize=(6.4, 4.8))
+        _draw_scene(ax, scene, box)
+        _draw_textureless(ax, scene.textureless if scene is not None else [])
+        _draw_lattice(ax, lattice, plan.get("rejected_edges") or [])
+        if camera is not None:
+            _draw_goal_views(ax, camera, goal_poses)
+        _draw_memory(ax, memory)
+        _draw_trajectory(ax, traj)
+        _draw_goals(ax, goals)
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
+        if title:
+            ax.set_title(title)
+        return _save(fig, path)
+
+
+def _trajectory_box(scene: PlanarScene | None, camera: Camera | None, goal_poses: Sequence,
+                    goals: np.ndarray, memory: np.ndarray, traj: np.ndarray,
+                    lattice: np.ndarray) -> tuple[float, float, float, float]:
+    """The view of the trajectory figure: goals, memory and trajectory with a margin, the goal views
+    (with a smaller margin) and the lattice, never past the texture."""
     everything = [a for a in (goals, memory, traj) if len(a)]
     if not everything:
         raise ValueError("nothing to draw: no goals, path or trajectory")
@@ -127,50 +149,66 @@ def trajectory_figure(
             pad = 0.03 * span + 0.005
     if len(lattice):
         pts = np.vstack([pts, lattice])
-    with plt.rc_context(STYLE):
-        fig, ax = plt.subplots(figsize=(6.4, 4.8))
-        _draw_scene(ax, scene, _box(pts, scene, pad))
-        for i, r in enumerate(scene.textureless if scene is not None else []):
-            x0, x1 = sorted(r[0::2])
-            y0, y1 = sorted(r[1::2])
-            ax.add_patch(matplotlib.patches.Rectangle(
-                (x0, y0), x1 - x0, y1 - y0, fill=False, hatch="///", ec="#e0a000", lw=1.0, zorder=2,
-                label="textureless zone" if i == 0 else None))
-        if len(lattice):
-            ax.plot(lattice[:, 0], lattice[:, 1], ".", ms=2.2, color=COLORS["lattice"], alpha=0.85,
-                    label=f"lattice nodes ({len(lattice)})", zorder=2)
-        rejected = plan.get("rejected_edges") or []
-        for i, (a, b) in enumerate(rejected):
-            ax.plot([a[0], b[0]], [a[1], b[1]], "-", lw=0.9, color=COLORS["rejected"], alpha=0.55, zorder=3,
-                    label=f"rejected edges ({len(rejected)})" if i == 0 else None)
-        if camera is not None:
-            for i, p in enumerate(goal_poses):
-                fp = footprint(camera, p)
-                if fp is not None:
-                    ax.fill(fp[:, 0], fp[:, 1], fill=False, ls="--", lw=0.9, ec=COLORS["goal"],
-                            zorder=3, label="goal views" if i == 0 else None)
-        if len(memory):
-            ax.plot(memory[:, 0], memory[:, 1], "-", lw=0.8, color=COLORS["path"], alpha=0.7, zorder=4)
-            ax.plot(memory[:, 0], memory[:, 1], "*", ms=6, mfc="white", mec=COLORS["memory"], mew=0.9,
-                    zorder=5, label=f"memory poses ({len(memory)})")
-        if len(traj):
-            ax.plot(traj[:, 0], traj[:, 1], "-", lw=1.8, color=COLORS["trajectory"], zorder=6,
-                    label="robot trajectory")
-            ax.plot(traj[-1, 0], traj[-1, 1], "o", ms=5, mfc=COLORS["trajectory"], mec="white",
-                    zorder=7, label="final pose")
-            ax.plot(traj[0, 0], traj[0, 1], "s", ms=5, mfc=COLORS["start"], mec="white", zorder=7,
-                    label="start")
-        if len(goals):
-            ax.plot(goals[0, 0], goals[0, 1], "+", ms=12, mew=2.2, color=COLORS["goal"], zorder=8,
-                    label="first goal")
-            ax.plot(goals[-1, 0], goals[-1, 1], "x", ms=10, mew=2.2, color=COLORS["goal"], zorder=8,
-                    label="last goal")
-            for g in goals[1:-1]:
-                ax.plot(g[0], g[1], "D", ms=5, mfc="none", mec=COLORS["goal"], mew=1.5, zorder=8)
-        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), frameon=False)
-        if title:
-            ax.set_title(title)
-        return _save(fig, path)
+    return _box(pts, scene, pad)
+
+
+def _draw_textureless(ax, zones: Sequence[Sequence[float]]) -> None:
+    """The textureless zones ``(x0, y0, x1, y1)``, hatched."""
+    for i, r in enumerate(zones):
+        x0, x1 = sorted(r[0::2])
+        y0, y1 = sorted(r[1::2])
+        ax.add_patch(matplotlib.patches.Rectangle(
+            (x0, y0), x1 - x0, y1 - y0, fill=False, hatch="///", ec="#e0a000", lw=1.0, zorder=2,
+            label="textureless zone" if i == 0 else None))
+
+
+def _draw_lattice(ax, lattice: np.ndarray, rejected: Sequence) -> None:
+    """The lattice nodes (grey dots) and the edges found non-navigable (red segments)."""
+    if len(lattice):
+        ax.plot(lattice[:, 0], lattice[:, 1], ".", ms=2.2, color=COLORS["lattice"], alpha=0.85,
+                label=f"lattice nodes ({len(lattice)})", zorder=2)
+    for i, (a, b) in enumerate(rejected):
+        ax.plot([a[0], b[0]], [a[1], b[1]], "-", lw=0.9, color=COLORS["rejected"], alpha=0.55, zorder=3,
+                label=f"rejected edges ({len(rejected)})" if i == 0 else None)
+
+
+def _draw_goal_views(ax, camera: Camera, goal_poses: Sequence) -> None:
+    """The ground seen from each goal pose, dashed."""
+    for i, p in enumerate(goal_poses):
+        fp = footprint(camera, p)
+        if fp is not None:
+            ax.fill(fp[:, 0], fp[:, 1], fill=False, ls="--", lw=0.9, ec=COLORS["goal"],
+                    zorder=3, label="goal views" if i == 0 else None)
+
+
+def _draw_memory(ax, memory: np.ndarray) -> None:
+    """The memory poses (*) joined by the planned path."""
+    if len(memory):
+        ax.plot(memory[:, 0], memory[:, 1], "-", lw=0.8, color=COLORS["path"], alpha=0.7, zorder=4)
+        ax.plot(memory[:, 0], memory[:, 1], "*", ms=6, mfc="white", mec=COLORS["memory"], mew=0.9,
+                zorder=5, label=f"memory poses ({len(memory)})")
+
+
+def _draw_trajectory(ax, traj: np.ndarray) -> None:
+    """The robot's trajectory (green), its start and its final pose."""
+    if len(traj):
+        ax.plot(traj[:, 0], traj[:, 1], "-", lw=1.8, color=COLORS["trajectory"], zorder=6,
+                label="robot trajectory")
+        ax.plot(traj[-1, 0], traj[-1, 1], "o", ms=5, mfc=COLORS["trajectory"], mec="white",
+                zorder=7, label="final pose")
+        ax.plot(traj[0, 0], traj[0, 1], "s", ms=5, mfc=COLORS["start"], mec="white", zorder=7,
+                label="start")
+
+
+def _draw_goals(ax, goals: np.ndarray) -> None:
+    """The first goal (+), the last (x) and those between (diamonds)."""
+    if len(goals):
+        ax.plot(goals[0, 0], goals[0, 1], "+", ms=12, mew=2.2, color=COLORS["goal"], zorder=8,
+                label="first goal")
+        ax.plot(goals[-1, 0], goals[-1, 1], "x", ms=10, mew=2.2, color=COLORS["goal"], zorder=8,
+                label="last goal")
+        for g in goals[1:-1]:
+            ax.plot(g[0], g[1], "D", ms=5, mfc="none", mec=COLORS["goal"], mew=1.5, zorder=8)
 
 
 def cost_velocity_figure(
