@@ -58,41 +58,80 @@ def lost_verdict(frame, target, lost_target, index: int, res: Any, positions: np
     None."""
     n = len(positions)
     other = place_neighbour(index, positions, apart) if n > 1 else index
-    ratio = contrast = alpha = None
-    c_k = c_o = None
+    place = _PlaceMeasures()
     if (frame is not None and n > 1 and res.costs
             and np.linalg.norm(positions[other] - positions[index]) >= apart):
-        c_other = frame_cost(target(other), frame)
-        if c_other is not None:
-            cost = res.costs[-1]
-            ratio = cost / max(c_other, 1e-12)
-            if lost_target is not None:
-                c_k, c_o = frame_cost(lost_target(index), frame), frame_cost(lost_target(other), frame)
-            c_m = (calibration[index] if calibration is not None and lost_target is not None
-                   and other == neighbour_index(index, n) else None)  # calibrated on the neighbour
-            if c_m is not None and c_k is not None and c_o is not None:
-                contrast = place_contrast(c_k, c_o, c_m)
-    if floor is not None and c_k is not None and c_o is not None:
-        alpha = correlation(c_k)
-    res.neighbour_ratios.append(ratio)
-    res.place_contrasts.append(contrast)
-    res.place_correlations.append(alpha)
-    res.place_floors.append(floor if alpha is not None else None)
-    if lost_ratio is None or ratio is None:
+        place = _measure_place(frame, target, lost_target, index, other, n, res.costs[-1], calibration)
+    if floor is not None and place.cost_element is not None and place.cost_other is not None:
+        place = dataclasses.replace(place, correlation=correlation(place.cost_element))
+    res.neighbour_ratios.append(place.ratio)
+    res.place_contrasts.append(place.contrast)
+    res.place_correlations.append(place.correlation)
+    res.place_floors.append(floor if place.correlation is not None else None)
+    if lost_ratio is None or place.ratio is None:
         return None
-    if alpha is not None:
-        if alpha <= floor:
-            return (f"lost (the image correlates {alpha:.2f} with element {index}, no more than the "
-                    f"{floor:.2f} of an unrelated place of the model: a false minimum)")
-        if c_k >= c_o:
-            return (f"lost (the image is nearer the neighbouring element than element {index}: a "
-                    "false minimum)")
-        return None
-    if contrast is not None:
-        if contrast < lost_contrast:
-            return (f"lost (the neighbouring element differs {contrast:.2f} x as much as the model "
-                    f"predicts at element {index}, under {lost_contrast}: a false minimum)")
-        return None
+    if place.correlation is not None:
+        return _lost_by_place_test(index, place, floor)
+    if place.contrast is not None:
+        return _lost_by_contrast(index, place.contrast, lost_contrast)
+    return _lost_by_ratio(index, place.ratio, lost_ratio)
+
+
+@dataclasses.dataclass(frozen=True)
+class _PlaceMeasures:
+    """What the lost check measured on a frame (None: not measured): the neighbour-cost ratio, the
+    place contrast, the place test's correlation, and the lost target's costs to the element and to
+    the element it is told from."""
+
+    ratio: float | None = None
+    contrast: float | None = None
+    correlation: float | None = None
+    cost_element: float | None = None
+    cost_other: float | None = None
+
+
+def _measure_place(frame, target: Callable[[int], ServoTarget],
+                   lost_target: Callable[[int], ServoTarget] | None, index: int, other: int, n: int,
+                   cost: float, calibration: list[float | None] | None) -> _PlaceMeasures:
+    """The ratio of ``cost`` (the task's last, at element ``index``) to the frame's cost to element
+    ``other``; with a lost target, also the frame's costs to both elements and, when ``other`` is the
+    neighbour that ``calibration`` (the model's costs) was taken on, the place contrast."""
+    c_other = frame_cost(target(other), frame)
+    if c_other is None:
+        return _PlaceMeasures()
+    ratio = cost / max(c_other, 1e-12)
+    if lost_target is None:
+        return _PlaceMeasures(ratio=ratio)
+    c_k, c_o = frame_cost(lost_target(index), frame), frame_cost(lost_target(other), frame)
+    c_m = (calibration[index] if calibration is not None
+           and other == neighbour_index(index, n) else None)  # calibrated on the neighbour
+    contrast = place_contrast(c_k, c_o, c_m) if c_m is not None and c_k is not None and c_o is not None \
+        else None
+    return _PlaceMeasures(ratio, contrast, None, c_k, c_o)
+
+
+def _lost_by_place_test(index: int, place: _PlaceMeasures, floor: float) -> str | None:
+    """Lost when the image correlates no more with element ``index`` than an unrelated place does
+    (``floor``), or is nearer the element it is told from."""
+    if place.correlation <= floor:
+        return (f"lost (the image correlates {place.correlation:.2f} with element {index}, no more than "
+                f"the {floor:.2f} of an unrelated place of the model: a false minimum)")
+    if place.cost_element >= place.cost_other:
+        return (f"lost (the image is nearer the neighbouring element than element {index}: a "
+                "false minimum)")
+    return None
+
+
+def _lost_by_contrast(index: int, contrast: float, lost_contrast: float) -> str | None:
+    """Lost when the place contrast is under ``lost_contrast`` of the model's."""
+    if contrast < lost_contrast:
+        return (f"lost (the neighbouring element differs {contrast:.2f} x as much as the model "
+                f"predicts at element {index}, under {lost_contrast}: a false minimum)")
+    return None
+
+
+def _lost_by_ratio(index: int, ratio: float, lost_ratio: float) -> str | None:
+    """Lost (uncalibrated) when the cost is above ``lost_ratio`` of the cost to the neighbour."""
     if ratio > lost_ratio:
         return (f"lost (converged on a cost {ratio:.2f} x the cost to the neighbouring element, above "
                 f"{lost_ratio}: a false minimum, not element {index})")
