@@ -226,69 +226,100 @@ class SensoryMemory:
         regular files, ``.npy`` float32 arrays of the manifest's shape and checksum; the memory must
         fit in the memory available."""
         path = Path(path)
+        man = _read_manifest(path)
         mpath = path / "manifest.json"
-        if not path.is_dir():
-            raise MissionError(path, "", "memory folder not found")
-        if not mpath.exists():
-            raise MissionError(mpath, "", "not a sensory memory (manifest.json missing)")
-        text = _read_confined(path, "manifest.json", "", MAX_MANIFEST_BYTES)
-        try:
-            raw = json.loads(text)
-        except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
-            raise MissionError(mpath, "", f"corrupt manifest ({exc})") from None
-        if not isinstance(raw, dict) or raw.get("format") != FORMAT:
-            raise MissionError(mpath, "format", f"not a servonav memory (expected {FORMAT!r})")
-        v = raw.get("version")
-        if type(v) is not int or v not in READABLE:
-            raise MissionError(mpath, "version", f"unsupported version {json.dumps(v)} "
-                               f"(this servonav reads versions {', '.join(map(str, READABLE))})")
-        try:
-            man = _Manifest.model_validate(raw)
-        except ValidationError as exc:
-            raise validation_error(exc).in_file(mpath) from None
-        n = len(man.elements)
-        if len(man.poses) != n:
-            raise MissionError(mpath, "elements", f"{n} elements for {len(man.poses)} poses")
-        if any(g >= n for g in man.goal_indices):
-            raise MissionError(mpath, "goal_indices", f"an index beyond the {n} elements")
-        if man.lost_calibration is not None and len(man.lost_calibration) != n:
-            raise MissionError(mpath, "lost_calibration", "must be one cost >= 0 (or null) per element")
-        if man.lost_floors is not None and len(man.lost_floors) != n:
-            raise MissionError(mpath, "lost_floors",
-                               "must be one correlation in [-1, 1] (or null) per element")
-        if mission_digest is not None and man.mission_digest != mission_digest:
-            keys = _differing(man.mission_keys, mission_keys or {}) if man.mission_keys and mission_keys \
-                else []
-            which = f"with a different {', '.join(keys)}" if keys else "for another mission or scene"
-            raise MissionError(mpath, "mission_digest", f"memory was planned {which} (digest "
-                               "mismatch); plan again")
-        for name, want in (("sensor", sensor), ("feature", feature)):
-            if want is not None and getattr(man, name) != want:
-                raise MissionError(mpath, name, f"memory has {getattr(man, name)}, mission expects {want}")
-        need = sum(math.prod(el.shape) for el in man.elements) * NPY_DTYPE.itemsize
-        have = available_bytes()
-        if have is not None and 2 * need > have:
-            raise MissionError(mpath, "elements", f"the memory needs {human_bytes(need)} (twice that "
-                               f"while loading); {human_bytes(have)} available")
-        measurements = []
-        for i, el in enumerate(man.elements):
-            key = f"elements[{i}]"
-            limit = math.prod(el.shape) * NPY_DTYPE.itemsize + 4096
-            data = _read_confined(path, el.file, key, limit)
-            f = path / el.file
-            if _sha256(data) != el.sha256:
-                raise MissionError(f, f"{key}.sha256", "checksum mismatch (corrupt file)")
-            arr = parse_npy(data, el.shape, f, key)
-            if np.isnan(arr).all():
-                raise MissionError(f, key, "no valid value (every value NaN = no data)")
-            measurements.append(arr)
+        _check_lengths(mpath, man)
+        _check_made_for(mpath, man, mission_digest, sensor, feature, mission_keys)
+        _check_fits(mpath, man)
+        measurements = [_read_element(path, i, el) for i, el in enumerate(man.elements)]
         poses = [np.asarray(p, dtype=float) for p in man.poses]
-        calib = None if man.lost_calibration is None else [None if c is None else float(c)
-                                                            for c in man.lost_calibration]
-        floors = None if man.lost_floors is None else [None if c is None else float(c)
-                                                       for c in man.lost_floors]
         return cls(poses, measurements, man.sensor, man.feature, man.mission_digest,
-                   list(man.goal_indices), man.info, calib, dict(man.mission_keys), floors)
+                   list(man.goal_indices), man.info, _floats(man.lost_calibration),
+                   dict(man.mission_keys), _floats(man.lost_floors))
+
+
+def _read_manifest(path: Path) -> _Manifest:
+    """The manifest of the memory folder ``path``: present, JSON, of this format, of a version this
+    servonav reads and of the manifest's schema."""
+    mpath = path / "manifest.json"
+    if not path.is_dir():
+        raise MissionError(path, "", "memory folder not found")
+    if not mpath.exists():
+        raise MissionError(mpath, "", "not a sensory memory (manifest.json missing)")
+    text = _read_confined(path, "manifest.json", "", MAX_MANIFEST_BYTES)
+    try:
+        raw = json.loads(text)
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise MissionError(mpath, "", f"corrupt manifest ({exc})") from None
+    if not isinstance(raw, dict) or raw.get("format") != FORMAT:
+        raise MissionError(mpath, "format", f"not a servonav memory (expected {FORMAT!r})")
+    v = raw.get("version")
+    if type(v) is not int or v not in READABLE:
+        raise MissionError(mpath, "version", f"unsupported version {json.dumps(v)} "
+                           f"(this servonav reads versions {', '.join(map(str, READABLE))})")
+    try:
+        return _Manifest.model_validate(raw)
+    except ValidationError as exc:
+        raise validation_error(exc).in_file(mpath) from None
+
+
+def _check_lengths(mpath: Path, man: _Manifest) -> None:
+    """One pose, and one calibration and floor where stored, per element; goals among the elements."""
+    n = len(man.elements)
+    if len(man.poses) != n:
+        raise MissionError(mpath, "elements", f"{n} elements for {len(man.poses)} poses")
+    if any(g >= n for g in man.goal_indices):
+        raise MissionError(mpath, "goal_indices", f"an index beyond the {n} elements")
+    if man.lost_calibration is not None and len(man.lost_calibration) != n:
+        raise MissionError(mpath, "lost_calibration", "must be one cost >= 0 (or null) per element")
+    if man.lost_floors is not None and len(man.lost_floors) != n:
+        raise MissionError(mpath, "lost_floors",
+                           "must be one correlation in [-1, 1] (or null) per element")
+
+
+def _check_made_for(mpath: Path, man: _Manifest, mission_digest: str | None,
+                    sensor: dict[str, Any] | None, feature: dict[str, Any] | None,
+                    mission_keys: dict[str, str] | None) -> None:
+    """Refuse a memory planned for another mission (naming the ``mission_keys`` that differ), sensor
+    or feature than those given (None: not checked)."""
+    if mission_digest is not None and man.mission_digest != mission_digest:
+        keys = _differing(man.mission_keys, mission_keys or {}) if man.mission_keys and mission_keys \
+            else []
+        which = f"with a different {', '.join(keys)}" if keys else "for another mission or scene"
+        raise MissionError(mpath, "mission_digest", f"memory was planned {which} (digest "
+                           "mismatch); plan again")
+    for name, want in (("sensor", sensor), ("feature", feature)):
+        if want is not None and getattr(man, name) != want:
+            raise MissionError(mpath, name, f"memory has {getattr(man, name)}, mission expects {want}")
+
+
+def _check_fits(mpath: Path, man: _Manifest) -> None:
+    """Refuse a memory that would not fit twice in the memory available (it is read, then parsed)."""
+    need = sum(math.prod(el.shape) for el in man.elements) * NPY_DTYPE.itemsize
+    have = available_bytes()
+    if have is not None and 2 * need > have:
+        raise MissionError(mpath, "elements", f"the memory needs {human_bytes(need)} (twice that "
+                           f"while loading); {human_bytes(have)} available")
+
+
+def _read_element(path: Path, i: int, el: _Element) -> np.ndarray:
+    """Element ``i`` of the memory folder ``path``: its file confined to the folder, of its checksum,
+    an array of its shape with at least one value."""
+    key = f"elements[{i}]"
+    limit = math.prod(el.shape) * NPY_DTYPE.itemsize + 4096
+    data = _read_confined(path, el.file, key, limit)
+    f = path / el.file
+    if _sha256(data) != el.sha256:
+        raise MissionError(f, f"{key}.sha256", "checksum mismatch (corrupt file)")
+    arr = parse_npy(data, el.shape, f, key)
+    if np.isnan(arr).all():
+        raise MissionError(f, key, "no valid value (every value NaN = no data)")
+    return arr
+
+
+def _floats(values: list[float | None] | None) -> list[float | None] | None:
+    """``values`` as floats, None kept (a missing list too)."""
+    return None if values is None else [None if c is None else float(c) for c in values]
 
 
 def camera_sensor(camera) -> dict[str, Any]:
