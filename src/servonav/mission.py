@@ -797,64 +797,98 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     """Read and validate a mission (``need="mission"``: goals required; ``"teach"``: a mission that
     PT&R will teach, whose candidate images are estimated too) or a task (``need="task"``)."""
     path = Path(path)
-    data = read_toml(path)
-    try:
-        raw = MissionFile.model_validate(data)
-    except ValidationError as exc:
-        err = validation_error(exc)
-        if err.reason == "unknown key" and (near := did_you_mean(err.key)):
-            err = InputError(err.key, f"unknown key; did you mean {near}?")
-        raise err.in_file(path) from None
-    sc = raw.scene
+    raw = _mission_file(path, read_toml(path))
+    sc, w = raw.scene, raw.world
     placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, "scene", sc.texture, sc.textureless,
                                                                   None)
     if placed is None:
         scene, frame = _scene(path, "scene", sc.texture, sc.size_m, sc.gsd_m, sc.textureless), Frame()
     else:
         scene, frame = placed
-    c = raw.camera
-    if c.fx is not None:
-        camera = Camera(c.width, c.height, c.fx, c.fy or c.fx, c.cx, c.cy)
-    else:
-        camera = Camera.from_focal_mm(c.focal_mm, c.pixel_um, c.width, c.height)
-        if c.cx is not None or c.cy is not None:
-            camera = Camera(c.width, c.height, camera.fx, camera.fy, c.cx, c.cy)
-    m = Mission(path, raw, scene, camera, None, frame=frame)
-    w = raw.world
+    m = Mission(path, raw, scene, _camera(raw.camera), None, frame=frame)
     if w is not None and w.texture and not (w.size_m or w.gsd_m) and frame.mapped:
-        placed = _georeferenced(path, "world", w.texture, w.textureless, frame)
-        if placed is None:
-            raise MissionError(path, "world.texture", "the scene is georeferenced but this texture is "
-                               "not: give the world's size_m or gsd_m (it is then centred on the scene)")
-        m.world_scene = placed[0]
-    elif w is not None and (w.texture or w.size_m or w.gsd_m or w.textureless):
-        tex = w.texture or sc.texture
-        size = w.size_m if (w.size_m or w.gsd_m) else (scene.size_m if w.texture is None else None)
-        gsd = w.gsd_m if w.size_m is None else None
-        if w.texture is not None and size is None and gsd is None:
-            size = scene.size_m  # a newer image of the same place: same extent unless told
-        m.world_scene = _scene(path, "world", tex, size, gsd, w.textureless)
+        m.world_scene = _georeferenced_world(path, _georeferenced(path, "world", w.texture, w.textureless,
+                                                                  frame))
+    elif w is not None:
+        m.world_scene = _world_scene(path, w, sc.texture, scene.size_m)
     _check_overlap(path, m)
-    for i, g in enumerate(raw.goals):
-        m.goals.append(_goal(path, f"goals[{i}]", g, m))
-    if raw.start is not None:
-        m.start = _goal(path, "start", raw.start, m, strict=False)
-    if raw.initial is not None:
-        m.initial = _pose(path, "initial.pose", raw.initial.pose, scene, camera, strict=False)
-    if raw.desired is not None:
-        m.desired = _pose(path, "desired.pose", raw.desired.pose, scene, camera)
-    if need in ("mission", "teach") and len(m.goals) < 2:
-        raise MissionError(path, "goals", f"a mission needs at least two [[goals]], got {len(m.goals)}")
-    _check_routes(path, raw, len(m.goals))
-    if need == "task" and (m.initial is None or m.desired is None):
-        key = "initial" if m.initial is None else "desired"
-        raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
+    _place_poses(path, raw, m)
+    _check_complete(path, raw, m, need)
     apply_profile(m)
     check_uncontrolled(m)
     check_memory(m, processes=1 if need == "task" else None)
     if need in ("mission", "teach"):
         check_work(m, teach=need == "teach")
     return m
+
+
+def _mission_file(path: Path, data: dict) -> MissionFile:
+    """The tables of the mission file ``path`` (its TOML ``data``), validated; an unknown key is
+    refused with the nearest known one."""
+    try:
+        return MissionFile.model_validate(data)
+    except ValidationError as exc:
+        err = validation_error(exc)
+        if err.reason == "unknown key" and (near := did_you_mean(err.key)):
+            err = InputError(err.key, f"unknown key; did you mean {near}?")
+        raise err.in_file(path) from None
+
+
+def _camera(c: CameraTable) -> Camera:
+    """The camera of ``[camera]``: by its focal in pixels, or in millimetres and its pixel pitch."""
+    if c.fx is not None:
+        return Camera(c.width, c.height, c.fx, c.fy or c.fx, c.cx, c.cy)
+    camera = Camera.from_focal_mm(c.focal_mm, c.pixel_um, c.width, c.height)
+    if c.cx is not None or c.cy is not None:
+        camera = Camera(c.width, c.height, camera.fx, camera.fy, c.cx, c.cy)
+    return camera
+
+
+def _georeferenced_world(path: Path, placed: tuple[PlanarScene, Frame] | None) -> PlanarScene:
+    """The ``[world]`` texture placed in a georeferenced scene's frame (``placed``: by
+    :func:`_georeferenced`); refused when the texture has no georeference."""
+    if placed is None:
+        raise MissionError(path, "world.texture", "the scene is georeferenced but this texture is "
+                           "not: give the world's size_m or gsd_m (it is then centred on the scene)")
+    return placed[0]
+
+
+def _world_scene(path: Path, w: WorldTable, scene_texture: str,
+                 scene_size_m: tuple[float, float]) -> PlanarScene | None:
+    """The world's own scene, sized by ``[world]`` (a texture of its own, a size or a ground pixel,
+    textureless zones): by default the scene's texture and extent; None when the table names none."""
+    if not (w.texture or w.size_m or w.gsd_m or w.textureless):
+        return None
+    tex = w.texture or scene_texture
+    size = w.size_m if (w.size_m or w.gsd_m) else (scene_size_m if w.texture is None else None)
+    gsd = w.gsd_m if w.size_m is None else None
+    if w.texture is not None and size is None and gsd is None:
+        size = scene_size_m  # a newer image of the same place: same extent unless told
+    return _scene(path, "world", tex, size, gsd, w.textureless)
+
+
+def _place_poses(path: Path, raw: MissionFile, m: Mission) -> None:
+    """The goals, start, initial and desired poses of ``raw`` as wMc in ``m``'s frame, each checked
+    over ``m``'s scene (the start and the initial pose may see past it)."""
+    for i, g in enumerate(raw.goals):
+        m.goals.append(_goal(path, f"goals[{i}]", g, m))
+    if raw.start is not None:
+        m.start = _goal(path, "start", raw.start, m, strict=False)
+    if raw.initial is not None:
+        m.initial = _pose(path, "initial.pose", raw.initial.pose, m.scene, m.camera, strict=False)
+    if raw.desired is not None:
+        m.desired = _pose(path, "desired.pose", raw.desired.pose, m.scene, m.camera)
+
+
+def _check_complete(path: Path, raw: MissionFile, m: Mission, need: str) -> None:
+    """What ``need`` asks for: two goals for a mission, routes between them, an initial and a desired
+    pose for a task."""
+    if need in ("mission", "teach") and len(m.goals) < 2:
+        raise MissionError(path, "goals", f"a mission needs at least two [[goals]], got {len(m.goals)}")
+    _check_routes(path, raw, len(m.goals))
+    if need == "task" and (m.initial is None or m.desired is None):
+        key = "initial" if m.initial is None else "desired"
+        raise MissionError(path, key, "a positioning task needs [initial] and [desired] poses")
 
 
 def _table_keys() -> list[str]:
