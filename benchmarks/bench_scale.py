@@ -16,8 +16,15 @@
 (c) Speed-up against workers: 10 routes of that network with the local engine (1, 2 workers) and a
     local Ray cluster (2 CPUs); the memories of every engine and worker count are compared byte for
     byte.
+(d) Map size (``--maps``): one 400 m mission at 150 m (160 x 120, f = 160 px, field profile, 2 DoF)
+    planned over maps of the same place and centre at 0.5 m: 2000² (4 Mpx), a 4000² crop, 10000²
+    (100 Mpx), 20000² (400 Mpx; tiled, deflate GeoTIFFs made from servonav.synth in a temporary
+    folder) and a VRT mosaic of the 400 Mpx map's four 100 Mpx quarters. Each plan is one process:
+    wall time and peak resident memory; the memories are compared byte for byte; a navigation whose
+    world is the 400 Mpx map flies the memory. Saved as bench_scale_maps.json.
 
     python benchmarks/bench_scale.py [--quick] [--no-naip] [--out DIR]
+    python benchmarks/bench_scale.py --maps
 
 Thesis (C++, one task at a time, 640 x 512, 2 DoF): nominal mission planned in 145.1 s (1369
 nodes, 37 images).
@@ -383,10 +390,180 @@ def plot(rows: list[dict], path: Path) -> None:
     print(f"figure: {path}")
 
 
+MAP_GSD, MAP_BLOCK = 0.5, 1000  # metres per pixel; synthetic blocks of the virtual place (px)
+MAP_MISSION = """
+[scene]
+texture = "{tex}"
+{world}
+[camera]
+width = 160
+height = 120
+fx = 160.0
+[servo]
+dof = 2
+[[goals]]
+x = -200.0
+y = 0.0
+altitude_m = 150.0
+[[goals]]
+x = 200.0
+y = 0.0
+altitude_m = 150.0
+{start}
+"""
+
+
+def map_strip(r0: int, c0: int, rows: int, cols: int, bases: list[np.ndarray]) -> np.ndarray:
+    """Pixels ``rows x cols`` of the virtual place from ``(r0, c0)`` (pixels from its centre): blocks of
+    MAP_BLOCK px, each a flip of one of the four synthetic ``bases``, the four around the centre
+    distinct."""
+    out = np.empty((rows, cols), np.uint8)
+    for bi in range(r0 // MAP_BLOCK, -(-(r0 + rows) // MAP_BLOCK)):
+        for bj in range(c0 // MAP_BLOCK, -(-(c0 + cols) // MAP_BLOCK)):
+            b = bases[(bi % 2) * 2 + bj % 2]
+            b = b[::-1] if (bi // 2) % 2 else b
+            b = b[:, ::-1] if (bj // 2) % 2 else b
+            y0, x0 = max(bi * MAP_BLOCK, r0), max(bj * MAP_BLOCK, c0)
+            y1, x1 = min((bi + 1) * MAP_BLOCK, r0 + rows), min((bj + 1) * MAP_BLOCK, c0 + cols)
+            out[y0 - r0:y1 - r0, x0 - c0:x1 - c0] = b[y0 - bi * MAP_BLOCK:y1 - bi * MAP_BLOCK,
+                                                     x0 - bj * MAP_BLOCK:x1 - bj * MAP_BLOCK]
+    return out
+
+
+def write_map(path: Path, r0: int, c0: int, rows: int, cols: int, bases: list[np.ndarray]) -> Path:
+    """The place's pixels ``[r0, r0 + rows) x [c0, c0 + cols)`` (from its centre) as a tiled, deflate
+    GeoTIFF in UTM 14N, written strip by strip (memory of one strip)."""
+    import rasterio
+    from rasterio.transform import from_origin
+    from rasterio.windows import Window
+
+    t = from_origin(600000.0 + c0 * MAP_GSD, 3350000.0 - r0 * MAP_GSD, MAP_GSD, MAP_GSD)
+    with rasterio.open(path, "w", driver="GTiff", width=cols, height=rows, count=1, dtype="uint8",
+                       crs="EPSG:32614", transform=t, tiled=True, blockxsize=512, blockysize=512,
+                       compress="deflate", BIGTIFF="IF_SAFER") as ds:
+        for y in range(0, rows, 2048):
+            h = min(2048, rows - y)
+            ds.write(map_strip(r0 + y, c0, h, cols, bases), 1, window=Window(0, y, cols, h))
+    return path
+
+
+def run_process(args: list[str]) -> tuple[float, float]:
+    """``servonav ARGS`` in a child process: (wall seconds, peak resident memory MB)."""
+    env = dict(os.environ, PYTHONPATH=str(ROOT / "src"))
+    t = time.perf_counter()
+    proc = subprocess.Popen([sys.executable, "-m", "servonav.cli", *args], env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t
+    if os.waitstatus_to_exitcode(status) != 0:
+        err = proc.stderr.read().decode() if proc.stderr else ""
+        raise RuntimeError(f"servonav {args[0]} failed: {err[-500:]}")
+    return wall, usage.ru_maxrss / 1024.0
+
+
+def memory_files(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir())}
+
+
+def part_d(tmp: Path, quick: bool) -> list[dict]:
+    """Map size as an axis (module doc, (d))."""
+    from servonav.geo import write_vrt
+
+    t = time.perf_counter()
+    bases = [aerial_texture(MAP_BLOCK, MAP_BLOCK, seed=40 + k) for k in range(4)]
+    big = 8000 if quick else 20000
+    half = big // 2
+    maps = {"2000² (4 Mpx)": write_map(tmp / "m4.tif", -1000, -1000, 2000, 2000, bases),
+            "4000² crop (16 Mpx)": write_map(tmp / "crop.tif", -2000, -2000, 4000, 4000, bases)}
+    if not quick:
+        maps["10000² (100 Mpx)"] = write_map(tmp / "m100.tif", -5000, -5000, 10000, 10000, bases)
+    maps[f"{big}² ({big * big / 1e6:.0f} Mpx)"] = write_map(tmp / "big.tif", -half, -half, big, big, bases)
+    quarters = [write_map(tmp / f"q{i}{j}.tif", -half + i * half, -half + j * half, half, half, bases)
+                for i in (0, 1) for j in (0, 1)]
+    maps[f"VRT of 4 x {half}² tiles"] = write_vrt(tmp / "mosaic.vrt", quarters)
+    print(f"maps written in {time.perf_counter() - t:.0f} s")
+    rows, memories = [], {}
+    for label, tex in maps.items():
+        mission = tmp / f"{tex.stem}.toml"
+        mission.write_text(MAP_MISSION.format(tex=tex.name, world="", start=""))
+        out = tmp / f"out-{tex.stem}"
+        wall, rss = run_process(["plan", str(mission), "--out", str(out)])
+        plan = json.loads((out / "plan.json").read_text())
+        memories[label] = memory_files(out / "memory")
+        rows.append({"part": "d", "map": label, "map_mpx": round(_pixels(tex) / 1e6, 1),
+                     "file_mb": round(_file_mb(tex), 1), "planning_s": round(wall, 2), "rss_mb": round(rss),
+                     "memory_size": plan["memory_size"], "navigable": plan.get("navigable", True),
+                     "memory_sha256": _sha(memories[label])})
+        print(f"| {label} | {rows[-1]['file_mb']} | {wall:.1f} | {rss:.0f} | {plan['memory_size']} |")
+    crop = next(k for k in memories if "crop" in k)
+    for r in rows:
+        r["memory_identical_to_crop"] = memories[r["map"]] == memories[crop]
+    big_label = [k for k in maps if k.startswith(f"{big}²")][0]
+    nav = tmp / "nav.toml"
+    nav.write_text(MAP_MISSION.format(tex="big.tif", world='[world]\ntexture = "big.tif"',
+                                      start="[start]\nx = -196.0\ny = 3.0\naltitude_m = 150.0"))
+    wall, rss = run_process(["navigate", str(nav), "--memory", str(tmp / "out-big" / "memory"),
+                             "--out", str(tmp / "nav")])
+    res = json.loads((tmp / "nav" / "navigation.json").read_text())
+    rows.append({"part": "d-navigation", "map": big_label, "navigation_s": round(wall, 2),
+                 "rss_mb": round(rss), "reached_goal": res["reached_goal"],
+                 "final_position_error_m": res["final_position_error_m"]})
+    print(f"navigation, world = {big_label}: reached {res['reached_goal']}, "
+          f"{res['final_position_error_m']:.2f} m, {wall:.1f} s, {rss:.0f} MB")
+    return rows
+
+
+def _pixels(path: Path) -> int:
+    import rasterio
+
+    with rasterio.open(path) as ds:
+        return ds.width * ds.height
+
+
+def _file_mb(path: Path) -> float:
+    files = [path] + (sorted(path.parent.glob("q*.tif")) if path.suffix == ".vrt" else [])
+    return sum(f.stat().st_size for f in files) / 2**20
+
+
+def _sha(files: dict[str, bytes]) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for name, data in files.items():
+        h.update(name.encode() + hashlib.sha256(data).digest())
+    return h.hexdigest()[:16]
+
+
+def main_maps(quick: bool) -> None:
+    """Part (d) alone: the table, then bench_scale_maps.json (not with --quick)."""
+    print("\n(d) map size: a 400 m mission at 150 m (160 x 120, f = 160 px, field profile, 2 DoF), "
+          "0.5 m maps of one place and centre")
+    print("| map | file MB | planning s | max RSS MB | memory images |")
+    print("|---|---|---|---|---|")
+    with tempfile.TemporaryDirectory(prefix="servonav-maps-") as tmp:
+        rows = part_d(Path(tmp), quick)
+    plans = [r for r in rows if r["part"] == "d"]
+    crop = next(r for r in plans if "crop" in r["map"])
+    big = max(plans, key=lambda r: (r["map_mpx"], "VRT" not in r["map"]))
+    nav = rows[-1]
+    identical = all(r["memory_identical_to_crop"] for r in plans if r["map_mpx"] >= crop["map_mpx"])
+    print(f"memories of the crop, the {big['map']} map and the mosaic byte-identical: {identical}")
+    summary = (f"{big['map']}: planning {big['planning_s']:.1f} s, {big['rss_mb']:.0f} MB max RSS "
+               f"({big['planning_s'] / crop['planning_s']:.2f}x the 4000² crop's {crop['planning_s']:.1f} s, "
+               f"{crop['rss_mb']:.0f} MB); memories of crop, map and VRT mosaic "
+               f"{'byte-identical' if identical else 'DIFFER'}; navigation over it "
+               f"{'reached' if nav['reached_goal'] else 'not reached'}")
+    if not quick:
+        save("bench_scale_maps", rows, summary=summary,
+             what="planning time and memory against the map's size: 4 to 400 Mpx and a VRT mosaic",
+             meta={"gsd_m": MAP_GSD, "mission": "400 m at 150 m, 160x120, f = 160 px, field, 2 DoF"})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer rows (a smoke test, a few minutes)")
     ap.add_argument("--no-naip", action="store_true")
+    ap.add_argument("--maps", action="store_true", help="part (d) alone: map size as an axis")
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "out"), help="figure folder (ignored by git)")
     args = ap.parse_args()
     naip = naip_tile() is not None and not args.no_naip
@@ -450,4 +627,7 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    if "--maps" in sys.argv[1:]:
+        main_maps("--quick" in sys.argv[1:])
+    else:
+        main()

@@ -95,6 +95,11 @@ class SceneTable(_Strict):
     textureless: list[Rect] = Field(
         [], description="rectangles [x0, y0, x1, y1] of the local frame made uniform: no texture there",
         json_schema_extra={"unit": "m"})
+    window_cache_mb: Annotated[float, Field(gt=0, allow_inf_nan=False), NotBool] = Field(
+        256.0, description="the bound of the cache of decoded raster windows: a georeferenced texture "
+        "(scene and world) is read only over the route's corridor, and a window read once is kept for "
+        "the next reader (the world, another mission in the process) while the cache holds at most this "
+        "much", json_schema_extra={"unit": "MB"})
 
     _rects = field_validator("textureless")(_check_rects)
 
@@ -769,12 +774,29 @@ def _scene(path: Path, table: str, tex: str, size_m, gsd_m, rects) -> PlanarScen
         raise MissionError(path, f"{table}.texture", f"cannot read {tex_path} ({exc})") from None
 
 
+def _route_window(path: Path, tex_path: Path, frame: Frame | None):
+    """The window of a georeferenced texture the mission's route needs (:mod:`servonav.corridor`):
+    ``(raster, frame, centre)``, or None to read it whole (a PNG, no route, a corridor covering it)."""
+    from .corridor import route_raster
+    from .geo import WINDOWS, raster_info
+
+    info = raster_info(tex_path)
+    if info is None or info.transform is None:
+        return None
+    raw = MissionFile.model_validate(read_toml(path))
+    WINDOWS.resize(int(raw.scene.window_cache_mb * 2**20))
+    return route_raster(tex_path, info, raw, frame)
+
+
 def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None):
     """The ``[scene]`` (``frame`` None) or ``[world]`` texture placed by its georeference, with the
     mission's frame; None when the file has no georeference."""
     tex_path = regular_file(path.parent / tex, f"{table}.texture", report=path)
     try:
         tex_path = tex_path.resolve()
+        if (windowed := _route_window(path, tex_path, frame)) is not None:
+            raster, frame, center = windowed
+            return PlanarScene.from_raster(raster, rects, center, tex_path.stem), frame
         raster = read_raster(tex_path)
         if raster.transform is None:
             return None
