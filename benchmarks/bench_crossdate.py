@@ -48,7 +48,6 @@ pixels (2 x 3.3 m) of the goal.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import statistics
 import sys
@@ -79,7 +78,6 @@ from servonav.render import render  # noqa: E402
 from servonav.servo import (  # noqa: E402
     FINAL_REGISTRATION_SIGMA,
     LEVEL_PX,
-    CoarseToFine,
     current_error,
     make_target,
     positioning_task,
@@ -142,18 +140,6 @@ IMU_ALT_HOLD = f"{FINAL}, IMU ({IMU_DEG:g}°) + {ALTIMETER} holds"  # (e), 6 DoF
 RUN_TIME = ("final_registration", "final_registration_px", "final_registration_restart")
 
 
-@contextlib.contextmanager
-def coarse_levels_after_bootstrap(on: bool):
-    """Within: an applied bootstrap leaves the coarse-to-fine ladder where it is (ablation)."""
-    keep = CoarseToFine.finest_only
-    if on:
-        CoarseToFine.finest_only = lambda self: None
-    try:
-        yield
-    finally:
-        CoarseToFine.finest_only = keep
-
-
 def world_files(years: list[str]) -> tuple[Path | None, dict[str, Path]]:
     tifs = sorted(NAIP.glob("*.tif")) if NAIP.is_dir() else []
     model = next((t for t in tifs if "_2009" in t.stem), None)
@@ -170,19 +156,22 @@ def random_goals(scene, view: tuple[float, float], margin: float, n: int, rng) -
 
 
 def hybrid_task(m, settings, goal: np.ndarray, start: np.ndarray, imu: float | None = None, seed: int = 0,
-                altimeter: float | None = None):
+                altimeter: float | None = None, coarse_after_bootstrap: bool = False):
     """One hybrid task: the target rendered from the model at ``goal``, the robot in the world from
     ``start``, to the navigability criterion; with ``imu`` (its σ, rad) or ``altimeter`` (σ, m) the
-    robot has an IMU or an altimeter and the task the attitude and altitude holds."""
+    robot has an IMU or an altimeter and the task the attitude and altitude holds; with
+    ``coarse_after_bootstrap`` an applied bootstrap leaves the coarse levels to run (an ablation)."""
     cam = m.camera
     target = make_target(settings, cam, *render(m.scene, cam, goal), goal)
     robot = KinematicRobot(lambda M: render(m.world_scene, cam, M), start, imu=imu, imu_seed=seed,
                            altimeter=altimeter)
     return positioning_task(robot, target, settings, "navigability", goal, robot.true_pose, log=False,
-                            level_px=None if imu is None and altimeter is None else LEVEL_PX)
+                            level_px=None if imu is None and altimeter is None else LEVEL_PX,
+                            coarse_after_bootstrap=coarse_after_bootstrap)
 
 
-def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[float, dict]:
+def single_tasks(m, settings, offsets: list[float], n: int, seed: int, coarse_after_bootstrap: bool = False
+                 ) -> dict[float, dict]:
     """Success rate (final error < 2 ground pixels) of hybrid tasks from each offset (metres)."""
     cam, z = m.camera, 0.25 * NAIP_SCALE
     view = cam.ground_footprint(z)
@@ -195,7 +184,7 @@ def single_tasks(m, settings, offsets: list[float], n: int, seed: int) -> dict[f
             a = rng.uniform(0, 2 * np.pi)
             start = goal.copy()
             start[:2, 3] += off * np.array([np.cos(a), np.sin(a)])
-            r = hybrid_task(m, settings, goal, start)
+            r = hybrid_task(m, settings, goal, start, coarse_after_bootstrap=coarse_after_bootstrap)
             errs.append(r.position_error)
             ends.append([float(v) for v in r.final_wMc[:2, 3] - goal[:2, 3]])
             iters += r.iterations
@@ -566,8 +555,8 @@ def main() -> None:
         for year, world in worlds.items():
             m = load_mission(naip_mission(tmp, model, world, args.half))
             st = dataclasses.replace(m.settings, **kw)
-            with coarse_levels_after_bootstrap(name.endswith("coarse levels after it")):
-                res = single_tasks(m, st, [f * side for f in fractions], args.tasks, seed=int(year))
+            res = single_tasks(m, st, [f * side for f in fractions], args.tasks, seed=int(year),
+                               coarse_after_bootstrap=name.endswith("coarse levels after it"))
             for f in fractions:
                 r = res[f * side]
                 per[f].append(r["success"])

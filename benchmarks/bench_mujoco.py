@@ -25,7 +25,6 @@ import time
 import numpy as np
 from _results import save
 
-from servonav import pns
 from servonav.mission import load_mission
 from servonav.pns import navigate_mission, plan_mission
 from servonav.worlds.mujoco_common import unavailable_reason
@@ -57,23 +56,6 @@ class Timed:
         self.physics_s.append(time.perf_counter() - t)
 
 
-class Instrumented:
-    """Context: the robots of ``navigate_mission`` come wrapped in :class:`Timed`."""
-
-    def __enter__(self):
-        self.original, self.robots = pns.make_robot, []
-
-        def make(*args, **kw):
-            self.robots.append(Timed(self.original(*args, **kw)))
-            return self.robots[-1]
-
-        pns.make_robot = make
-        return self
-
-    def __exit__(self, *exc):
-        pns.make_robot = self.original
-
-
 HEADER = ("| mission | domain | d_min (mm) | nodes | memory | plan (s) | iterations | reached | "
           "final error (mm) | render | servo | physics | total (ms/it) |")
 
@@ -98,11 +80,16 @@ def navigate(p: dict) -> dict:
     if p["memory"] is None:
         print(head + f"planning failed: {p['plan'].reason} |")
         return p | {"row": row | {"reached": False, "reason": p["plan"].reason}}
-    with Instrumented() as inst:
-        t0 = time.perf_counter()
-        res, out = navigate_mission(mission, p["memory"])
-        total = time.perf_counter() - t0
-    timed = inst.robots[-1]
+    robots: list[Timed] = []
+
+    def timed_robot(robot):  # the robot navigate_mission makes, its rendering and physics timed
+        robots.append(Timed(robot))
+        return robots[-1]
+
+    t0 = time.perf_counter()
+    res, out = navigate_mission(mission, p["memory"], wrap_robot=timed_robot)
+    total = time.perf_counter() - t0
+    timed = robots[-1]
     n = max(res.iterations, 1)
     render, physics = 1e3 * np.median(timed.render_s), 1e3 * np.median(timed.physics_s)
     servo = 1e3 * (total - sum(timed.render_s) - sum(timed.physics_s)) / n

@@ -65,29 +65,22 @@ def main() -> None:
     rows = []
     print("| search | image | double (ms) | single (ms) | single / double | max Δpsr | max Δshift (px) |")
     print("|---|---|---|---|---|---|---|")
-    default = registration.SPECTRA_DTYPE
-    try:
-        for w, h in ((160, 120), (320, 240)):
-            ref, moved, turned = views(w, h)
-            jobs = [(f"translation, {s.kind}", partial(registration.feature_search, ref, moved, s))
-                    for s in FEATURES]
-            jobs.append(("4-DoF bootstrap (yaw, scale), mind", partial(
-                registration.similarity_registration, ref, turned, (w / 2, h / 2), True, FEATURES[0])))
-            for name, fn in jobs:
-                out = {}
-                for dtype in (np.float64, np.float32):
-                    registration.SPECTRA_DTYPE = dtype
-                    out[dtype] = timed(fn, args.repeat)
-                (t64, r64), (t32, r32) = out[np.float64], out[np.float32]
-                dpsr = abs(r32.psr - r64.psr)
-                dshift = float(np.max(np.abs(np.subtract(r32.shift, r64.shift))))
-                rows.append({"search": name, "image": f"{w}x{h}", "double_ms": t64, "single_ms": t32,
-                             "ratio": t32 / t64, "psr_diff": dpsr, "shift_diff_px": dshift,
-                             "shift_px": list(r32.shift), "psr": r32.psr})
-                print(f"| {name} | {w}x{h} | {t64:.1f} | {t32:.1f} | {t32 / t64:.2f} | {dpsr:.1e} | "
-                      f"{dshift:.1e} |", flush=True)
-    finally:
-        registration.SPECTRA_DTYPE = default
+    for w, h in ((160, 120), (320, 240)):
+        ref, moved, turned = views(w, h)
+        jobs = [(f"translation, {s.kind}", partial(registration.feature_search, ref, moved, s))
+                for s in FEATURES]
+        jobs.append(("4-DoF bootstrap (yaw, scale), mind", partial(
+            registration.similarity_registration, ref, turned, (w / 2, h / 2), True, FEATURES[0])))
+        for name, fn in jobs:
+            out = {dtype: timed(partial(fn, dtype=dtype), args.repeat) for dtype in (np.float64, np.float32)}
+            (t64, r64), (t32, r32) = out[np.float64], out[np.float32]
+            dpsr = abs(r32.psr - r64.psr)
+            dshift = float(np.max(np.abs(np.subtract(r32.shift, r64.shift))))
+            rows.append({"search": name, "image": f"{w}x{h}", "double_ms": t64, "single_ms": t32,
+                         "ratio": t32 / t64, "psr_diff": dpsr, "shift_diff_px": dshift,
+                         "shift_px": list(r32.shift), "psr": r32.psr})
+            print(f"| {name} | {w}x{h} | {t64:.1f} | {t32:.1f} | {t32 / t64:.2f} | {dpsr:.1e} | "
+                  f"{dshift:.1e} |", flush=True)
     parts = [f"{r['search']} {r['image']}: {r['single_ms']:.1f} ms ({r['ratio']:.2f}x double)" for r in rows]
     worst = max(r["psr_diff"] for r in rows), max(r["shift_diff_px"] for r in rows)
     save("bench_registration", rows,

@@ -34,20 +34,21 @@ from _results import save  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigation.py",
          "tests/test_robust.py", "tests/test_control.py",
-         "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py"]
+         "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py",
+         "tests/test_attitude_hold.py"]
 
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
     "lost: calibrated place-contrast verdict flipped": (
-        "lost.py", "        if contrast < lost_contrast:", "        if contrast > lost_contrast:"),
+        "lost.py", "    if contrast < lost_contrast:", "    if contrast > lost_contrast:"),
     "lost: uncalibrated cost-ratio threshold 0.8 -> 1.25": (
         "lost.py", "LOST_RATIO = 0.8 ", "LOST_RATIO = 1.25 "),
     "lost: uncalibrated ratio verdict flipped": (
         "lost.py", "    if ratio > lost_ratio:", "    if ratio < lost_ratio:"),
     "lost: place test floor comparison flipped": (
-        "lost.py", "        if alpha <= floor:", "        if alpha > floor:"),
+        "lost.py", "    if place.correlation <= floor:", "    if place.correlation > floor:"),
     "lost: nearer-the-neighbour test dropped": (
-        "lost.py", "        if c_k >= c_o:", "        if False:"),
+        "lost.py", "    if place.cost_element >= place.cost_other:", "    if False:"),
     "lost: place contrast without the appearance correlation": (
         "lost.py", "    return (cost_neighbour - cost) / (alpha * model_neighbour_cost)",
         "    return (cost_neighbour - cost) / model_neighbour_cost"),
@@ -66,21 +67,28 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
         "control.py", "        u[self.dof] = -self.gain * (solver @ g)",
         "        u[self.dof] = self.gain * (solver @ g)"),
     "servo: navigability criterion 10x looser": (
-        "servo.py", "and frame is not None and un < settings.eps_v:",
-        "and frame is not None and un < 10 * settings.eps_v:"),
+        "servo.py", "        if s.finest_image and s.un < self.eps_v:",
+        "        if s.finest_image and s.un < 10 * self.eps_v:"),
     "servo: evaluation criterion 10x looser in position": (
-        "servo.py", "            if dpos < settings.eps_d and np.all(drot < settings.eps_o):",
-        "            if dpos < 10 * settings.eps_d and np.all(drot < settings.eps_o):"),
+        "servo.py", "        if dpos < self.eps_d and np.all(drot < self.eps_o):",
+        "        if dpos < 10 * self.eps_d and np.all(drot < self.eps_o):"),
     "servo: evaluation criterion on any angle instead of each": (
-        "servo.py", "            if dpos < settings.eps_d and np.all(drot < settings.eps_o):",
-        "            if dpos < settings.eps_d and np.any(drot < settings.eps_o):"),
+        "servo.py", "        if dpos < self.eps_d and np.all(drot < self.eps_o):",
+        "        if dpos < self.eps_d and np.any(drot < self.eps_o):"),
     "servo: false convergence never fires": (
-        "servo.py", "                    and un * settings.dt < 0.2 * dpos):",
-        "                    and un * settings.dt < 0.0 * dpos):"),
+        "servo.py", "and s.un * self.dt < 0.2 * s.dpos:", "and s.un * self.dt < 0.0 * s.dpos:"),
     "servo: stall never fires": (
-        "servo.py", "            if stalled >= 5:", "            if stalled >= 5000:"),
+        "servo.py", "        if s.stalled >= self.images:", "        if s.stalled >= 1000 * self.images:"),
     "servo: divergence never fires": (
-        "servo.py", "            if rising >= settings.patience:", "            if rising >= 10 ** 9:"),
+        "servo.py", "        if s.frame is not None and s.rising >= self.patience:",
+        "        if s.frame is not None and s.rising >= 10 ** 9:"),
+    "navigation: the lost alarm's recovery never runs": (
+        "navigation.py",
+        "        if not verdict.why or not self.settings.bootstrap or index in done or frame is None:",
+        "        if True:"),
+    "navigation: the attitude hold's retry never runs": (
+        "navigation.py", "        if retry is None:\n            return False",
+        "        if True:\n            return False"),
     "planning: A* heuristic inflated (not admissible)": (
         "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
         "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),

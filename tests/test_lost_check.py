@@ -344,3 +344,25 @@ def test_the_uncalibrated_ratio_verdict_fires_above_0_8(scene, camera):
     why, res = _verdict(scene, camera, mem, 1, nadir(-0.09 + 0.005, 0.0, 0.25), calibrated=False)
     assert 0.8 < res.neighbour_ratios[-1] < 1.25, res.neighbour_ratios[-1]
     assert why is not None and "x the cost to the neighbouring element, above 0.8" in why
+
+
+def test_a_lost_alarm_gets_one_recovery_by_the_bootstrap(scene, camera):
+    """A robot 70 mm off the first element (beyond the bootstrap's hop bound of 15 mm, and the ZN
+    servo's basin) converges in a false minimum and the lost check fires. With the bootstrap its
+    registration, without the hop bound, moves the robot once and the element's task runs again: the
+    memory completes, the recovery logged. Without the bootstrap the same robot ends lost."""
+    step, n = 0.01, 4
+    poses = [nadir(-0.1 + step * k, 0.0, 0.25) for k in range(n)]
+    mem = SensoryMemory([matrix_to_pose(M) for M in poses], [render(scene, camera, M)[0] for M in poses],
+                        {}, {})
+    out = {}
+    for boot in (True, False):
+        st = ServoSettings.make(dof=2, feature=FeatureSpec("zn"), bootstrap=boot)
+        mem.lost_calibration = neighbour_costs(mem, memory_targets(mem, camera, st))
+        robot = KinematicRobot(lambda M: render(scene, camera, M), nadir(-0.03, 0.0, 0.25))
+        out[boot] = hybrid_servo_navigation(robot, mem, camera, st, truth=robot.true_pose,
+                                            goal_wMc=poses[-1])
+    assert out[True].completed and out[True].final_position_error < 1e-3, out[True].reason
+    assert len(out[True].recoveries) == 1 and out[True].recoveries[0].startswith("element 0: lost")
+    assert "applied" in out[True].recoveries[0]
+    assert not out[False].completed and out[False].outcome.name == "LOST" and not out[False].recoveries

@@ -98,11 +98,16 @@ def route_box(raw, frame: Frame) -> tuple[float, float, float, float] | None:
     return float(x0), float(y0), float(x1), float(y1)
 
 
+class OutsideRaster(RasterError):
+    """The route's corridor lies outside a raster (for a world raster: it does not overlap the
+    scene where the route runs)."""
+
+
 def box_window(info: RasterInfo, frame: Frame, box, origin_px: tuple[float, float]) -> Window | None:
     """The pixel window ``(row0, col0, rows, cols)`` of ``info`` (north-up) covering ``box`` (local
     metres), on the :data:`BLOCK` grid from ``origin_px`` (the frame origin's ``(col, row)`` in the
-    raster) and clipped to it; None when that is the whole raster. A RasterError when the box lies
-    outside the raster."""
+    raster) and clipped to it; None when that is the whole raster. :class:`OutsideRaster` when the box
+    lies outside the raster."""
     a, e = info.transform[0], -info.transform[4]
     oc, orow = origin_px
     c0 = oc + math.floor(box[0] / a / BLOCK) * BLOCK
@@ -113,7 +118,7 @@ def box_window(info: RasterInfo, frame: Frame, box, origin_px: tuple[float, floa
     c0, c1 = max(math.floor(c0), 0), min(math.floor(c1), cols)
     r0, r1 = max(math.floor(r0), 0), min(math.floor(r1), rows)
     if c0 >= c1 or r0 >= r1:
-        raise RasterError(f"{info.path}: the route's corridor (x {box[0]:.6g}..{box[2]:.6g} m, y "
+        raise OutsideRaster(f"{info.path}: the route's corridor (x {box[0]:.6g}..{box[2]:.6g} m, y "
                           f"{box[1]:.6g}..{box[3]:.6g} m of the frame) lies outside the raster")
     if (r0, c0, r1, c1) == (0, 0, rows, cols):
         return None

@@ -812,7 +812,10 @@ def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None)
             raster, center = place_in_frame(raster, frame, tex_path)
         return PlanarScene.from_raster(raster, rects, center, tex_path.stem), frame
     except (RasterError, SceneError) as exc:
-        raise MissionError(path, f"{table}.texture", str(exc)) from None
+        why = str(exc)
+        if frame is not None and type(exc).__name__ == "OutsideRaster":  # the world, off the route
+            why = f"does not overlap the scene where the route runs: {why} (another place, or another CRS?)"
+        raise MissionError(path, f"{table}.texture", why) from None
 
 
 def load_mission(path: str | Path, need: str = "mission") -> Mission:

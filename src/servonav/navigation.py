@@ -57,15 +57,15 @@ from .servo import (
     GRAVITY,
     LEVEL_PX,
     Robot,
+    ServoResult,
     ServoSettings,
     ServoTarget,
     Target,
+    attitude_retry,
     bootstrap_twist,
-    level_twist,
-    levelled_settings,
-    off_height,
     positioning_task,
     sensor_holds,
+    without_tilt,
 )
 
 SWITCHING = ("velocity", "error", "cost", "blend")
@@ -479,25 +479,12 @@ def hybrid_servo_navigation(
     if len(memory) == 0:
         raise ValueError("empty sensory memory")
     t0 = time.perf_counter()
-    n = len(memory)
+    sensor = navigation_sensor(sensor)
+    route = Route.of(memory, sensor, settings)
     res = NavigationResult(False, "not started", switching=access.name,
                            memory_poses=[np.asarray(p, dtype=float) for p in memory.poses])
     if goal_wMc is not None:
         res.goal_poses = [matrix_to_pose(goal_wMc)]
-    sensor = navigation_sensor(sensor)
-    focal = getattr(getattr(sensor, "camera", None), "fx", None)  # the place test's ground pixel
-    target = memory_targets(memory, sensor, settings)
-    lost_target = sensor.lost_targets(memory, settings) if lost_ratio is not None else None
-    calibration = memory.lost_calibration
-    if lost_target is not None and (calibration is None or len(calibration) != n):
-        calibration = neighbour_costs(memory, lost_target)
-    floors = memory.lost_floors if memory.lost_floors is not None and len(memory.lost_floors) == n \
-        else None
-    positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
-    spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
-    def log_pose() -> None:  # the experiment logger: the only reader of the ground truth
-        res.trajectory.append(matrix_to_pose(truth()))
-
     tap = FrameTap(robot)
     if level_px is not None and settings.bootstrap and (why := unmeasured(tap, settings.dof)):
         warnings.warn(MissionWarning(why), stacklevel=2)
@@ -505,133 +492,284 @@ def hybrid_servo_navigation(
     odometry = (Odometry(tap, np.asarray(pose_to_matrix(memory.poses[0]))[:3, :3].T @ GRAVITY)
                 if (altitude_tolerance is not None or level_px is not None)
                 and lost_ratio is not None and settings.bootstrap and 2 in settings.dof else None)
-    driven = odometry or tap  # what the tasks command
-    began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
-    budget = max_iterations
-    index = start_index
-    recovered: set[int] = set()  # elements whose lost alarm has had its recovery
-    finest: set[int] = set()  # elements whose task runs again on its finest level only
-    levelled: set[int] = set()  # 6 DoF: elements whose task runs again levelled, without roll and pitch
-    interrupted: BaseException | None = None
+    judge = ElementJudge.of(route, memory, sensor, settings, access, lost_ratio, lost_contrast,
+                            None if odometry is None else altitude_tolerance)
+    nav = _Navigation(route, settings, access, tap, odometry, judge, res, level_px, max_iterations,
+                      _Logger(res, truth, on_iteration))
+    interrupted = None
     try:
-        while True:
-            last = index == n - 1
-            st = settings
-            if settings.bootstrap and settings.bootstrap_max is None:  # gate: the hop the plan expects
-                st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(positions, index, spacing))
-            if index in finest:  # the altitude check's recovery (below)
-                st = dataclasses.replace(st, levels=1, bootstrap=False)
-            if index in levelled:
-                st = levelled_settings(st)
-            if budget is not None:
-                if budget <= 0:
-                    res.outcome = Outcome.BUDGET
-                    res.reason = f"mission iteration limit reached at {element_text(index, n)}"
-                    break
-                st = dataclasses.replace(st, eps_t=min(settings.eps_t, budget))
-            if level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
-                held = sensor_holds(driven, target(index), st, level_px, gravity_direction(tap) is not None)
-                st = held.settings
-                res.iterations += held.commands
-                res.recoveries += [f"element {index}: {line}" for line in
-                                   (held.levelled, held.height if held.moved_height else None) if line]
-            law, stop = access.task(target(index), None if last else target(index + 1), st, tap)
-
-            def log(k, c, u, index=index):
-                if truth is not None:
-                    log_pose()
-                res.costs.append(float(c))
-                res.velocity_norms.append(float(np.linalg.norm(u)))
-                res.memory_index.append(index)
-                if on_iteration is not None:
-                    on_iteration(res.iterations + k, index, c, u)
-
-            if odometry is not None:
-                began.setdefault(index, odometry.moved)
-            r = positioning_task(driven, target(index), st, "navigability", log=False, law=law,
-                                 on_iteration=log, stop=stop)
-            res.iterations += r.iterations
-            res.time_s += r.iterations * st.dt
-            if last and r.final_registration is not None:
-                res.final_registration = r.final_registration
-            res.restarts += [f"element {index}: {d['reason']}" for d in r.restarts]
-            if budget is not None:
-                budget -= r.iterations
-            if not r.converged:
-                res.outcome, res.reason = r.outcome, f"{element_text(index, n)}: {r.reason}"
-                break
-            level = (None if level_px is None or index in levelled
-                     else level_twist(driven, target(index), st.dof, level_px, st.dt))
-            if level is not None or (level_px is not None and index not in levelled
-                                     and off_height(driven, target(index), st.dof, level_px)):
-                # the attitude hold: levelled (or off its height), the element's task again without
-                # roll and pitch
-                levelled.add(index)
-                if level is not None:
-                    res.recoveries.append(f"element {index}: {level[1]}, the task again without roll "
-                                          "and pitch")
-                    driven.command(level[0], st.dt)
-                    res.iterations += 1
-                continue
-            floor = floors[index] if floors is not None and lost_target is not None else None
-            why = scaled = (None if odometry is None or altitude_tolerance is None else _altitude(
-                odometry, began[index], positions, index, target(index), altitude_tolerance))
-            if not why:
-                apart = max(0.5 * spacing, PLACE_APART_PX * abs(float(positions[index][2])) / focal
-                            if focal else 0.0)
-                why = lost_verdict(tap.frame, target, lost_target, index, res, positions, apart, calibration,
-                            lost_ratio if access.lost_check else None, lost_contrast, floor)
-                if why and (here := found_here(tap.frame, target(index), st.feature)):
-                    res.lost_overrides.append(f"element {index}: {why}; but {here}")
-                    why = None
-            if not why and last and access.lost_check and lost_ratio is not None:
-                why = arrival(tap.frame, target(index), st.feature, res) or refused(r.final_registration)
-            if scaled and index not in recovered:
-                # The element's coarse stages took the robot to another scale: back to where its task
-                # began, and the task again on its finest level.
-                recovered.add(index)
-                finest.add(index)
-                res.recoveries.append(f"element {index}: {why}; back to where its task began, on the finest "
-                                      "level")
-                odometry.go_to(began[index], st.dt)
-                continue
-            if why and settings.bootstrap and index not in recovered and tap.frame is not None:
-                twist, decision = bootstrap_twist(target(index), tap.frame,
-                                                  dataclasses.replace(st, bootstrap_max=None))
-                if twist is not None:  # the recovery: register, move, run the element's task again
-                    recovered.add(index)
-                    res.recoveries.append(f"element {index}: {why}; {decision['reason']}")
-                    driven.command(twist, st.dt)
-                    continue
-            if why:
-                res.outcome, res.reason = Outcome.LOST, f"{element_text(index, n)}: {why}"
-                break
-            if last:
-                res.completed, res.outcome = True, Outcome.COMPLETED
-                res.reason = f"mission complete at the last element, {index} of 0–{n - 1} ({r.reason})"
-                break
-            index += 1
-            res.memory_updates += 1
-            res.switch_iterations.append(res.iterations)
+        nav.run(start_index)
     except (KeyboardInterrupt, Terminated) as exc:  # the partial result goes with the exception
         interrupted = exc
         res.outcome = Outcome.INTERRUPTED
         res.reason = (f"interrupted ({'SIGTERM' if isinstance(exc, Terminated) else 'SIGINT'}) at "
-                      f"{element_text(index, n)}")
-    res.seconds = time.perf_counter() - t0
-    res.reached_goal = res.completed
-    if truth is not None:
-        res.final_wMc = np.array(truth(), dtype=float)
-        res.trajectory.append(matrix_to_pose(res.final_wMc))
-        if goal_wMc is not None:
-            dpos, drot = pose_error(res.final_wMc, goal_wMc)
-            res.final_position_error = float(dpos)
-            res.final_rotation_error = float(np.max(drot))
-        res.distance_travelled = path_length(res.trajectory)
+                      f"{element_text(nav.index, route.n)}")
+    _close(res, truth, goal_wMc, t0)
     if interrupted is not None:
         interrupted.result = res  # what the caller writes before it stops (navigate, fly)
         raise interrupted
     return res
+
+
+def _close(res: NavigationResult, truth, goal_wMc, t0: float) -> None:
+    """The navigation's duration, and from the ground truth (the logger's) its final pose and error."""
+    res.seconds = time.perf_counter() - t0
+    res.reached_goal = res.completed
+    if truth is None:
+        return
+    res.final_wMc = np.array(truth(), dtype=float)
+    res.trajectory.append(matrix_to_pose(res.final_wMc))
+    if goal_wMc is not None:
+        dpos, drot = pose_error(res.final_wMc, goal_wMc)
+        res.final_position_error = float(dpos)
+        res.final_rotation_error = float(np.max(drot))
+    res.distance_travelled = path_length(res.trajectory)
+
+
+@dataclass
+class Route:
+    """What the navigation knows of its memory: ``n`` elements, their lazy targets, their positions
+    [m], the median spacing between them [m] and the sensor's focal length [px] (None: not a camera)."""
+
+    n: int
+    target: Callable[[int], ServoTarget]
+    positions: np.ndarray
+    spacing: float
+    focal: float | None
+
+    @classmethod
+    def of(cls, memory: SensoryMemory, sensor: NavigationSensor, settings: ServoSettings) -> Route:
+        n = len(memory)
+        positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
+        spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
+        focal = getattr(getattr(sensor, "camera", None), "fx", None)  # the place test's ground pixel
+        return cls(n, memory_targets(memory, sensor, settings), positions, spacing, focal)
+
+
+@dataclass
+class Retries:
+    """The recoveries of each element, each at most once: ``levelled`` (the attitude hold's task again
+    without roll and pitch), ``finest`` (the altitude check's task again on its finest level) and
+    ``recovered`` (an alarm's recovery has been spent)."""
+
+    levelled: set[int] = field(default_factory=set)
+    finest: set[int] = field(default_factory=set)
+    recovered: set[int] = field(default_factory=set)
+
+
+def element_settings(settings: ServoSettings, route: Route, index: int, retries: Retries,
+                     budget: int | None) -> ServoSettings:
+    """The task settings of element ``index``: the bootstrap's gate at the hop the plan expects
+    (where ``bootstrap_max`` is not set), the retries' finest level or levelled DoF, and at most
+    ``budget`` iterations."""
+    change: dict = {}
+    if settings.bootstrap and settings.bootstrap_max is None:
+        change["bootstrap_max"] = bootstrap_gate(route.positions, index, route.spacing)
+    if index in retries.finest or index in retries.levelled:
+        change.update(levels=1, bootstrap=False)
+    if index in retries.levelled:
+        change["dof"] = without_tilt(settings.dof)
+    if budget is not None:
+        change["eps_t"] = min(settings.eps_t, budget)
+    return dataclasses.replace(settings, **change) if change else settings
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The judge's verdict on an element whose task converged: ``why`` the robot is lost there (None:
+    it is at the element); ``scaled``: the altitude check's alarm (the task went to another scale)."""
+
+    why: str | None = None
+    scaled: bool = False
+
+
+@dataclass
+class ElementJudge:
+    """Where an element's task converged: the altitude check, the lost check (calibrated, the place
+    test or the neighbour-cost ratio) and its override, and at the last element the arrival check
+    (see :func:`hybrid_servo_navigation`). The checks log their figures in the result."""
+
+    route: Route
+    lost_target: Callable[[int], Target] | None
+    calibration: list[float | None] | None
+    floors: list[float] | None
+    lost_ratio: float | None  # None: the lost ratio does not apply (the access' switching)
+    lost_contrast: float
+    arrival: bool
+    altitude_tolerance: float | None  # None: no altitude check
+
+    @classmethod
+    def of(cls, route: Route, memory: SensoryMemory, sensor: NavigationSensor, settings: ServoSettings,
+           access: MemoryAccess, lost_ratio: float | None, lost_contrast: float,
+           altitude_tolerance: float | None) -> ElementJudge:
+        """The judge of a navigation through ``memory`` with ``sensor`` (see
+        :func:`hybrid_servo_navigation` for the arguments)."""
+        lost_target = sensor.lost_targets(memory, settings) if lost_ratio is not None else None
+        calibration = memory.lost_calibration
+        if lost_target is not None and (calibration is None or len(calibration) != route.n):
+            calibration = neighbour_costs(memory, lost_target)
+        floors = memory.lost_floors
+        floors = floors if floors is not None and len(floors) == route.n and lost_target is not None else None
+        return cls(route, lost_target, calibration, floors, lost_ratio if access.lost_check else None,
+                   lost_contrast, access.lost_check and lost_ratio is not None, altitude_tolerance)
+
+    def verdict(self, index: int, r: ServoResult, frame, settings: ServoSettings, odometry: Odometry | None,
+                began: np.ndarray | None, res: NavigationResult) -> Verdict:
+        """The verdict on element ``index`` (its task's result ``r``, the robot's last ``frame``)."""
+        rt = self.route
+        if self.altitude_tolerance is not None and (why := _altitude(
+                odometry, began, rt.positions, index, rt.target(index), self.altitude_tolerance)):
+            return Verdict(why, scaled=True)
+        apart = max(0.5 * rt.spacing, PLACE_APART_PX * abs(float(rt.positions[index][2])) / rt.focal
+                    if rt.focal else 0.0)
+        why = lost_verdict(frame, rt.target, self.lost_target, index, res, rt.positions, apart,
+                           self.calibration, self.lost_ratio, self.lost_contrast,
+                           None if self.floors is None else self.floors[index])
+        if why and (here := found_here(frame, rt.target(index), settings.feature)):
+            res.lost_overrides.append(f"element {index}: {why}; but {here}")
+            why = None
+        if not why and index == rt.n - 1 and self.arrival:
+            why = arrival(frame, rt.target(index), settings.feature, res) or refused(r.final_registration)
+        return Verdict(why)
+
+
+@dataclass
+class _Logger:
+    """The observer: per iteration the trajectory (the only reader of the ground truth), the cost,
+    ‖u‖ and element, and the caller's ``on_iteration(iteration, element, cost, u)``."""
+
+    res: NavigationResult
+    truth: Callable[[], np.ndarray] | None
+    on_iteration: Callable[[int, int, float, np.ndarray], None] | None
+
+    def element(self, index: int) -> Callable[[int, float, np.ndarray], None]:
+        """The positioning task's ``on_iteration`` for element ``index``."""
+        res = self.res
+
+        def log(k, c, u):
+            if self.truth is not None:
+                res.trajectory.append(matrix_to_pose(self.truth()))
+            res.costs.append(float(c))
+            res.velocity_norms.append(float(np.linalg.norm(u)))
+            res.memory_index.append(index)
+            if self.on_iteration is not None:
+                self.on_iteration(res.iterations + k, index, c, u)
+
+        return log
+
+
+class _Navigation:
+    """The element loop of :func:`hybrid_servo_navigation`: per element its settings, the holds, the
+    task, the attitude hold's retry, the judge's verdict and the recovery policy."""
+
+    def __init__(self, route: Route, settings: ServoSettings, access: MemoryAccess, tap: FrameTap,
+                 odometry: Odometry | None, judge: ElementJudge, res: NavigationResult,
+                 level_px: float | None, budget: int | None, logger: _Logger) -> None:
+        self.route, self.settings, self.access, self.tap = route, settings, access, tap
+        self.odometry, self.judge, self.res, self.logger = odometry, judge, res, logger
+        self.level_px, self.budget = level_px, budget
+        self.driven = odometry or tap  # what the tasks command
+        self.began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
+        self.retries = Retries()
+        self.index = 0
+
+    def run(self, start: int) -> None:
+        """Servo from element ``start`` until the memory ends, the robot is lost or a task fails
+        (``index``: the element it is at)."""
+        res, n = self.res, self.route.n
+        self.index = index = start
+        while True:
+            last = index == n - 1
+            if self.budget is not None and self.budget <= 0:
+                res.outcome = Outcome.BUDGET
+                res.reason = f"mission iteration limit reached at {element_text(index, n)}"
+                return
+            st, r = self.servo(index, last)
+            if not r.converged:
+                res.outcome, res.reason = r.outcome, f"{element_text(index, n)}: {r.reason}"
+                return
+            if self.attitude_retry(index, st):
+                continue
+            verdict = self.judge.verdict(index, r, self.tap.frame, st, self.odometry,
+                                         self.began.get(index), res)
+            if self.recover(index, verdict, st):
+                continue
+            if verdict.why:
+                res.outcome, res.reason = Outcome.LOST, f"{element_text(index, n)}: {verdict.why}"
+                return
+            if last:
+                res.completed, res.outcome = True, Outcome.COMPLETED
+                res.reason = f"mission complete at the last element, {index} of 0–{n - 1} ({r.reason})"
+                return
+            self.index = index = index + 1
+            res.memory_updates += 1
+            res.switch_iterations.append(res.iterations)
+
+    def servo(self, index: int, last: bool) -> tuple[ServoSettings, ServoResult]:
+        """The robot's holds, then element ``index``'s positioning task (its settings and result)."""
+        res, target = self.res, self.route.target
+        st = element_settings(self.settings, self.route, index, self.retries, self.budget)
+        if self.level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
+            held = sensor_holds(self.driven, target(index), st, self.level_px,
+                                gravity_direction(self.tap) is not None)
+            st = held.settings
+            res.iterations += held.commands
+            res.recoveries += [f"element {index}: {line}" for line in
+                               (held.levelled, held.height if held.moved_height else None) if line]
+        law, stop = self.access.task(target(index), None if last else target(index + 1), st, self.tap)
+        if self.odometry is not None:
+            self.began.setdefault(index, self.odometry.moved)
+        r = positioning_task(self.driven, target(index), st, "navigability", log=False, law=law,
+                             on_iteration=self.logger.element(index), stop=stop)
+        res.iterations += r.iterations
+        res.time_s += r.iterations * st.dt
+        if last and r.final_registration is not None:
+            res.final_registration = r.final_registration
+        res.restarts += [f"element {index}: {d['reason']}" for d in r.restarts]
+        if self.budget is not None:
+            self.budget -= r.iterations
+        return st, r
+
+    def attitude_retry(self, index: int, st: ServoSettings) -> bool:
+        """The attitude hold (:func:`~servonav.servo.attitude_retry`), once per element: levelled (or
+        off its height), the element's task again without roll and pitch."""
+        if self.level_px is None or index in self.retries.levelled:
+            return False
+        retry = attitude_retry(self.driven, self.route.target(index), st.dof, self.level_px, st.dt)
+        if retry is None:
+            return False
+        self.retries.levelled.add(index)
+        turn, line = retry
+        if turn is not None:
+            self.res.recoveries.append(f"element {index}: {line}, the task again without roll and pitch")
+            self.driven.command(turn, st.dt)
+            self.res.iterations += 1
+        return True
+
+    def recover(self, index: int, verdict: Verdict, st: ServoSettings) -> bool:
+        """The recovery policy, once per element: after the altitude check's alarm, back to where the
+        element's task began and the task again on its finest level; after a lost alarm (with the
+        bootstrap), the bootstrap's registration without the hop bound, and the task again. False:
+        no recovery (the verdict stands)."""
+        done = self.retries.recovered
+        if verdict.scaled and index not in done:
+            done.add(index)
+            self.retries.finest.add(index)
+            self.res.recoveries.append(f"element {index}: {verdict.why}; back to where its task began, on "
+                                       "the finest level")
+            self.odometry.go_to(self.began[index], st.dt)
+            return True
+        frame = self.tap.frame
+        if not verdict.why or not self.settings.bootstrap or index in done or frame is None:
+            return False
+        twist, decision = bootstrap_twist(self.route.target(index), frame,
+                                          dataclasses.replace(st, bootstrap_max=None))
+        if twist is None:
+            return False
+        done.add(index)  # the recovery: register, move, run the element's task again
+        self.res.recoveries.append(f"element {index}: {verdict.why}; {decision['reason']}")
+        self.driven.command(twist, st.dt)
+        return True
 
 
 FLOOR_RISE = 3.0  # "error" switching: a floor may be at most this many times the lowest one met [ratio]

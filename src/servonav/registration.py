@@ -153,7 +153,7 @@ class _Spectra:
 SPECTRA_DTYPE = np.float32
 
 
-def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
+def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) -> _Spectra:
     image = np.asarray(image, dtype=np.float32)
     if image.ndim != 2:
         raise ValueError(f"need a 2-D image, got shape {image.shape}")
@@ -164,7 +164,7 @@ def _spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
     mean = float(ch[:, cm].mean()) if cm.any() else 0.0
     a = np.where(cm, ch - mean, 0.0).astype(np.float64)
     h, w = image.shape
-    planes = np.concatenate([cm[None], a.sum(0)[None], (a * a).sum(0)[None], a]).astype(SPECTRA_DTYPE)
+    planes = np.concatenate([cm[None], a.sum(0)[None], (a * a).sum(0)[None], a]).astype(dtype)
     return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, (2 * h, 2 * w), axes=(-2, -1)))
 
 
@@ -172,15 +172,15 @@ _REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
 REFERENCE_CACHE = 4  # reference images whose spectra a process keeps (a domain's probes share one)
 
 
-def _reference_spectra(spec: FeatureSpec, image: np.ndarray) -> _Spectra:
+def _reference_spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) -> _Spectra:
     """:func:`_spectra` of a reference image, kept for the next search against the same image (the
     planner's domain probes and an element's recoveries register against one desired image):
     keyed by the image's bytes, so a changed image is never served stale."""
     image = np.ascontiguousarray(image, dtype=np.float32)
-    key = (spec, image.shape, hashlib.blake2b(image.tobytes(), digest_size=16).digest())
+    key = (spec, np.dtype(dtype).str, image.shape, hashlib.blake2b(image.tobytes(), digest_size=16).digest())
     hit = _REFERENCE_SPECTRA.get(key)
     if hit is None:
-        hit = _REFERENCE_SPECTRA[key] = _spectra(spec, image)
+        hit = _REFERENCE_SPECTRA[key] = _spectra(spec, image, dtype)
         while len(_REFERENCE_SPECTRA) > REFERENCE_CACHE:
             _REFERENCE_SPECTRA.popitem(last=False)
     else:
@@ -192,7 +192,8 @@ MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smal
 
 
 def feature_search(
-    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP
+    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP,
+    dtype: type = SPECTRA_DTYPE,
 ) -> PhaseCorrelation:
     """Translation that maximises the correlation of the servo's own feature, over every shift.
 
@@ -207,6 +208,8 @@ def feature_search(
     min_overlap : float, optional
         Least fraction of the smaller of the two images' valid areas the views must share at a
         shift.
+    dtype : type, optional
+        Precision of the transforms (:data:`SPECTRA_DTYPE`; bench_registration compares double).
 
     Returns
     -------
@@ -231,7 +234,7 @@ def feature_search(
     reference, moving = np.asarray(reference), np.asarray(moving)
     if reference.shape != moving.shape or reference.ndim != 2:
         raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    return _search(_reference_spectra(spec, reference), _spectra(spec, moving), min_overlap)
+    return _search(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype), min_overlap)
 
 
 def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
@@ -378,6 +381,7 @@ def similarity_registration(
     rotation_and_scale: bool = False,
     spec: FeatureSpec | None = None,
     scale: bool = True,
+    dtype: type = SPECTRA_DTYPE,
 ) -> Similarity:
     """Similarity (translation; with ``rotation_and_scale``, yaw and scale too, or yaw only with
     ``scale`` false: the height known) of ``moving`` w.r.t. ``reference`` about ``center`` (pixels).
@@ -390,11 +394,11 @@ def similarity_registration(
     :data:`YAW_HYPOTHESES` x :data:`SCALE_HYPOTHESES`. The log-polar estimate reads the grey
     levels' amplitude spectra, which a change of season or sensor rewrites, so that across dates it
     seldom finds the yaw; the grid, scored by the servo's own feature, finds it far more often (at
-    full resolution).
+    full resolution). ``dtype``: the transforms' precision (:func:`feature_search`).
     """
     spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:
-        pc = feature_search(reference, moving, spec)
+        pc = feature_search(reference, moving, spec, dtype=dtype)
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
     angle, ratio = rotation_scale(reference, moving)
     ratio, scales = (ratio, SCALE_HYPOTHESES) if scale else (1.0, (1.0,))
@@ -403,14 +407,14 @@ def similarity_registration(
     small_ref, small_mov = reduced(reference, HYPOTHESIS_WIDTH), reduced(moving, HYPOTHESIS_WIDTH)
     k = small_ref.shape[1] / np.shape(reference)[1]
     small_c = (center[0] * k, center[1] * k)
-    small = _spectra(spec, small_mov)  # the moving image's spectra, once per level
-    peaks = [_search(_spectra(spec, _warp(small_ref, a, s, small_c)), small, MIN_OVERLAP).peak
+    small = _spectra(spec, small_mov, dtype)  # the moving image's spectra, once per level
+    peaks = [_search(_spectra(spec, _warp(small_ref, a, s, small_c), dtype), small, MIN_OVERLAP).peak
              for a, s in hypotheses]
-    full = _spectra(spec, moving)
+    full = _spectra(spec, moving, dtype)
     best = None
     for i in np.argsort(peaks)[::-1][:FULL_RESOLUTION_HYPOTHESES]:
         a, s = hypotheses[int(i)]
-        pc = _search(_spectra(spec, _warp(reference, a, s, center)), full, MIN_OVERLAP)
+        pc = _search(_spectra(spec, _warp(reference, a, s, center), dtype), full, MIN_OVERLAP)
         if best is None or pc.peak > best[0].peak:
             best = (pc, a, s)
     pc, a, s = best

@@ -73,7 +73,7 @@ import dataclasses
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import ClassVar, Protocol
 
 import numpy as np
 
@@ -487,6 +487,7 @@ def positioning_task(
     on_iteration: Callable[[int, float, np.ndarray], None] | None = None,
     stop: Callable[[int, float, np.ndarray], str | None] | None = None,
     level_px: float | None = None,
+    coarse_after_bootstrap: bool = False,
 ) -> ServoResult:
     """Servo ``robot`` to ``target`` until ``criterion`` holds or the task fails (see module doc).
 
@@ -504,21 +505,24 @@ def positioning_task(
     attitude where gravity is known (:func:`level_twist`; a ``law`` given), or in 6 DoF off the
     target's height as an altimeter reads it (:func:`off_height`), is levelled and runs again
     without roll and pitch on its finest level, under the altitude hold, without ``law`` and
-    ``stop`` if they were given.
+    ``stop`` if they were given. ``coarse_after_bootstrap`` (an ablation, :class:`Bootstrap`): an
+    applied bootstrap leaves the coarse-to-fine ladder where it is.
     """
     holds = level_px is not None
     res = _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop,
-                     level_px if holds and law is None else None, gravity_direction(robot) is not None)
+                     level_px if holds and law is None else None, gravity_direction(robot) is not None,
+                     coarse_after_bootstrap)
     if not holds or res.outcome != Outcome.CONVERGED:
         return res
-    turn = level_twist(robot, target, res.dof, level_px, settings.dt)
-    if turn is None and not off_height(robot, target, res.dof, level_px):
+    retry = attitude_retry(robot, target, res.dof, level_px, settings.dt)
+    if retry is None:
         return res
+    turn, line = retry
     if turn is not None:
-        robot.command(turn[0], settings.dt)
+        robot.command(turn, settings.dt)
     again = _held_task(robot, target, levelled_settings(settings), criterion, goal_wMc, truth, log, None,
-                       on_iteration, None, level_px, False)
-    again.levelled = None if turn is None else f"{turn[1]}, the task again without roll and pitch"
+                       on_iteration, None, level_px, False, coarse_after_bootstrap)
+    again.levelled = None if turn is None else f"{line}, the task again without roll and pitch"
     again.held_height = again.held_height or res.held_height
     again.iterations += res.iterations + (turn is not None)
     again.seconds += res.seconds
@@ -531,11 +535,11 @@ def positioning_task(
 
 
 def _held_task(robot, target, settings, criterion, goal_wMc, truth, log, law, on_iteration, stop,
-               level_px: float | None, level: bool) -> ServoResult:
+               level_px: float | None, level: bool, coarse_after_bootstrap: bool = False) -> ServoResult:
     """:func:`_task` after :func:`sensor_holds` (``level_px`` None: without them)."""
     held = None if level_px is None else sensor_holds(robot, target, settings, level_px, level)
     res = _task(robot, target, settings if held is None else held.settings, criterion, goal_wMc, truth,
-                log, law, on_iteration, stop)
+                log, law, on_iteration, stop, coarse_after_bootstrap)
     res.dof = tuple(settings.dof if held is None else held.settings.dof)
     if held is not None:
         res.iterations += held.commands
@@ -637,6 +641,19 @@ def altitude_hold(robot, target: ServoTarget, dof: Sequence[int], level_px: floa
                                           "to it by the altimeter, the task without vz")
 
 
+def attitude_retry(robot, target: ServoTarget, dof: Sequence[int], level_px: float, dt: float
+                   ) -> tuple[np.ndarray | None, str | None] | None:
+    """The **attitude hold** after a task converged (beyond the thesis; the positioning task's and
+    the navigation's): where the camera is tilted from the target's attitude (:func:`level_twist`)
+    or, in 6 DoF, off its height (:func:`off_height`), the task is due again levelled, without roll
+    and pitch (:func:`levelled_settings`). Returns the levelling twist (held ``dt``) and its log line,
+    ``(None, None)`` where only the height is off, or None: no retry."""
+    turn = level_twist(robot, target, dof, level_px, dt)
+    if turn is not None:
+        return turn
+    return (None, None) if off_height(robot, target, dof, level_px) else None
+
+
 def off_height(robot, target: ServoTarget, dof: Sequence[int], level_px: float) -> bool:
     """A 6-DoF task (roll and pitch in ``dof``) whose robot's altimeter reads it off the target's
     height by more than ``level_px`` pixels' worth (:func:`altitude_hold`): its levelled retry
@@ -707,12 +724,13 @@ def _task(
     law: ControlLaw | None,
     on_iteration: Callable[[int, float, np.ndarray], None] | None,
     stop: Callable[[int, float, np.ndarray], str | None] | None,
+    coarse_after_bootstrap: bool = False,
 ) -> ServoResult:
-    """The one servo loop (:func:`positioning_task` without its attitude hold)."""
-    if criterion not in ("evaluation", "navigability"):
-        raise ValueError(f"unknown criterion {criterion!r}")
-    if criterion == "evaluation" and (goal_wMc is None or truth is None):
-        raise ValueError("the evaluation criteria need the goal pose and the ground truth")
+    """The one servo loop (:func:`positioning_task` without its holds): image, error and command on
+    the ladder's level, then the stopping criteria (:class:`TaskParts`), then the command; the
+    bootstrap at the start, the final registration at convergence and the coarse guard after each
+    command are the parts' hooks."""
+    _check_criterion(criterion, goal_wMc, truth)
     t0 = time.perf_counter()
     res = ServoResult(False, "max iterations (eps_t)", 0)
     try:
@@ -720,132 +738,363 @@ def _task(
     except SingularTask as exc:
         res.end(Outcome.SINGULAR, f"singular interaction matrix: {exc}")
         return _finish(res, truth, goal_wMc, t0)
-    ladder = CoarseToFine(target, law, settings)
-    restarts = settings.final_registration != "none" and settings.final_registration_restart
-    if restarts and not isinstance(robot, Odometry):  # (the navigation's, where it runs one)
-        robot = Odometry(robot)  # the commands integrated: the restart's and the guard's odometry
-    began = robot.moved if restarts else None  # where the task started, in the odometry's frame
-    d_start: float | None = None
-    cost_ref: float | None = None  # the early exit's reference: the level's first cost
-    rising, stalled, prev_cost = 0, 0, np.inf
-    restart: _Restart | None = None  # after a final registration's restart: where and what it left
-    u = np.zeros(6)
-    closest = [np.inf, np.inf]  # the least ‖u‖ on the finest level, the least position error
+    parts = TaskParts.make(target, settings, criterion, goal_wMc, truth, stop, coarse_after_bootstrap)
+    s = TaskState.start(robot, CoarseToFine(target, law, settings), res, parts.restarts)
     for k in range(settings.eps_t):
+        s.k = k
         if k == settings.mu_switch and settings.law == "levenberg-marquardt":
             law.set_mu(settings.mu_final)
-        fault = getattr(robot, "fault", None)
-        if fault:
+        if fault := getattr(s.robot, "fault", None):
             res.end(Outcome.FAULT, f"robot fault: {fault}")
             break
-        frame = robot.image()
-        if frame is not None and settings.bootstrap and res.bootstrap is None:
-            twist, decision = bootstrap_twist(target, frame, settings)
-            res.bootstrap = decision
-            if twist is not None:
-                res.iterations = k + 1
-                robot.command(twist, settings.dt)
-                ladder.finest_only()
-                continue
-        if frame is not None:  # None: dropped frame, keep the last command
-            step = _level_step(ladder, frame, settings.min_overlap)
-            if isinstance(step, tuple) and isinstance(step[0], Outcome):
-                res.end(*step)
-                break
-            u, c = step
-            if log:
-                res.costs.append(c)
-                res.velocities.append(u.copy())
-            fine = ladder.finest  # u and c of this image are the finest level's
-            if ladder.observe(c, u):  # moved one level finer: costs of two levels do not compare
-                res.level_switches.append(k + 1)
-                rising, prev_cost, cost_ref = 0, np.inf, None
-            else:
-                cost_ref = c if cost_ref is None else cost_ref
-                rising = rising + 1 if c > prev_cost else 0
-                prev_cost = c
-            if rising >= settings.patience:
-                res.end(Outcome.DIVERGED, f"diverged (cost rose {rising} iterations in a row)")
-                break
-        else:
-            fine = ladder.finest
+        s.frame = s.robot.image()
+        if parts.bootstrap is not None and parts.bootstrap.applied(s):
+            continue
+        if verdict := s.measure(settings.min_overlap, log) or parts.divergence.check(s):
+            res.end(*verdict)
+            break
         res.iterations = k + 1
         if on_iteration is not None:
-            on_iteration(k, prev_cost, u)
-        un = float(np.linalg.norm(u))
-        if fine and frame is not None:
-            closest[0] = min(closest[0], un)
-        if criterion == "navigability" and fine and frame is not None and un < settings.eps_v:
-            if settings.final_registration != "none":
-                if restart is not None and restart.open:  # a restart's trial ends here
-                    if restart.judge(prev_cost, robot, res, settings.dt):
-                        frame = robot.image() or frame
-                again = restart is None and restarts
-                twist, res.final_registration = final_registration_twist(target, frame, settings, again)
-                if twist is not None:
-                    left = robot.moved if again else None
-                    robot.command(twist, settings.dt)
-                    res.iterations += 1
-                    if res.final_registration.get("restart"):  # far off: servo again from there
-                        res.restarts.append(res.final_registration | {"kept": True})
-                        weak = res.final_registration["psr"] < settings.bootstrap_psr
-                        res.final_registration = None
-                        restart = _Restart(prev_cost, left, weak)
-                        rising, prev_cost, cost_ref = 0, np.inf, None
-                        continue
-                    robot.image()  # the image where the task leaves the robot (a tap keeps it)
-            res.end(Outcome.CONVERGED, "navigability criterion (|u| < eps_v)")
+            on_iteration(k, s.cost, s.u)
+        s.observe_command()
+        if verdict := first_verdict(parts.criteria, s):
+            if verdict[0] is Outcome.CONVERGED and parts.final is not None and parts.final.restarted(s):
+                continue
+            res.end(*verdict)
             break
-        if criterion == "evaluation":
-            wMc = truth()
-            dpos, drot = pose_error(wMc, goal_wMc)
-            if dpos < settings.eps_d and np.all(drot < settings.eps_o):
-                res.end(Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)")
-                break
-            closest[1] = min(closest[1], dpos)
-            if d_start is None:  # the first position the servo starts from (after a bootstrap)
-                d_start = dpos
-            if (settings.give_up_ratio > 0 and dpos > settings.give_up_ratio * d_start + settings.eps_d
-                    and cost_ref is not None and prev_cost >= cost_ref):
-                res.end(Outcome.DIVERGED, f"moved away: {dpos / max(d_start, 1e-12):.1f} times the "
-                        "starting error, the cost not below its start (planning.early_exit)")
-                break
-            if (settings.false_convergence and fine and frame is not None
-                    and un < settings.false_convergence_margin * settings.eps_v
-                    and un * settings.dt < 0.2 * dpos):
-                res.end(Outcome.FALSE_CONVERGENCE,
-                        f"false convergence: |u| = {un:.2g} near eps_v {dpos * 1e3:.2f} mm from "
-                        "the goal (the navigation stage could switch here)")
-                break
-            stalled = stalled + 1 if fine and un * settings.dt < settings.stall * settings.eps_d else 0
-            if stalled >= 5:
-                res.end(Outcome.STALLED, f"stalled {dpos * 1e3:.2f} mm from the goal (local minimum)")
-                break
-        why = stop(k, prev_cost, u) if stop is not None and fine and frame is not None else None
-        robot.command(u, settings.dt)
+        switched = parts.switch.check(s) if parts.switch is not None else None
+        s.robot.command(s.u, settings.dt)
         if log and truth is not None:
             res.poses.append(matrix_to_pose(truth()))
-        if why:
-            res.end(Outcome.SWITCHED, why)
+        if switched:
+            res.end(*switched)
             break
-        bound = settings.bootstrap_max
-        if bound is None or not restarts:
-            continue
-        if not ladder.finest and (away := _distance(robot.moved, began)) > bound:
-            # A coarse level has carried the robot beyond the displacement the plan expects: it is
-            # converging on another place. Back to where the task started, on the finest level.
-            res.coarse_return = {"iteration": k + 1, "level": ladder.index, "bound_m": bound,
-                                 "displacement_m": away}
-            robot.go_to(began, settings.dt)
-            ladder.finest_only()
-            rising, prev_cost, cost_ref = 0, np.inf, None
-        elif restart is not None and restart.open and (away := _distance(robot.moved, restart.left)) > bound:
-            restart.back(robot, res, f"the servo took the robot {away:.3g} m from where it left, beyond "
-                         f"the {bound:.3g} m expected", settings.dt)
-            rising, prev_cost, cost_ref = 0, np.inf, None
+        if parts.guard is not None:
+            parts.guard.after_command(s)
     if res.outcome is Outcome.BUDGET:
-        res.reason = budget_reason(settings, criterion, *closest)
+        res.reason = budget_reason(settings, criterion, s.least_u, s.least_d)
     return _finish(res, truth, goal_wMc, t0)
+
+
+def _check_criterion(criterion: str, goal_wMc, truth) -> None:
+    if criterion not in ("evaluation", "navigability"):
+        raise ValueError(f"unknown criterion {criterion!r}")
+    if criterion == "evaluation" and (goal_wMc is None or truth is None):
+        raise ValueError("the evaluation criteria need the goal pose and the ground truth")
+
+
+Verdict = tuple[Outcome, str]  # how a task ends, and why in words
+
+
+@dataclass
+class TaskState:
+    """What a positioning task carries from one iteration to the next; the loop's parts read and
+    update it. ``cost`` is the last image's cost on the current level (``inf`` on a new level),
+    ``cost_ref`` the level's first (the early exit's reference), ``rising`` the consecutive
+    iterations it rose; ``least_u`` and ``least_d`` the least ‖u‖ on the finest level and the least
+    position error (the budget's message); ``began`` where the task started and ``restart`` the
+    final registration's restart on trial (both in the odometry's frame)."""
+
+    robot: Robot
+    ladder: CoarseToFine
+    res: ServoResult
+    began: np.ndarray | None = None
+    k: int = 0
+    frame: tuple[np.ndarray, np.ndarray] | None = None
+    u: np.ndarray = field(default_factory=lambda: np.zeros(6))
+    un: float = 0.0
+    fine: bool = False
+    cost: float = np.inf
+    cost_ref: float | None = None
+    rising: int = 0
+    stalled: int = 0
+    dpos: float = np.inf
+    d_start: float | None = None
+    restart: _Restart | None = None
+    least_u: float = np.inf
+    least_d: float = np.inf
+
+    @classmethod
+    def start(cls, robot: Robot, ladder: CoarseToFine, res: ServoResult, odometry: bool) -> TaskState:
+        """The state before the first image; with ``odometry`` (the restart and the coarse guard
+        need it) the robot's commands are integrated (:class:`~servonav.robots.Odometry`)."""
+        if odometry and not isinstance(robot, Odometry):  # (the navigation's, where it runs one)
+            robot = Odometry(robot)
+        return cls(robot, ladder, res, robot.moved if odometry else None)
+
+    @property
+    def finest_image(self) -> bool:
+        """This iteration had an image and ``u`` is the finest level's: the criteria may judge it."""
+        return self.fine and self.frame is not None
+
+    def new_level(self) -> None:
+        """The costs before here do not compare with those to come (a new level, a restart)."""
+        self.rising, self.cost, self.cost_ref = 0, np.inf, None
+
+    def measure(self, min_overlap: float, log: bool) -> Verdict | None:
+        """Error, cost and command of this iteration's image on the ladder's level (a dropped frame
+        keeps the last command); the level-switch rule; the failure that ends the task, if any."""
+        if self.frame is None:
+            self.fine = self.ladder.finest
+            return None
+        step = _level_step(self.ladder, self.frame, min_overlap)
+        if isinstance(step[0], Outcome):
+            return step
+        self.u, c = step
+        if log:
+            self.res.costs.append(c)
+            self.res.velocities.append(self.u.copy())
+        self.fine = self.ladder.finest  # u and c of this image are the finest level's
+        if self.ladder.observe(c, self.u):  # moved one level finer: costs of two levels do not compare
+            self.res.level_switches.append(self.k + 1)
+            self.new_level()
+        else:
+            self.cost_ref = c if self.cost_ref is None else self.cost_ref
+            self.rising = self.rising + 1 if c > self.cost else 0
+            self.cost = c
+        return None
+
+    def observe_command(self) -> None:
+        """‖u‖ of this iteration, and the least on the finest level."""
+        self.un = float(np.linalg.norm(self.u))
+        if self.finest_image:
+            self.least_u = min(self.least_u, self.un)
+
+
+class Criterion(Protocol):
+    """A stopping criterion: ``check(state)`` says how the task ends here, or None."""
+
+    def check(self, s: TaskState) -> Verdict | None:
+        """The verdict on this iteration, or None (go on)."""
+
+
+def first_verdict(criteria: Sequence[Criterion], s: TaskState) -> Verdict | None:
+    """The first of ``criteria`` that ends the task (in order), or None."""
+    for c in criteria:
+        if (verdict := c.check(s)) is not None:
+            return verdict
+    return None
+
+
+@dataclass(frozen=True)
+class Divergence:
+    """The cost rose ``patience`` images in a row on one level: the task diverges."""
+
+    patience: int
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if s.frame is not None and s.rising >= self.patience:
+            return Outcome.DIVERGED, f"diverged (cost rose {s.rising} iterations in a row)"
+        return None
+
+
+@dataclass(frozen=True)
+class Navigability:
+    """The navigability criterion (Eq. 4.5): ‖u‖ < ε_v [m/s, rad/s] on a finest-level image."""
+
+    eps_v: float
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if s.finest_image and s.un < self.eps_v:
+            return Outcome.CONVERGED, "navigability criterion (|u| < eps_v)"
+        return None
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """The evaluation criteria: the true position within ε_d [m] of the goal and every angle within
+    ε_o [rad]. It reads the truth once per iteration, for the criteria after it (``s.dpos``)."""
+
+    goal_wMc: np.ndarray
+    truth: Callable[[], np.ndarray]
+    eps_d: float
+    eps_o: float
+
+    def check(self, s: TaskState) -> Verdict | None:
+        dpos, drot = pose_error(self.truth(), self.goal_wMc)
+        if dpos < self.eps_d and np.all(drot < self.eps_o):
+            return Outcome.CONVERGED, "evaluation criteria (eps_d, eps_o)"
+        s.dpos, s.least_d = dpos, min(s.least_d, dpos)
+        if s.d_start is None:  # the first position the servo starts from (after a bootstrap)
+            s.d_start = dpos
+        return None
+
+
+@dataclass(frozen=True)
+class EarlyExit:
+    """Planning's early exit (``[planning] early_exit``, beyond the thesis): the position error beyond
+    ``ratio`` times the starting one (plus ε_d [m]) while the cost is not below the level's first."""
+
+    ratio: float
+    eps_d: float
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if (s.dpos > self.ratio * s.d_start + self.eps_d and s.cost_ref is not None
+                and s.cost >= s.cost_ref):
+            return Outcome.DIVERGED, (f"moved away: {s.dpos / max(s.d_start, 1e-12):.1f} times the "
+                                      "starting error, the cost not below its start (planning.early_exit)")
+        return None
+
+
+@dataclass(frozen=True)
+class FalseConvergence:
+    """A *false convergence* (planning): ‖u‖ under ``margin`` ε_v [m/s] while the step is under a
+    fifth of the distance still to go (:class:`ServoSettings`, ``false_convergence``)."""
+
+    eps_v: float
+    margin: float
+    dt: float
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if s.finest_image and s.un < self.margin * self.eps_v and s.un * self.dt < 0.2 * s.dpos:
+            return Outcome.FALSE_CONVERGENCE, (f"false convergence: |u| = {s.un:.2g} near eps_v "
+                                               f"{s.dpos * 1e3:.2f} mm from the goal (the navigation "
+                                               "stage could switch here)")
+        return None
+
+
+@dataclass(frozen=True)
+class Stall:
+    """Stuck: the finest level's step ‖u‖ dt under ``fraction`` ε_d [m] for 5 iterations in a row."""
+
+    fraction: float
+    eps_d: float
+    dt: float
+    images: ClassVar[int] = 5
+
+    def check(self, s: TaskState) -> Verdict | None:
+        s.stalled = s.stalled + 1 if s.fine and s.un * self.dt < self.fraction * self.eps_d else 0
+        if s.stalled >= self.images:
+            return Outcome.STALLED, f"stalled {s.dpos * 1e3:.2f} mm from the goal (local minimum)"
+        return None
+
+
+@dataclass(frozen=True)
+class Switch:
+    """The caller's ``stop(k, cost, u)`` on a finest-level image: the task ends as SWITCHED after this
+    iteration's command (the navigation stage switches elements without stopping the robot)."""
+
+    stop: Callable[[int, float, np.ndarray], str | None]
+
+    def check(self, s: TaskState) -> Verdict | None:
+        why = self.stop(s.k, s.cost, s.u) if s.finest_image else None
+        return (Outcome.SWITCHED, why) if why else None
+
+
+@dataclass(frozen=True)
+class Bootstrap:
+    """The start hook (module doc): on the first image, the bootstrap's registration; applied, the
+    iteration is its command and the task goes on on the finest level (``then_finest``; False: the
+    ladder where it is, an ablation)."""
+
+    target: ServoTarget
+    settings: ServoSettings
+    then_finest: bool = True
+
+    def applied(self, s: TaskState) -> bool:
+        """Whether this iteration was the bootstrap's command."""
+        if s.frame is None or s.res.bootstrap is not None:
+            return False
+        twist, s.res.bootstrap = bootstrap_twist(self.target, s.frame, self.settings)
+        if twist is None:
+            return False
+        s.res.iterations = s.k + 1
+        s.robot.command(twist, self.settings.dt)
+        if self.then_finest:
+            s.ladder.finest_only()
+        return True
+
+
+@dataclass(frozen=True)
+class FinalRegistration:
+    """The convergence hook (module doc): the final registration, and its restart (``restarts``)
+    beyond ``final_registration_px`` on trial until the task converges again."""
+
+    target: ServoTarget
+    settings: ServoSettings
+    restarts: bool
+
+    def restarted(self, s: TaskState) -> bool:
+        """Register where the task converged; True: a restart moved the robot, servo again."""
+        st = self.settings
+        if s.restart is not None and s.restart.open:  # a restart's trial ends here
+            if s.restart.judge(s.cost, s.robot, s.res, st.dt):
+                s.frame = s.robot.image() or s.frame
+        again = s.restart is None and self.restarts
+        twist, s.res.final_registration = final_registration_twist(self.target, s.frame, st, again)
+        if twist is None:
+            return False
+        left = s.robot.moved if again else None
+        s.robot.command(twist, st.dt)
+        s.res.iterations += 1
+        if s.res.final_registration.get("restart"):  # far off: servo again from there
+            s.res.restarts.append(s.res.final_registration | {"kept": True})
+            weak = s.res.final_registration["psr"] < st.bootstrap_psr
+            s.res.final_registration = None
+            s.restart = _Restart(s.cost, left, weak)
+            s.new_level()
+            return True
+        s.robot.image()  # the image where the task leaves the robot (a tap keeps it)
+        return False
+
+
+@dataclass(frozen=True)
+class CoarseGuard:
+    """After each command, with the restart on: a coarse level that carried the robot beyond
+    ``bound`` [m] from where the task started is converging on another place (back there, on the
+    finest level); a restart on trial that carried it beyond ``bound`` from where it left fails."""
+
+    bound: float
+    dt: float
+
+    def after_command(self, s: TaskState) -> None:
+        if not s.ladder.finest and (away := _distance(s.robot.moved, s.began)) > self.bound:
+            s.res.coarse_return = {"iteration": s.k + 1, "level": s.ladder.index, "bound_m": self.bound,
+                                   "displacement_m": away}
+            s.robot.go_to(s.began, self.dt)
+            s.ladder.finest_only()
+            s.new_level()
+        elif (s.restart is not None and s.restart.open
+              and (away := _distance(s.robot.moved, s.restart.left)) > self.bound):
+            s.restart.back(s.robot, s.res, f"the servo took the robot {away:.3g} m from where it left, "
+                           f"beyond the {self.bound:.3g} m expected", self.dt)
+            s.new_level()
+
+
+@dataclass(frozen=True)
+class TaskParts:
+    """The named parts of one positioning task: its stopping criteria (in the order they are judged),
+    the divergence test of each image, the caller's switch, and the hooks (None where off)."""
+
+    criteria: tuple[Criterion, ...]
+    divergence: Divergence
+    switch: Switch | None = None
+    bootstrap: Bootstrap | None = None
+    final: FinalRegistration | None = None
+    guard: CoarseGuard | None = None
+    restarts: bool = False  # the final registration's restart is on (the robot's odometry is kept)
+
+    @classmethod
+    def make(cls, target: ServoTarget, settings: ServoSettings, criterion: str, goal_wMc, truth, stop,
+             coarse_after_bootstrap: bool = False) -> TaskParts:
+        """The parts ``settings`` and ``criterion`` name."""
+        st = settings
+        restarts = st.final_registration != "none" and st.final_registration_restart
+        if criterion == "navigability":
+            criteria: tuple[Criterion, ...] = (Navigability(st.eps_v),)
+        else:
+            criteria = (Evaluation(goal_wMc, truth, st.eps_d, st.eps_o),)
+            if st.give_up_ratio > 0:
+                criteria += (EarlyExit(st.give_up_ratio, st.eps_d),)
+            if st.false_convergence:
+                criteria += (FalseConvergence(st.eps_v, st.false_convergence_margin, st.dt),)
+            criteria += (Stall(st.stall, st.eps_d, st.dt),)
+        final = (FinalRegistration(target, st, restarts)
+                 if criterion == "navigability" and st.final_registration != "none" else None)
+        return cls(criteria, Divergence(st.patience), None if stop is None else Switch(stop),
+                   Bootstrap(target, st, not coarse_after_bootstrap) if st.bootstrap else None, final,
+                   CoarseGuard(st.bootstrap_max, st.dt) if restarts and st.bootstrap_max is not None
+                   else None, restarts)
 
 
 def budget_reason(settings: ServoSettings, criterion: str, u_least: float, d_least: float) -> str:
