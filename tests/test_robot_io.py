@@ -319,12 +319,9 @@ def test_a_signal_while_the_records_are_written_waits_until_they_are_whole(tmp_p
     import signal
 
     from servonav import mcaplog
-    from servonav.apps.navigate import write_records
+    from servonav.apps import write_records
     from servonav.cli import _sigterm_unwinds
     from servonav.errors import Terminated
-
-    class Res:
-        costs, memory_index = [0.5, 0.25], [0, 0]
 
     class Memory:
         measurements = [np.zeros((4, 4), np.float32)]
@@ -336,7 +333,8 @@ def test_a_signal_while_the_records_are_written_waits_until_they_are_whole(tmp_p
 
     rec = Recorder(tmp_path / "f.mcap")
     with pytest.raises(Terminated), _sigterm_unwinds():
-        write_records(tmp_path, Res(), {"outcome": "completed", "trajectory": []}, rec, Memory())
+        write_records(tmp_path, {"outcome": "completed", "trajectory": [], "costs": [0.5, 0.25],
+                                 "memory_index": [0, 0]}, rec, Memory())
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.mcap", "navigation.geojson", "navigation.json"]
     from mcap.reader import make_reader
 

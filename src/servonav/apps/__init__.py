@@ -3,6 +3,10 @@ share."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from ..gis import write_geojson
+from ..io import signals_held, write_json
 from ..outcome import Outcome
 from ..profiles import FIELD_METHOD
 
@@ -60,3 +64,17 @@ def verdict_line(mission, res, data: dict) -> str:
             f"iterations, final error {length_text(err, scale) if err is not None else 'unknown'}, "
             f"travelled {length_text(res.distance_travelled, scale)} in {robot_s:.4g} s of robot time "
             f"({res.seconds:.2f} s of computing)")
+
+
+def write_records(out: Path, data: dict, rec, memory, geojson: bool = True) -> None:
+    """``navigation.json``, with ``geojson`` ``navigation.geojson``, and (``rec``: an MCAP recorder)
+    the MCAP log of a navigation (its ``costs`` and ``memory_index`` against the memory's images),
+    whole: a signal while they are written waits until they are (navigate, fly, repeat)."""
+    with signals_held():
+        write_json(out / "navigation.json", data)
+        if geojson:
+            write_geojson(out / "navigation.geojson", data)
+        if rec is not None:
+            rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
+    if rec is not None:
+        print(rec.written())

@@ -14,13 +14,11 @@ import numpy as np
 
 from ..errors import Terminated
 from ..geometry import matrix_to_pose
-from ..gis import write_geojson
-from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import MissionError, load_mission
 from ..navigation import hybrid_servo_navigation
 from ..pns import in_file, mission_access, mission_memory
-from . import cross_date_hint
+from . import cross_date_hint, write_records
 
 
 def parse_address(text: str, key: str) -> tuple[str, int]:
@@ -69,13 +67,7 @@ def run(args) -> int:
                      "imu": args.imu, "telemetry": link.telemetry},
         }
         out = Path(args.out)
-        with signals_held():  # the records whole: a signal now waits until they are written
-            write_json(out / "navigation.json", data)
-            write_geojson(out / "navigation.geojson", data)
-            if rec is not None:
-                rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
-        if rec is not None:
-            print(rec.written())
+        write_records(out, data, rec, memory)
     if interrupted is not None:
         raise interrupted
     print(f"{'completed the memory' if res.completed else 'did not complete the memory'}: {res.reason}; "

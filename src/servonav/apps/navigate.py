@@ -11,14 +11,12 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import Terminated
-from ..gis import write_geojson
-from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import load_mission
 from ..outcome import element_text
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
-from . import cross_date_hint, verdict_line
+from . import cross_date_hint, verdict_line, write_records
 
 
 def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
@@ -35,18 +33,6 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
                                 wrap_robot=wrap_robot)
 
 
-def write_records(out: Path, res, data: dict, rec, memory) -> None:
-    """navigation.json, navigation.geojson and (``rec``) the MCAP log of a navigation, whole: a signal
-    while they are written waits until they are."""
-    with signals_held():
-        write_json(out / "navigation.json", data)
-        write_geojson(out / "navigation.geojson", data)
-        if rec is not None:
-            rec.finish(res.costs, res.memory_index, desired=lambda i: memory.measurements[i])
-    if rec is not None:
-        print(rec.written())
-
-
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
     memory = mission_memory(m, args.memory)
@@ -57,9 +43,9 @@ def run(args) -> int:
                                                None if rec is None else rec.wrap)
         except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep what was flown, then stop
             if hasattr(exc, "data"):
-                write_records(out, exc.result, exc.data, rec, memory)
+                write_records(out, exc.data, rec, memory)
             raise
-        write_records(out, res, data, rec, memory)
+        write_records(out, data, rec, memory)
     print(verdict_line(m, res, data))
     if res.final_registration is not None:
         print(f"final registration at the last element: {res.final_registration['reason']}")

@@ -11,14 +11,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import signals_held, write_json
 from ..mcaplog import recording
 from ..mission import load_mission
 from ..outcome import element_text
 from ..pns import mission_memory
 from ..progress import progress
 from ..ptr_root import ptr_feature, repeat_mission
-from . import length_text
+from . import length_text, write_records
 
 
 def run(args) -> int:
@@ -37,12 +36,7 @@ def run(args) -> int:
 
             res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
         out = Path(args.out)
-        with signals_held():  # the records whole: a signal now waits until they are written
-            write_json(out / "navigation.json", data)
-            if rec is not None:
-                rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
-        if rec is not None:
-            print(rec.written())
+        write_records(out, data, rec, memory, geojson=False)
     scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
         err = leg["final_position_error_m"]
