@@ -81,6 +81,7 @@ CASES = [
      "does not read it"),
     ("PT&R threshold twice", ("[servo]", "[ptr]\neps_d = 2.0\neps_slope = 2.0\n\n[servo]"), "ptr",
      "not both"),
+    ("a removed PT&R key", ("[servo]", "[ptr]\neps_max = 1.5\n\n[servo]"), "ptr", "eps_max: removed"),
     ("float where an integer is expected", ("width = 160", "width = 160.0"), "camera.width", "valid integer"),
     ("boolean where an integer is expected", ("[servo]", "[planning]\ngraph_dim = true\n\n[servo]"),
      "planning.graph_dim", "valid integer"),

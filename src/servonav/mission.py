@@ -572,12 +572,6 @@ class PTRTable(_Strict):
         10, description="update also once the element's cost stopped falling for this many images (a floor "
         "at most 3 × the lowest met; the lost check then applies); 0 = ε_e only, the thesis",
         json_schema_extra={"unit": "images"})
-    eps_min: Positive = Field(
-        0.01, description="positioning (3.6.1): hover while the per-pixel cost C ≤ eps_min, servo while "
-        "eps_min < C < eps_max (not the thesis' ratio ε_min / ε_max = 1.4e5 / 2e5: with it the simulated "
-        "quadrotor drifts out of the view)", json_schema_extra=_GZN2)
-    eps_max: Positive = Field(1.5, description="positioning: C ≥ eps_max is a failure",
-                              json_schema_extra=_GZN2)
     settle: Annotated[int, Field(strict=True, ge=0)] = Field(
         20, description="null twists after each memory update (thesis 3.5: 20)",
         json_schema_extra={"unit": "iterations"})
@@ -586,7 +580,14 @@ class PTRTable(_Strict):
     @classmethod
     def _old_name(cls, data):
         """``eps_d``, the old name of ``eps_slope``, still parses (deprecated: it read as the metre
-        ε_d of ``[servo]``)."""
+        ε_d of ``[servo]``); ``eps_min`` and ``eps_max``, which no mission path read, are refused
+        with where they went."""
+        gone = [k for k in ("eps_min", "eps_max") if isinstance(data, dict) and k in data]
+        if gone:
+            raise ValueError(f"{' and '.join(gone)}: removed, no mission read {'them' if gone[1:] else 'it'} "
+                             "(repeat moves on by "
+                             "eps_e and floor_patience); the servo/hover switch of the thesis' positioning "
+                             "experiments (3.6.1) is an argument of servonav.ptr.hover_servo")
         if isinstance(data, dict) and "eps_d" in data:
             data = dict(data)
             if "eps_slope" in data:
@@ -642,7 +643,7 @@ RUN_TIME_KEYS = frozenset({
     "planning.workers", "planning.task_timeout_s", "planning.max_nodes", "planning.max_tasks",
     "servo.switching", "servo.goal_tolerance", "servo.final_registration", "servo.final_registration_px",
     "servo.final_registration_restart",
-    "ptr.eps_e", "ptr.eps_min", "ptr.eps_max", "ptr.settle",
+    "ptr.eps_e", "ptr.settle",
 })
 
 
