@@ -185,11 +185,11 @@ def aerial_scene(kind: str) -> PlanarScene:
     return PlanarScene.from_file(naip_tile(), gsd_m=5.0)
 
 
-def aerial_planner(scene: PlanarScene, workers: int = 0) -> Planner:
+def aerial_planner(scene: PlanarScene, workers: int = 0, margin: float = 0.25) -> Planner:
     cam = Camera(320, 240, 300.0, 300.0)
     st = ServoSettings.make(dof=2, eps_d=0.1)
     sensor = CameraSensor(scene, cam)
-    p = PlanParams(graph_dim=2, domain="virtual", delta=1.0, margin=0.25, workers=workers,
+    p = PlanParams(graph_dim=2, domain="virtual", delta=1.0, margin=margin, workers=workers,
                    max_extent_steps=80)
     return Planner(sensor, ServoNavigability(sensor, st, give_up_ratio=EARLY_EXIT_RATIO), p)
 
@@ -225,8 +225,7 @@ def ex_situ_case() -> dict:
     cy, cx = grey.shape[0] // 2, grey.shape[1] // 2
     crop = cv2.resize(grey[cy - 100:cy + 100, cx - 100:cx + 100], (2000, 2000), interpolation=cv2.INTER_CUBIC)
     scene = PlanarScene(crop.astype(np.float32), (1000.0, 1000.0))
-    pl = aerial_planner(scene, workers=1)
-    pl.params.margin = 0.5
+    pl = aerial_planner(scene, workers=1, margin=0.5)
     c0 = time.process_time()
     res = pl.plan([nadir(-200.0, 0.0, 150.0), nadir(200.0, 0.0, 150.0)])
     j = res.to_json()
