@@ -162,10 +162,16 @@ def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) 
     # centred on its pooled mean (ρ over any overlap does not change; the transforms then carry the
     # variations, not a large constant that single precision would have to cancel)
     mean = float(ch[:, cm].mean()) if cm.any() else 0.0
-    a = np.where(cm, ch - mean, 0.0).astype(np.float64)
+    centred = np.where(cm, ch - mean, 0.0)
+    a = centred.astype(np.float64)
     h, w = image.shape
-    planes = np.concatenate([cm[None], a.sum(0)[None], (a * a).sum(0)[None], a]).astype(dtype)
-    return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, (2 * h, 2 * w), axes=(-2, -1)))
+    # written straight into the zero-padded batch (the transform pads no copy of its own)
+    planes = np.zeros((3 + len(a), 2 * h, 2 * w), dtype)
+    planes[0, :h, :w] = cm
+    planes[1, :h, :w] = a.sum(0)
+    planes[2, :h, :w] = (a * a).sum(0)
+    planes[3:, :h, :w] = centred
+    return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True))
 
 
 _REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
@@ -237,26 +243,67 @@ def feature_search(
     return _search(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype), min_overlap)
 
 
-def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
-    """:func:`feature_search` on the two images' spectra (reference ``A``, moving ``B``)."""
+def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """The ρ surface of :func:`feature_search` over every shift (reference ``A``, moving ``B``),
+    ``-inf`` where a shift is not valid, and its valid mask; None where no shift is."""
     h, w = A.shape
     n_ch, padded = len(A.channels), (2 * h, 2 * w)
     (ma, ta, qa), (mb, tb, qb) = A.planes[:3].conj(), B.planes[:3]
     # Σ_p x(p) y(p + s) for every shift s: the overlap's count, the sums and squares' sums of either
     # image over it, and the channels' products (one batched inverse transform)
-    cross = (A.channels.conj() * B.channels).sum(0)
-    products = np.stack([ma * mb, ta * mb, ma * tb, qa * mb, ma * qb, cross])
-    n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1)).astype(np.float64)
-    n = np.rint(n) * n_ch  # counts: exact integers
-    nn = np.maximum(n, 1.0)
-    va, vb = saa - sa * sa / nn, sbb - sb * sb / nn
-    rho = (sab - sa * sb / nn) / np.sqrt(np.maximum(va * vb, 1e-24))
-    valid = (n >= min_overlap * n_ch * min(A.valid, B.valid)) & (va > 1e-12) & (vb > 1e-12)
+    products = np.empty((6,) + mb.shape, np.result_type(ma, mb))
+    for out, (x, y) in zip(products[:5], ((ma, mb), (ta, mb), (ma, tb), (qa, mb), (ma, qb)), strict=True):
+        np.multiply(x, y, out=out)
+    _cross(A.channels, B.channels, products[5])
+    # the sums stay single precision; each ufunc below casts them to double (no double copy of all six)
+    n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1), overwrite_x=True)
+    del products
+    f64 = np.float64
+    n = np.multiply(np.rint(n, dtype=f64), n_ch, out=np.empty(n.shape, f64))  # counts: exact integers
+    valid = n >= min_overlap * n_ch * min(A.valid, B.valid)
+    nn = np.maximum(n, 1.0, out=n)
+    tmp = np.empty_like(n)
+    va = np.subtract(saa, np.divide(np.multiply(sa, sa, out=tmp, dtype=f64), nn, out=tmp), dtype=f64)
+    vb = np.subtract(sbb, np.divide(np.multiply(sb, sb, out=tmp, dtype=f64), nn, out=tmp), dtype=f64)
+    num = np.subtract(sab, np.divide(np.multiply(sa, sb, out=tmp, dtype=f64), nn, out=tmp), dtype=f64)
+    den = np.sqrt(np.maximum(np.multiply(va, vb, out=tmp), 1e-24, out=tmp), out=tmp)
+    rho = np.divide(num, den, out=num)
+    valid &= va > 1e-12
+    valid &= vb > 1e-12
     if not valid.any():
+        return None
+    np.copyto(rho, -np.inf, where=~valid)
+    return rho, valid
+
+
+def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = Σ_c conj(a_c) b_c`` over the channels, summed in channel order."""
+    np.multiply(np.conj(a[0]), b[0], out=out)
+    term = np.empty_like(out)
+    for x, y in zip(a[1:], b[1:], strict=True):
+        out += np.multiply(np.conj(x, out=term), y, out=term)
+
+
+def _peak(surface: tuple[np.ndarray, np.ndarray] | None) -> float:
+    """The highest ρ of a :func:`_surface` (0 where no shift is valid)."""
+    return 0.0 if surface is None else float(surface[0].max())
+
+
+def _search(A: _Spectra, B: _Spectra, min_overlap: float) -> PhaseCorrelation:
+    """:func:`feature_search` on the two images' spectra (reference ``A``, moving ``B``)."""
+    return _correlation(_surface(A, B, min_overlap))
+
+
+def _correlation(surface: tuple[np.ndarray, np.ndarray] | None) -> PhaseCorrelation:
+    """:func:`feature_search`'s result from its :func:`_surface`: the peak, its sub-pixel shift,
+    its psr, ρ at zero shift and the surface's spread."""
+    if surface is None:
         return PhaseCorrelation((0.0, 0.0), 0.0, 0.0)
+    rho, valid = surface
+    h2, w2 = rho.shape
+    h, w = h2 // 2, w2 // 2
     here = float(rho[0, 0]) if valid[0, 0] else float("nan")
     spread = float(rho[valid].std())
-    rho = np.where(valid, rho, -np.inf)
     iy, ix = np.unravel_index(int(np.argmax(rho)), rho.shape)
     peak = float(rho[iy, ix])
     dy = np.minimum(np.abs(np.arange(2 * h) - iy), 2 * h - np.abs(np.arange(2 * h) - iy))
@@ -408,16 +455,17 @@ def similarity_registration(
     k = small_ref.shape[1] / np.shape(reference)[1]
     small_c = (center[0] * k, center[1] * k)
     small = _spectra(spec, small_mov, dtype)  # the moving image's spectra, once per level
-    peaks = [_search(_spectra(spec, _warp(small_ref, a, s, small_c), dtype), small, MIN_OVERLAP).peak
+    peaks = [_peak(_surface(_spectra(spec, _warp(small_ref, a, s, small_c), dtype), small, MIN_OVERLAP))
              for a, s in hypotheses]
     full = _spectra(spec, moving, dtype)
-    best = None
+    best = None  # (peak, surface, angle, scale): only the best one's psr and shift are read
     for i in np.argsort(peaks)[::-1][:FULL_RESOLUTION_HYPOTHESES]:
         a, s = hypotheses[int(i)]
-        pc = _search(_spectra(spec, _warp(reference, a, s, center), dtype), full, MIN_OVERLAP)
-        if best is None or pc.peak > best[0].peak:
-            best = (pc, a, s)
-    pc, a, s = best
+        surface = _surface(_spectra(spec, _warp(reference, a, s, center), dtype), full, MIN_OVERLAP)
+        peak = _peak(surface)
+        if best is None or peak > best[0]:
+            best = (peak, surface, a, s)
+    pc, a, s = _correlation(best[1]), best[2], best[3]
     return Similarity(pc.shift, float((a + np.pi) % (2 * np.pi) - np.pi), s, pc.psr)
 
 
