@@ -52,6 +52,14 @@ def _mcap_arg(p: argparse.ArgumentParser) -> None:
                    help="also record an MCAP log (ROS 2 messages: images, commands, true pose, cost)")
 
 
+def _learn_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--learn", action="store_true",
+                   help="also write OUT/memory: the input memory plus the views this run saw where each "
+                   "element was accepted, as experiences (only from a run that completed its memory)")
+    p.add_argument("--date", default=None, help="the date of this run, for the experiences' provenance "
+                   "(default: now)")
+
+
 def _memory_args(p: argparse.ArgumentParser, switching_help: str | None = None, by: str = "plan") -> None:
     """``--memory`` (a memory folder written by ``by``) and ``--switching`` (the memory access;
     default: ``[servo] switching``)."""
@@ -97,6 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
     _memory_args(p, "memory access: velocity = |u| < eps_v (thesis Eq. 4.5); error = cost < eps_e "
                  "(PT&R); cost/blend = look-ahead switch without stopping (default: [servo])")
     _mcap_arg(p)
+    _learn_args(p)
 
     p = add("replay", "replay.json")
     _memory_args(p, "memory access criterion (default: [servo] switching)")
@@ -139,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--memory", required=True, help="visual memory folder written by teach")
     p.add_argument("--round-trip", action="store_true", help="go to the last goal and come back")
     _mcap_arg(p)
+    _learn_args(p)
 
     p = add("report", what=None)
     p.add_argument("dir", help="an output folder of demo/plan/navigate/servo/teach/repeat")

@@ -5,6 +5,7 @@ Layout of a memory folder::
     memory/
       manifest.json      format, version, mission digest, sensor, feature, poses, per-file SHA-256
       000000.npy ...     one float32 array per element (an image: NaN = no data; or any measurement)
+      000000.x00.npy ... an element's experiences (version 4): views a navigation saw there
 
 The folder is written into a temporary sibling and renamed into place only when complete, so a killed
 planner leaves either the old memory or none. Loading verifies the format version, the checksums, the
@@ -14,6 +15,7 @@ shapes and, when asked, the mission digest, sensor and feature, and refuses anyt
 
 from __future__ import annotations
 
+import dataclasses
 import errno
 import hashlib
 import io
@@ -34,7 +36,8 @@ from .resources import available_bytes, human_bytes
 
 FORMAT = "servonav-sensory-memory"
 VERSION = 3  # 2: lost_calibration (per-element neighbour costs), 3: lost_floors; 1 and 2 still load
-READABLE = (1, 2, 3)
+VERSION_EXPERIENCES = 4  # 4: experiences (written only by a memory that has some; 1 to 3 still load)
+READABLE = (1, 2, 3, 4)
 MAX_ELEMENTS = 100_000  # elements in one memory
 MAX_ELEMENT_VALUES = 8192 * 8192  # values in one element (the largest camera image)
 MAX_MANIFEST_BYTES = 256 << 20
@@ -70,6 +73,12 @@ class _Element(BaseModel):
         return self
 
 
+class _Experience(_Element):
+    run: str = ""
+    date: str = ""
+    world: str = ""
+
+
 class _Manifest(BaseModel):
     """The manifest's schema (strict types: a version ``true`` or ``1.0`` is not ``1``)."""
 
@@ -88,6 +97,7 @@ class _Manifest(BaseModel):
     info: dict[str, Any] = {}
     lost_calibration: list[Annotated[float, Field(ge=0, allow_inf_nan=False)] | None] | None = None
     lost_floors: list[Annotated[float, Field(ge=-1, le=1, allow_inf_nan=False)] | None] | None = None
+    experiences: list[Annotated[list[_Experience], Field(max_length=64)]] | None = None
 
 
 def _read_confined(folder: Path, name: str, key: str, limit: int) -> bytes:
@@ -151,6 +161,21 @@ def _differing(stored: dict[str, str], wanted: dict[str, str]) -> list[str]:
     return sorted(k for k in set(stored) | set(wanted) if stored.get(k) != wanted.get(k))
 
 
+@dataclass(frozen=True)
+class Experience:
+    """A view a navigation saw at an element where its task was accepted (a memory that learns):
+    the image (NaN = no data) and its provenance: the ``run`` that saw it, its ``date`` (given, or
+    the time of the run) and the ``world`` it flew in."""
+
+    image: np.ndarray
+    run: str = ""
+    date: str = ""
+    world: str = ""
+
+    def provenance(self) -> dict[str, str]:
+        return {"run": self.run, "date": self.date, "world": self.world}
+
+
 @dataclass
 class SensoryMemory:
     """An ordered list of measurements (images) with the poses they were rendered from.
@@ -175,10 +200,14 @@ class SensoryMemory:
     # The place test's floors (navigation.place_floors): per element, the highest correlation it has
     # with unrelated places of the model; None where not computed.
     lost_floors: list[float | None] | None = None
+    # Per element, the views navigations saw there (oldest first); None: a memory that never learned.
+    experiences: list[list[Experience]] | None = None
 
     def __post_init__(self) -> None:
         if len(self.poses) != len(self.measurements):
             raise ValueError(f"{len(self.poses)} poses for {len(self.measurements)} measurements")
+        if self.experiences is not None and len(self.experiences) != len(self.poses):
+            raise ValueError(f"{len(self.experiences)} experience lists for {len(self.poses)} elements")
 
     def __len__(self) -> int:
         return len(self.poses)
@@ -187,15 +216,10 @@ class SensoryMemory:
         """Write the memory folder atomically; returns its path."""
         path = Path(path)
         with atomic_directory(path) as tmp:
-            files = []
-            for i, m in enumerate(self.measurements):
-                data = _npy_bytes(m)
-                name = f"{i:06d}.npy"
-                (tmp / name).write_bytes(data)
-                files.append({"file": name, "sha256": _sha256(data), "shape": list(np.shape(m))})
+            files = [_write_array(tmp, f"{i:06d}.npy", m) for i, m in enumerate(self.measurements)]
             manifest = {
                 "format": FORMAT,
-                "version": VERSION,
+                "version": VERSION if self.experiences is None else VERSION_EXPERIENCES,
                 "mission_digest": self.mission_digest,
                 "mission_keys": dict(self.mission_keys),
                 "sensor": self.sensor,
@@ -207,6 +231,10 @@ class SensoryMemory:
                 "lost_calibration": self.lost_calibration,
                 "lost_floors": self.lost_floors,
             }
+            if self.experiences is not None:
+                manifest["experiences"] = [
+                    [_write_array(tmp, f"{i:06d}.x{j:02d}.npy", x.image) | x.provenance()
+                     for j, x in enumerate(xs)] for i, xs in enumerate(self.experiences)]
             write_bytes_atomic(tmp / "manifest.json", json.dumps(manifest, indent=1).encode())
         return path
 
@@ -235,7 +263,20 @@ class SensoryMemory:
         poses = [np.asarray(p, dtype=float) for p in man.poses]
         return cls(poses, measurements, man.sensor, man.feature, man.mission_digest,
                    list(man.goal_indices), man.info, _floats(man.lost_calibration),
-                   dict(man.mission_keys), _floats(man.lost_floors))
+                   dict(man.mission_keys), _floats(man.lost_floors), _read_experiences(path, man))
+
+    def images(self, k: int) -> list[np.ndarray]:
+        """Element ``k``'s model image, then its experiences' (oldest first)."""
+        return [self.measurements[k]] + [x.image for x in (self.experiences or [[]] * len(self))[k]]
+
+    def with_experiences(self, views: dict[int, Experience], limit: int) -> SensoryMemory:
+        """A new memory: this one plus ``views`` (element -> experience), at most ``limit`` experiences
+        per element, the oldest dropped. This memory is not changed."""
+        if limit < 1:
+            raise ValueError(f"limit must be at least 1, got {limit}")
+        old = self.experiences or [[] for _ in range(len(self))]
+        new = [(xs + [views[k]] if k in views else list(xs))[-limit:] for k, xs in enumerate(old)]
+        return dataclasses.replace(self, experiences=new, info=dict(self.info))
 
 
 def _read_manifest(path: Path) -> _Manifest:
@@ -263,6 +304,21 @@ def _read_manifest(path: Path) -> _Manifest:
         raise validation_error(exc).in_file(mpath) from None
 
 
+def _write_array(folder: Path, name: str, a: np.ndarray) -> dict[str, Any]:
+    """Write ``a`` as ``folder/name`` (.npy float32); its manifest entry."""
+    data = _npy_bytes(a)
+    (folder / name).write_bytes(data)
+    return {"file": name, "sha256": _sha256(data), "shape": list(np.shape(a))}
+
+
+def _read_experiences(path: Path, man: _Manifest) -> list[list[Experience]] | None:
+    """The experiences of a version-4 manifest, each file checked as an element's is (None: none)."""
+    if man.experiences is None:
+        return None
+    return [[Experience(_read_element(path, i, x, f"experiences[{i}][{j}]"), x.run, x.date, x.world)
+             for j, x in enumerate(xs)] for i, xs in enumerate(man.experiences)]
+
+
 def _check_lengths(mpath: Path, man: _Manifest) -> None:
     """One pose, and one calibration and floor where stored, per element; goals among the elements."""
     n = len(man.elements)
@@ -275,6 +331,12 @@ def _check_lengths(mpath: Path, man: _Manifest) -> None:
     if man.lost_floors is not None and len(man.lost_floors) != n:
         raise MissionError(mpath, "lost_floors",
                            "must be one correlation in [-1, 1] (or null) per element")
+    if man.experiences is not None and (len(man.experiences) != n or man.version < VERSION_EXPERIENCES):
+        raise MissionError(mpath, "experiences", f"must be one list per element, in a version "
+                           f"{VERSION_EXPERIENCES} memory")
+    for i, xs in enumerate(man.experiences or []):
+        if any(x.shape != man.elements[i].shape for x in xs):
+            raise MissionError(mpath, f"experiences[{i}]", "an experience of another shape than its element")
 
 
 def _check_made_for(mpath: Path, man: _Manifest, mission_digest: str | None,
@@ -295,17 +357,19 @@ def _check_made_for(mpath: Path, man: _Manifest, mission_digest: str | None,
 
 def _check_fits(mpath: Path, man: _Manifest) -> None:
     """Refuse a memory that would not fit twice in the memory available (it is read, then parsed)."""
-    need = sum(math.prod(el.shape) for el in man.elements) * NPY_DTYPE.itemsize
+    shapes = [el.shape for el in man.elements] + [x.shape for xs in man.experiences or [] for x in xs]
+    need = sum(math.prod(shape) for shape in shapes) * NPY_DTYPE.itemsize
     have = available_bytes()
     if have is not None and 2 * need > have:
         raise MissionError(mpath, "elements", f"the memory needs {human_bytes(need)} (twice that "
                            f"while loading); {human_bytes(have)} available")
 
 
-def _read_element(path: Path, i: int, el: _Element) -> np.ndarray:
-    """Element ``i`` of the memory folder ``path``: its file confined to the folder, of its checksum,
-    an array of its shape with at least one value."""
-    key = f"elements[{i}]"
+def _read_element(path: Path, i: int, el: _Element, key: str | None = None) -> np.ndarray:
+    """Element ``i`` of the memory folder ``path`` (``key``: the manifest's, default
+    ``elements[i]``): its file confined to the folder, of its checksum, an array of its shape with at
+    least one value."""
+    key = key or f"elements[{i}]"
     limit = math.prod(el.shape) * NPY_DTYPE.itemsize + 4096
     data = _read_confined(path, el.file, key, limit)
     f = path / el.file

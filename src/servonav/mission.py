@@ -596,6 +596,15 @@ class PTRTable(_Strict):
         return data
 
 
+class MemoryTable(_Strict):
+    """What a memory keeps when it learns (``navigate --learn``, ``repeat --learn``:
+    :mod:`servonav.experiences`)."""
+
+    experiences: Annotated[int, Field(strict=True, ge=1, le=64)] = Field(
+        3, description="at most this many experiences per element (views a run saw where the element's task "
+        "was accepted); the oldest is dropped first", json_schema_extra={"unit": "images"})
+
+
 class MissionFile(_Strict):
     profile: Literal[PROFILES] = Field(
         DEFAULT, description='what the keys the file does not name get (servonav.profiles): "field" (the '
@@ -612,6 +621,8 @@ class MissionFile(_Strict):
                                     "(servonav.planning.PlanParams)")
     ptr: PTRTable = Field(PTRTable(), description="Photometric Teach & Repeat: servonav teach and repeat "
                           "(thesis ch. 3)")
+    memory: MemoryTable = Field(MemoryTable(), description="a memory that learns from every flight "
+                                "(--learn)")
     goals: list[GoalTable] = Field(
         [], description="the mission's goals in order (a mission needs at least two): each one pose, x/y, "
         "easting/northing or lat/lon")

@@ -37,6 +37,7 @@ import numpy as np
 from .camera import Camera
 from .control import LawWrapper, SingularTask, VelocityLaw
 from .errors import MissionWarning, Terminated
+from .experiences import choose
 from .features import pixel_cost
 from .geometry import matrix_to_pose, pose_error, pose_to_matrix
 from .lost import (
@@ -115,6 +116,8 @@ class NavigationResult:
     final_registration: dict | None = None  # the last element's final registration (servo.py), if run
     lost_overrides: list[str] = field(default_factory=list)  # lost alarms the element's image overruled
     restarts: list[str] = field(default_factory=list)  # elements' final-registration restarts (servo.py)
+    experience_choices: list[dict] = field(default_factory=list)  # learned memories: each element's image
+    views: dict[int, np.ndarray] = field(default_factory=dict, repr=False)  # learn: where accepted
 
     @property
     def mean_speed(self) -> float | None:
@@ -159,7 +162,7 @@ class NavigationResult:
             "final_registration": self.final_registration,
             "lost_overrides": list(self.lost_overrides),
             "restarts": list(self.restarts),
-        }
+        } | ({"experience_choices": list(self.experience_choices)} if self.experience_choices else {})
 
 
 class _LookAhead(LawWrapper):
@@ -370,6 +373,7 @@ def hybrid_servo_navigation(
     floor_patience: int | None = None,
     altitude_tolerance: float | None = ALTITUDE_TOLERANCE,
     level_px: float | None = LEVEL_PX,
+    learn: bool = False,
 ) -> NavigationResult:
     """Drive ``robot`` through ``memory`` (hybrid servo navigation with memory access).
 
@@ -468,6 +472,10 @@ def hybrid_servo_navigation(
             is levelled, keeping its position and yaw, and the element's task runs again on its
             finest level without roll and pitch (4 DoF, vx vy vz wz; under the altitude hold with an
             altimeter), once per element (logged in ``recoveries``).
+        learn: keep in ``views`` the robot's view where each element's task was accepted, for a
+            memory that learns (:func:`servonav.experiences.learned`). Where the memory has
+            experiences, each element's task servoes on the image :func:`servonav.experiences.choose`
+            picks (logged in ``experience_choices``), with or without ``learn``.
 
     Returns:
         :class:`NavigationResult`; ``completed`` says memory access reached the end of the memory,
@@ -495,7 +503,7 @@ def hybrid_servo_navigation(
     judge = ElementJudge.of(route, memory, sensor, settings, access, lost_ratio, lost_contrast,
                             None if odometry is None else altitude_tolerance)
     nav = _Navigation(route, settings, access, tap, odometry, judge, res, level_px, max_iterations,
-                      _Logger(res, truth, on_iteration))
+                      _Logger(res, truth, on_iteration), learn)
     interrupted = None
     try:
         nav.run(start_index)
@@ -536,6 +544,8 @@ class Route:
     positions: np.ndarray
     spacing: float
     focal: float | None
+    memory: SensoryMemory
+    experience: Callable[[int, int], ServoTarget]  # (k, j) -> the target of element k's experience j
 
     @classmethod
     def of(cls, memory: SensoryMemory, sensor: NavigationSensor, settings: ServoSettings) -> Route:
@@ -543,7 +553,13 @@ class Route:
         positions = np.asarray([p[:3] for p in memory.poses], dtype=float)
         spacing = float(np.median(np.linalg.norm(np.diff(positions, axis=0), axis=1))) if n > 1 else 0.0
         focal = getattr(getattr(sensor, "camera", None), "fx", None)  # the place test's ground pixel
-        return cls(n, memory_targets(memory, sensor, settings), positions, spacing, focal)
+
+        def experience(k: int, j: int) -> ServoTarget:
+            img = np.asarray(memory.experiences[k][j].image, dtype=np.float32)
+            return sensor.target(settings, img, np.isfinite(img), pose_to_matrix(memory.poses[k]))
+
+        return cls(n, memory_targets(memory, sensor, settings), positions, spacing, focal, memory,
+                   experience)
 
 
 @dataclass
@@ -664,10 +680,11 @@ class _Navigation:
 
     def __init__(self, route: Route, settings: ServoSettings, access: MemoryAccess, tap: FrameTap,
                  odometry: Odometry | None, judge: ElementJudge, res: NavigationResult,
-                 level_px: float | None, budget: int | None, logger: _Logger) -> None:
+                 level_px: float | None, budget: int | None, logger: _Logger, learn: bool = False) -> None:
         self.route, self.settings, self.access, self.tap = route, settings, access, tap
         self.odometry, self.judge, self.res, self.logger = odometry, judge, res, logger
-        self.level_px, self.budget = level_px, budget
+        self.level_px, self.budget, self.learn = level_px, budget, learn
+        self.choices: dict[int, ServoTarget] = {}  # learned memories: each element's chosen target
         self.driven = odometry or tap  # what the tasks command
         self.began: dict[int, np.ndarray] = {}  # per element, the odometry where its first task started
         self.retries = Retries()
@@ -697,6 +714,9 @@ class _Navigation:
             if verdict.why:
                 res.outcome, res.reason = Outcome.LOST, f"{element_text(index, n)}: {verdict.why}"
                 return
+            if self.learn and self.tap.frame is not None:  # accepted: the view, for a memory that learns
+                img, mask = self.tap.frame
+                res.views[index] = np.where(mask, img, np.nan).astype(np.float32)
             if last:
                 res.completed, res.outcome = True, Outcome.COMPLETED
                 res.reason = f"mission complete at the last element, {index} of 0–{n - 1} ({r.reason})"
@@ -708,18 +728,19 @@ class _Navigation:
     def servo(self, index: int, last: bool) -> tuple[ServoSettings, ServoResult]:
         """The robot's holds, then element ``index``'s positioning task (its settings and result)."""
         res, target = self.res, self.route.target
+        cur = self.element_target(index)
         st = element_settings(self.settings, self.route, index, self.retries, self.budget)
         if self.level_px is not None:  # the robot's IMU and altimeter take the DoF they measure
-            held = sensor_holds(self.driven, target(index), st, self.level_px,
+            held = sensor_holds(self.driven, cur, st, self.level_px,
                                 gravity_direction(self.tap) is not None)
             st = held.settings
             res.iterations += held.commands
             res.recoveries += [f"element {index}: {line}" for line in
                                (held.levelled, held.height if held.moved_height else None) if line]
-        law, stop = self.access.task(target(index), None if last else target(index + 1), st, self.tap)
+        law, stop = self.access.task(cur, None if last else target(index + 1), st, self.tap)
         if self.odometry is not None:
             self.began.setdefault(index, self.odometry.moved)
-        r = positioning_task(self.driven, target(index), st, "navigability", log=False, law=law,
+        r = positioning_task(self.driven, cur, st, "navigability", log=False, law=law,
                              on_iteration=self.logger.element(index), stop=stop)
         res.iterations += r.iterations
         res.time_s += r.iterations * st.dt
@@ -730,12 +751,25 @@ class _Navigation:
             self.budget -= r.iterations
         return st, r
 
+    def element_target(self, index: int) -> ServoTarget:
+        """Element ``index``'s target: its model image's, or where the memory has learned, the image
+        :func:`~servonav.experiences.choose` picks on the robot's view (chosen once per element)."""
+        if self.route.memory.experiences is None:
+            return self.route.target(index)
+        if index not in self.choices:
+            choice = choose(self.route.memory, index, self.tap.frame or self.tap.image())
+            if choice is not None:
+                self.res.experience_choices.append(choice.to_json())
+            self.choices[index] = (self.route.target(index) if choice is None or choice.index == 0
+                                   else self.route.experience(index, choice.index - 1))
+        return self.choices[index]
+
     def attitude_retry(self, index: int, st: ServoSettings) -> bool:
         """The attitude hold (:func:`~servonav.servo.attitude_retry`), once per element: levelled (or
         off its height), the element's task again without roll and pitch."""
         if self.level_px is None or index in self.retries.levelled:
             return False
-        retry = attitude_retry(self.driven, self.route.target(index), st.dof, self.level_px, st.dt)
+        retry = attitude_retry(self.driven, self.element_target(index), st.dof, self.level_px, st.dt)
         if retry is None:
             return False
         self.retries.levelled.add(index)
@@ -762,7 +796,7 @@ class _Navigation:
         frame = self.tap.frame
         if not verdict.why or not self.settings.bootstrap or index in done or frame is None:
             return False
-        twist, decision = bootstrap_twist(self.route.target(index), frame,
+        twist, decision = bootstrap_twist(self.element_target(index), frame,
                                           dataclasses.replace(st, bootstrap_max=None))
         if twist is None:
             return False

@@ -222,7 +222,8 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
                      max_iterations: int | None = None, on_iteration=None,
                      wrap_robot: Callable | None = None,
                      altitude_tolerance: float | None = ALTITUDE_TOLERANCE,
-                     level_px: float | None = LEVEL_PX) -> tuple[NavigationResult, dict]:
+                     level_px: float | None = LEVEL_PX, learn: bool = False
+                     ) -> tuple[NavigationResult, dict]:
     """Experiment harness: the robot of ``[world]`` at ``mission.start`` (default: the first goal)
     navigates through ``memory``; returns the result and its navigation.json dictionary.
 
@@ -230,7 +231,8 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
     ``wrap_robot(robot) -> robot`` sees the robot through a logger (e.g. the MCAP recorder).
     ``switching`` (default ``[servo] switching``) names the memory access; ``"error"`` takes its
     threshold from ``[ptr] eps_e``; ``altitude_tolerance``, ``level_px``: the navigation's altitude
-    check and attitude hold (None: off)."""
+    check and attitude hold (None: off); ``learn``: the result keeps the views where each element was
+    accepted (:func:`servonav.experiences.learned`)."""
     access = mission_access(mission, switching)
     world = mission_world(mission)
     route = memory.info.get("route_goals")  # a route of a route network (planning/routes.py)
@@ -248,7 +250,7 @@ def navigate_mission(mission, memory: SensoryMemory, switching: str | None = Non
             res = hybrid_servo_navigation(robot, memory, mission.camera, st, switching=access,
                                           truth=robot.true_pose, goal_wMc=goal, max_iterations=budget,
                                           on_iteration=on_iteration, altitude_tolerance=altitude_tolerance,
-                                          level_px=level_px)
+                                          level_px=level_px, learn=learn)
         except (KeyboardInterrupt, Terminated) as exc:  # stopped: its record goes with the exception
             if not hasattr(exc, "result"):
                 raise

@@ -235,6 +235,7 @@ def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
         memory,
         poses=list(memory.poses[::-1]),
         measurements=list(memory.measurements[::-1]),
+        experiences=None if memory.experiences is None else list(memory.experiences[::-1]),
         goal_indices=sorted(n - 1 - g for g in memory.goal_indices),
         info=dict(memory.info, reversed=not memory.info.get("reversed", False)),
     )
@@ -289,6 +290,20 @@ class RepeatResult:
     @property
     def reached_goal(self) -> bool:
         return len(self.legs) == len(self.goals) and all(leg.reached_goal for leg in self.legs)
+
+    @property
+    def completed(self) -> bool:
+        """Every leg completed its memory."""
+        return len(self.legs) == len(self.goals) and all(leg.completed for leg in self.legs)
+
+    def views(self) -> dict[int, np.ndarray]:
+        """The views where the memory's elements were accepted (``learn``), by the memory's own
+        index: the first leg's, then the way back's where the first leg kept none."""
+        n = len(self.memory_poses)
+        out = dict(self.legs[0].views) if self.legs else {}
+        for i, v in (self.legs[1].views.items() if len(self.legs) > 1 else ()):
+            out.setdefault(n - 1 - i, v)
+        return out
 
     def to_json(self) -> dict:
         """navigation.json: the keys of ``navigate`` for the whole repeat, plus ``legs``."""
@@ -351,6 +366,7 @@ def repeat(
     max_iterations: int | None = None,
     on_element: Callable[[int, int], None] | None = None,
     floor_patience: int | None = None,
+    learn: bool = False,
 ) -> RepeatResult:
     """Repeat stage: hybrid GZN servo navigation through ``memory`` with the update criterion: the
     robot servos to element ``l`` until its per-pixel GZN cost (``e·e / n``, GZN units²) falls below
@@ -365,6 +381,7 @@ def repeat(
     ``floor_patience`` (``[ptr] floor_patience``): also update once the element's cost has stopped
     falling for that many images, so that a world that is not the model (the cost never gets under
     ``eps_e``) still moves on (see :func:`~servonav.navigation.hybrid_servo_navigation`).
+    ``learn``: each leg keeps the views where its elements were accepted (:meth:`RepeatResult.views`).
     """
     from .navigation import evaluate_arrival, hybrid_servo_navigation
 
@@ -387,7 +404,7 @@ def repeat(
             bot, mem, camera, settings, switching="error", eps_e=eps_e, truth=truth, goal_wMc=goal,
             max_iterations=max_iterations, on_iteration=tick,
             # the settle null commands hold the robot still: they do not count towards the floor
-            floor_patience=floor_patience and floor_patience + settle_iterations,
+            floor_patience=floor_patience and floor_patience + settle_iterations, learn=learn,
         )
         if truth is not None:
             evaluate_arrival(leg, tol)

@@ -81,11 +81,13 @@ def teach_mission(mission, on_candidate: Callable[[int, float], None] | None = N
 
 def repeat_mission(mission, memory: SensoryMemory, round_trip: bool = False,
                    wrap_robot: Callable | None = None,
-                   on_element: Callable[[int, int], None] | None = None) -> tuple[RepeatResult, dict]:
+                   on_element: Callable[[int, int], None] | None = None,
+                   learn: bool = False) -> tuple[RepeatResult, dict]:
     """Experiment harness of PT&R repeat: the robot of ``[world]`` at ``mission.start`` (default: the
     first goal) repeats ``memory`` with the update criterion of ``[ptr]`` (and back with
     ``round_trip``); returns the result and its ``navigation.json`` dictionary. ``wrap_robot(robot)
-    -> robot`` sees the robot through a logger; ``on_element(leg, index)`` on every iteration."""
+    -> robot`` sees the robot through a logger; ``on_element(leg, index)`` on every iteration;
+    ``learn``: the legs keep the views where the elements were accepted (``RepeatResult.views``)."""
     world = mission_world(mission)
     start = mission.start if mission.start is not None else mission.goals[0]
     robot = mission_robot(mission, world, start)
@@ -96,7 +98,7 @@ def repeat_mission(mission, memory: SensoryMemory, round_trip: bool = False,
         res = repeat(robot, memory, mission.camera, st, p.eps_e, round_trip=round_trip,
                      truth=robot.true_pose, settle_iterations=p.settle,
                      floor_patience=p.floor_patience or None,
-                     max_iterations=st.eps_t * len(memory), on_element=on_element)
+                     max_iterations=st.eps_t * len(memory), on_element=on_element, learn=learn)
     data = res.to_json() | {"mission": str(mission.path.resolve()), "frame": mission.frame.to_json(),
                             **mission.stamp(),
                             "robot": mission.world.robot,

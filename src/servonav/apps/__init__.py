@@ -78,3 +78,19 @@ def write_records(out: Path, data: dict, rec, memory, geojson: bool = True) -> N
             rec.finish(data["costs"], data["memory_index"], desired=lambda i: memory.measurements[i])
     if rec is not None:
         print(rec.written())
+
+
+def learn_into(out: Path, args, mission, memory, views: dict, completed: bool, outcome: str) -> dict:
+    """``--learn``: ``OUT/memory``, the input memory plus this run's views as experiences
+    (:func:`servonav.experiences.learned`; the input memory is not touched); the report that goes in
+    ``navigation.json`` (``learned``), and one line for the user."""
+    from ..experiences import learned, provenance
+
+    world = mission.raw.world.texture if mission.raw.world is not None else "the model"
+    run = provenance(out.name, str(world), getattr(args, "date", None))
+    new, report = learned(memory, views, completed, outcome, run, mission.raw.memory.experiences)
+    if new is not None:
+        new.save(out / "memory")
+        report["memory"] = str(out / "memory")
+    print(f"learned: {report['reason']}" + (f"; wrote {out / 'memory'}" if new is not None else ""))
+    return report

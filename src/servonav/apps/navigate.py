@@ -16,10 +16,11 @@ from ..mission import load_mission
 from ..outcome import element_text
 from ..pns import mission_memory, navigate_mission
 from ..progress import progress
-from . import cross_date_hint, verdict_line, write_records
+from . import cross_date_hint, learn_into, verdict_line, write_records
 
 
-def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None):
+def navigate_with_progress(mission, memory, switching: str | None = None, wrap_robot=None,
+                           learn: bool = False):
     """:func:`~servonav.pns.navigate_mission` with a progress bar over the memory elements."""
     with progress("navigating", total=len(memory)) as update:
         state = {"index": 0}
@@ -30,7 +31,7 @@ def navigate_with_progress(mission, memory, switching: str | None = None, wrap_r
                 state["index"] = index
 
         return navigate_mission(mission, memory, switching=switching, on_iteration=tick,
-                                wrap_robot=wrap_robot)
+                                wrap_robot=wrap_robot, learn=learn)
 
 
 def run(args) -> int:
@@ -40,11 +41,14 @@ def run(args) -> int:
     with recording(getattr(args, "mcap", None)) as rec:
         try:
             res, data = navigate_with_progress(m, memory, getattr(args, "switching", None),
-                                               None if rec is None else rec.wrap)
+                                               None if rec is None else rec.wrap,
+                                               getattr(args, "learn", False))
         except (KeyboardInterrupt, Terminated) as exc:  # stopped: keep what was flown, then stop
             if hasattr(exc, "data"):
                 write_records(out, exc.data, rec, memory)
             raise
+        if getattr(args, "learn", False):
+            data["learned"] = learn_into(out, args, m, memory, res.views, res.completed, res.outcome.value)
         write_records(out, data, rec, memory)
     print(verdict_line(m, res, data))
     if res.final_registration is not None:

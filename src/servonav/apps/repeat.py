@@ -17,7 +17,7 @@ from ..outcome import element_text
 from ..pns import mission_memory
 from ..progress import progress
 from ..ptr_root import ptr_feature, repeat_mission
-from . import length_text, write_records
+from . import learn_into, length_text, write_records
 
 
 def run(args) -> int:
@@ -34,8 +34,12 @@ def run(args) -> int:
                     update(at - state["at"], info=f"leg {leg + 1}/{n_legs}, {element_text(index, n)}")
                     state["at"] = at
 
-            res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick)
+            res, data = repeat_mission(m, memory, args.round_trip, None if rec is None else rec.wrap, tick,
+                                       learn=getattr(args, "learn", False))
         out = Path(args.out)
+        if getattr(args, "learn", False):
+            outcome = res.legs[-1].outcome.value if res.legs else "not started"
+            data["learned"] = learn_into(out, args, m, memory, res.views(), res.completed, outcome)
         write_records(out, data, rec, memory, geojson=False)
     scale = m.view.depth_m
     for k, leg in enumerate(data["legs"]):
