@@ -107,3 +107,18 @@ def test_choose_takes_the_image_most_like_the_view(scene, changed, camera):
     assert choose(xs, 0, seen).index == 1  # the world looks like the experience
     assert choose(xs, 0, render(scene, camera, poses[0])).index == 0  # ... or like the model
     assert choose(xs, 1, seen) is None  # no experience there: the model, as without learning
+
+
+def test_a_memory_whose_elements_learned_nothing_flies_as_its_input(scene, changed, camera):
+    """Empty experience lists (a completed run that kept no view): the same flight, frame for frame
+    (no frame taken to choose among candidates that are not there)."""
+    memory, poses = _chain(scene, camera)
+    out = []
+    for m in (memory, memory.with_experiences({}, 3)):
+        robot = KinematicRobot(lambda M: render(changed, camera, M), poses[0])
+        frames = []
+        image = robot.image
+        robot.image = lambda: frames.append(1) or image()
+        r = hybrid_servo_navigation(robot, m, camera, SETTINGS, truth=robot.true_pose, goal_wMc=poses[-1])
+        out.append((len(frames), r.iterations, r.costs, r.experience_choices))
+    assert out[0] == out[1], (out[0][:2], out[1][:2])
