@@ -12,6 +12,7 @@ import pytest
 from servonav.cli import main
 from servonav.features import FeatureSpec
 from servonav.geometry import nadir
+from servonav.mission import load_mission
 from servonav.ptr import (
     HoverSwitch,
     TeachError,
@@ -208,13 +209,17 @@ def test_repeat_refuses_a_memory_taught_for_another_mission(mission, tmp_path, c
     assert rc == 2 and "mission_digest" in capsys.readouterr().err
 
 
-def test_teach_says_it_uses_gzn_when_servo_feature_names_another(mission, tmp_path, capsys):
-    assert main(["teach", str(mission), "--out", str(tmp_path / "a")]) == 0
-    assert "warning" not in capsys.readouterr().err
-    mission.write_text(mission.read_text().replace('feature = "gzn"', 'feature = "mind"'))
-    assert main(["teach", str(mission), "--out", str(tmp_path / "b")]) == 0
-    err = capsys.readouterr().err
-    assert "servonav teach: warning: " in err and "servo.feature: PT&R teaches and repeats with GZN" in err
+def test_ptr_feature_is_the_named_one_else_the_profiles(mission):
+    """A named [servo] feature wins; else the thesis profile's GZN (3.4.1), the field profile's MIND."""
+    from servonav.ptr_root import ptr_feature
+
+    text = mission.read_text()
+    assert 'feature = "gzn"' in text
+    assert ptr_feature(load_mission(mission)).kind == "gzn"
+    unnamed = text.replace('feature = "gzn"\n', "")
+    for profile, kind in (("thesis", "gzn"), ("field", "mind")):
+        mission.write_text(f'profile = "{profile}"\n' + unnamed.replace('profile = "thesis"\n', ""))
+        assert ptr_feature(load_mission(mission)).kind == kind, profile
 
 
 def test_teach_refuses_turning_goals_with_the_key(mission, capsys):

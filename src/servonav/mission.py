@@ -549,7 +549,7 @@ class GoalTable(_Strict):
         return self
 
 
-_GZN2 = {"unit": "GZN units²"}  # a per-pixel GZN cost e·e / n
+_FEATURE2 = {"unit": "feature units²"}  # a per-pixel cost e·e / n of PT&R's feature (GZN, MIND)
 
 
 class PTRTable(_Strict):
@@ -561,13 +561,14 @@ class PTRTable(_Strict):
     eps_slope: Positive | None = Field(
         None, description="selection criterion (the thesis' ε_d of 3.4.2, renamed: not the metre ε_d of "
         "[servo]; the old key eps_d still parses, deprecated): keep a candidate when dC/ds < eps_slope, C "
-        "the RMS GZN difference to the last kept image (absent: eps_slope_px over the ground pixel)",
-        json_schema_extra={"unit": "GZN units per m"})
+        "the RMS feature difference to the last kept image (absent: eps_slope_px over the ground pixel)",
+        json_schema_extra={"unit": "feature units per m"})
     eps_slope_px: Positive = Field(
         0.02, description="the selection threshold per ground pixel (dimensionless), where eps_slope is "
-        "absent: the same at every scale", json_schema_extra={"unit": "GZN units per ground px"})
-    eps_e: Positive = Field(0.1, description="update criterion ε_e: repeat moves to the next memory image "
-                            "when the per-pixel GZN cost falls under it", json_schema_extra=_GZN2)
+        "absent: the same at every scale", json_schema_extra={"unit": "feature units per ground px"})
+    eps_e: Positive = Field(
+        0.1, description="update criterion ε_e: repeat moves to the next memory image when the per-pixel "
+        "cost of PT&R's feature falls under it", json_schema_extra=_FEATURE2)
     floor_patience: Annotated[int, Field(ge=0)] = Field(
         10, description="update also once the element's cost stopped falling for this many images (a floor "
         "at most 3 × the lowest met; the lost check then applies); 0 = ε_e only, the thesis",

@@ -11,10 +11,8 @@ the teach parameters and thresholds of ``[ptr]``, PT&R's GZN feature (``[servo] 
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from collections.abc import Callable
 
-from .errors import MissionWarning
 from .features import FeatureSpec
 from .geometry import matrix_to_pose
 from .memory import SensoryMemory
@@ -33,17 +31,17 @@ def mission_teach_parameters(mission) -> tuple[float, float]:
     return teach_parameters(mission.camera, mission.goals, p.step, p.eps_slope, p.eps_slope_px)
 
 
-def ptr_feature(mission, warn: bool = False) -> FeatureSpec:
-    """PT&R's feature: GZN with the mission's ``[servo] sigma`` (thesis 3.4.1), whatever
-    ``[servo] feature`` says (that one is PNS's); ``warn``: say so (:class:`MissionWarning`) when it
-    names another (on NAIP 2009 -> 2015 at 600 m, a 1.2 km line, PT&R with MIND is lost at element
-    23 of 36 where GZN's repeat completes 10.5 m off)."""
-    if warn and mission.raw.servo.feature != "gzn" and "servo.feature" in mission.named:
-        warnings.warn(MissionWarning(
-            f"{mission.path}: servo.feature: PT&R teaches and repeats with GZN (servo.sigma = "
-            f"{mission.raw.servo.sigma:g}); {mission.raw.servo.feature!r} is for plan and navigate"),
-            stacklevel=2)
-    return FeatureSpec("gzn", mission.raw.servo.sigma)
+def ptr_feature(mission) -> FeatureSpec:
+    """PT&R's feature: the one ``[servo] feature`` names (with ``[servo] sigma``); else the profile's:
+    the thesis' GZN (3.4.1) with ``profile = "thesis"``, the field profile's MIND otherwise (across
+    seasons a GZN repeat converges in false minima: NAIP, a memory taught on 2009 repeated as round
+    trips in later summers, benchmarks/bench_seasons.py, reaches both legs with MIND where GZN ends
+    lost)."""
+    if "servo.feature" in mission.named:
+        return FeatureSpec(mission.raw.servo.feature, mission.raw.servo.sigma)
+    if mission.raw.profile == "thesis":
+        return FeatureSpec("gzn", mission.raw.servo.sigma)
+    return mission.settings.feature
 
 
 def ptr_settings(mission) -> ServoSettings:

@@ -22,7 +22,7 @@ from . import learn_into, length_text, write_records
 
 def run(args) -> int:
     m = load_mission(args.mission, need="mission")
-    memory = mission_memory(m, args.memory, ptr_feature(m, warn=True))
+    memory = mission_memory(m, args.memory, ptr_feature(m))
     with recording(getattr(args, "mcap", None)) as rec:
         n_legs, n = (2 if args.round_trip else 1), len(memory)
         with progress("repeating", total=n_legs * n) as update:
