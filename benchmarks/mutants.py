@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigation.py",
          "tests/test_robust.py", "tests/test_control.py",
          "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py",
-         "tests/test_attitude_hold.py"]
+         "tests/test_attitude_hold.py", "tests/test_experiences.py"]
 
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
@@ -89,6 +89,13 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "navigation: the attitude hold's retry never runs": (
         "navigation.py", "        if retry is None:\n            return False",
         "        if True:\n            return False"),
+    "experiences: a view off its element kept": (
+        "experiences.py", "        ok = bool(pc.psr >= KEEP_PSR and off <= KEEP_PX)",
+        "        ok = bool(pc.psr >= KEEP_PSR)"),
+    "experiences: a run that did not complete learns": (
+        "experiences.py", "    if not completed:\n", "    if False:\n"),
+    "experiences: the least alike candidate chosen": (
+        "experiences.py", "    best = int(np.argmax(peaks))", "    best = int(np.argmin(peaks))"),
     "planning: A* heuristic inflated (not admissible)": (
         "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
         "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),

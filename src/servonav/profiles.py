@@ -28,7 +28,8 @@ Units of the derived thresholds (``g`` ground pixel, ``f`` focal length, ``λ`` 
 * the goal tolerance [m] = factor × g: the distance under which a navigation reached its goal.
 
 The lost, arrival and altitude checks, the sensor holds and PT&R's criteria are already in pixels,
-ratios or per-pixel costs: the same at every scale.
+ratios or per-pixel costs: the same at every scale. PT&R's feature follows the profile
+(:func:`servonav.ptr_root.ptr_feature`): GZN for the thesis, the field method's MIND otherwise.
 """
 
 from __future__ import annotations
