@@ -79,6 +79,15 @@ def test_reversed_memory_runs_the_path_backwards(scene, camera):
     assert np.allclose(back.poses[0], mem.poses[-1])
     assert np.allclose(back.measurements[-1], mem.measurements[0], equal_nan=True)
     assert back.goal_indices == [0, len(mem) - 1]
+    # per-element data follows its element; the calibration (to the next element) is made again
+    mem.lost_floors = [0.1 * k for k in range(len(mem))]
+    mem.lost_calibration = [1.0] * len(mem)
+    from servonav.memory import Experience
+
+    learned = mem.with_experiences({0: Experience(mem.measurements[0], "r")}, 3)
+    back = reversed_memory(learned)
+    assert back.lost_floors == mem.lost_floors[::-1] and back.lost_calibration is None
+    assert back.experiences[-1][0].run == "r" and back.experiences[0] == []
 
 
 def test_round_trip_both_legs_reach_their_goals(scene, camera):

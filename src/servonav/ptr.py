@@ -236,6 +236,10 @@ def reversed_memory(memory: SensoryMemory) -> SensoryMemory:
         poses=list(memory.poses[::-1]),
         measurements=list(memory.measurements[::-1]),
         experiences=None if memory.experiences is None else list(memory.experiences[::-1]),
+        # the place test's floors are each element's own; the calibration is to the next element,
+        # which the reversed path changes: computed again where it is needed
+        lost_floors=None if memory.lost_floors is None else list(memory.lost_floors[::-1]),
+        lost_calibration=None,
         goal_indices=sorted(n - 1 - g for g in memory.goal_indices),
         info=dict(memory.info, reversed=not memory.info.get("reversed", False)),
     )
