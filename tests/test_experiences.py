@@ -116,9 +116,8 @@ def test_a_memory_whose_elements_learned_nothing_flies_as_its_input(scene, chang
     out = []
     for m in (memory, memory.with_experiences({}, 3)):
         robot = KinematicRobot(lambda M: render(changed, camera, M), poses[0])
-        frames = []
-        image = robot.image
-        robot.image = lambda: frames.append(1) or image()
+        frames: list[int] = []
+        robot.image = lambda frames=frames, image=robot.image: frames.append(1) or image()
         r = hybrid_servo_navigation(robot, m, camera, SETTINGS, truth=robot.true_pose, goal_wMc=poses[-1])
         out.append((len(frames), r.iterations, r.costs, r.experience_choices))
     assert out[0] == out[1], (out[0][:2], out[1][:2])
