@@ -58,7 +58,7 @@ def choose(memory: SensoryMemory, element: int, frame) -> Choice | None:
     """The candidate of ``element`` (model image, then its experiences) whose registration on
     ``frame`` ``(image, mask)`` peaks highest; None where the element has no experience or there is
     no frame (the model image, as without learning)."""
-    xs = (memory.experiences or [[]] * len(memory))[element]
+    xs = memory.experiences_of(element)
     if not xs or frame is None:
         return None
     img, mask = frame

@@ -265,9 +265,13 @@ class SensoryMemory:
                    list(man.goal_indices), man.info, _floats(man.lost_calibration),
                    dict(man.mission_keys), _floats(man.lost_floors), _read_experiences(path, man))
 
+    def experiences_of(self, k: int) -> list[Experience]:
+        """Element ``k``'s experiences, oldest first (none for a memory that never learned)."""
+        return [] if self.experiences is None else self.experiences[k]
+
     def images(self, k: int) -> list[np.ndarray]:
         """Element ``k``'s model image, then its experiences' (oldest first)."""
-        return [self.measurements[k]] + [x.image for x in (self.experiences or [[]] * len(self))[k]]
+        return [self.measurements[k]] + [x.image for x in self.experiences_of(k)]
 
     def with_experiences(self, views: dict[int, Experience], limit: int) -> SensoryMemory:
         """A new memory: this one plus ``views`` (element -> experience), at most ``limit`` experiences

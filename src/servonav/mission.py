@@ -787,27 +787,30 @@ def _scene(path: Path, table: str, tex: str, size_m, gsd_m, rects) -> PlanarScen
         raise MissionError(path, f"{table}.texture", f"cannot read {tex_path} ({exc})") from None
 
 
-def _route_window(path: Path, tex_path: Path, frame: Frame | None):
-    """The window of a georeferenced texture the mission's route needs (:mod:`servonav.corridor`):
-    ``(raster, frame, centre)``, or None to read it whole (a PNG, no route, a corridor covering it)."""
+def _route_window(raw: MissionFile, tex_path: Path, frame: Frame | None):
+    """The window of a georeferenced texture the route of the validated mission ``raw`` needs
+    (:mod:`servonav.corridor`): ``(raster, frame, centre)``, or None to read it whole (a PNG, no route,
+    a corridor covering it)."""
     from .corridor import route_raster
     from .geo import WINDOWS, raster_info
 
     info = raster_info(tex_path)
     if info is None or info.transform is None:
         return None
-    raw = MissionFile.model_validate(read_toml(path))
     WINDOWS.resize(int(raw.scene.window_cache_mb * 2**20))
     return route_raster(tex_path, info, raw, frame)
 
 
-def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None):
-    """The ``[scene]`` (``frame`` None) or ``[world]`` texture placed by its georeference, with the
-    mission's frame; None when the file has no georeference."""
+def _georeferenced(path: Path, raw: MissionFile, table: str, frame: Frame | None):
+    """The ``[scene]`` (``frame`` None) or ``[world]`` texture of ``raw`` placed by its georeference,
+    with the mission's frame; None when the file has no georeference."""
+    from .corridor import OutsideRaster
+
+    tex, rects = getattr(raw, table).texture, getattr(raw, table).textureless
     tex_path = regular_file(path.parent / tex, f"{table}.texture", report=path)
     try:
         tex_path = tex_path.resolve()
-        if (windowed := _route_window(path, tex_path, frame)) is not None:
+        if (windowed := _route_window(raw, tex_path, frame)) is not None:
             raster, frame, center = windowed
             return PlanarScene.from_raster(raster, rects, center, tex_path.stem), frame
         raster = read_raster(tex_path)
@@ -826,7 +829,7 @@ def _georeferenced(path: Path, table: str, tex: str, rects, frame: Frame | None)
         return PlanarScene.from_raster(raster, rects, center, tex_path.stem), frame
     except (RasterError, SceneError) as exc:
         why = str(exc)
-        if frame is not None and type(exc).__name__ == "OutsideRaster":  # the world, off the route
+        if frame is not None and isinstance(exc, OutsideRaster):  # the world, off the route
             why = f"does not overlap the scene where the route runs: {why} (another place, or another CRS?)"
         raise MissionError(path, f"{table}.texture", why) from None
 
@@ -837,16 +840,14 @@ def load_mission(path: str | Path, need: str = "mission") -> Mission:
     path = Path(path)
     raw = _mission_file(path, read_toml(path))
     sc, w = raw.scene, raw.world
-    placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, "scene", sc.texture, sc.textureless,
-                                                                  None)
+    placed = None if (sc.size_m or sc.gsd_m) else _georeferenced(path, raw, "scene", None)
     if placed is None:
         scene, frame = _scene(path, "scene", sc.texture, sc.size_m, sc.gsd_m, sc.textureless), Frame()
     else:
         scene, frame = placed
     m = Mission(path, raw, scene, _camera(raw.camera), None, frame=frame)
     if w is not None and w.texture and not (w.size_m or w.gsd_m) and frame.mapped:
-        m.world_scene = _georeferenced_world(path, _georeferenced(path, "world", w.texture, w.textureless,
-                                                                  frame))
+        m.world_scene = _georeferenced_world(path, _georeferenced(path, raw, "world", frame))
     elif w is not None:
         m.world_scene = _world_scene(path, w, sc.texture, scene.size_m)
     _check_overlap(path, m)

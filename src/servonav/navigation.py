@@ -754,7 +754,7 @@ class _Navigation:
     def element_target(self, index: int) -> ServoTarget:
         """Element ``index``'s target: its model image's, or where the memory has learned, the image
         :func:`~servonav.experiences.choose` picks on the robot's view (chosen once per element)."""
-        if not (self.route.memory.experiences or [[]] * self.route.n)[index]:  # none there: the model's
+        if not self.route.memory.experiences_of(index):  # none there: the model's target, no frame taken
             return self.route.target(index)
         if index not in self.choices:
             choice = choose(self.route.memory, index, self.tap.frame or self.tap.image())
