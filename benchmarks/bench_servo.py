@@ -13,17 +13,22 @@
 3. The field profile's servo against plain ZN (``--profiles``): Klimt at 160x120, 320x240 and 640x480
    (f = 435, 870, 1740 px: the same 0.37 x 0.28 m view 1 m above the print), 6 DoF, from one start
    5 cm and 2.9° off (``START``); both tasks judged by the same evaluation criteria (0.5 mm, 0.5 mrad)
-   in the same process. ZN: Gauss-Newton on the thesis' feature. Field: the field profile's method
-   keys (pyramid MIND, 4 levels, the bootstrap; its CFOG final registration, which acts only on the
-   navigability criterion, is timed as one call on the converged image). Per size: iterations, ms
-   per iteration, the whole task, the stages of one finest-level iteration (feature + error,
-   control), the bootstrap and the final registration, and the frames per second a navigation at
-   that rate sustains.
+   in the same process. ZN: Gauss-Newton on the thesis' feature. Field: the field profile's method and
+   rate keys (pyramid MIND, 4 levels, the finest at most 320 px wide, the bootstrap; its CFOG final
+   registration, which acts only on the navigability criterion, is timed as one call on the
+   converged image and counted in the whole task), twice: with the plan's hop (START, as the
+   navigation and the planner decide the bootstrap and its yaw and scale search from it) and with the
+   hop unknown (the bootstrap and its search always: a first element). Per size: iterations, ms per
+   iteration, the whole task, the interaction matrix (the target, made once per element), the stages
+   of one finest-level iteration (render, feature + error, solve), the bootstrap (translation; with
+   yaw and scale) and the final registration, and the frames per second a navigation at that rate
+   sustains.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shutil
 import statistics
@@ -118,9 +123,34 @@ def stage_times(width: int, height: int, repeats: int) -> dict:
 START = (0.0, 0.0, 0.05, 0.0, 0.0, 0.05)
 
 
+def _median_ms(fn, repeats: int) -> float:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(out)
+
+
+def field_settings(base: dict, start: np.ndarray, goal: np.ndarray, cam: Camera, hop_known: bool
+                   ) -> ServoSettings:
+    """The field profile's servo (its method and rate keys); with ``hop_known``, the bootstrap and its
+    search as a plan's hop decides them (registration.hop_needs_bootstrap, hop_needs_similarity: what
+    the navigation and the planner do), else both on (an element whose start is unknown)."""
+    from servonav.profiles import FIELD_METHOD, FIELD_RATE
+    from servonav.registration import hop_needs_bootstrap, hop_needs_similarity
+
+    method = {key: v for (table, key), v in (FIELD_METHOD | FIELD_RATE).items() if table == "servo"}
+    st = ServoSettings.make(**base, **method | {"feature": FeatureSpec(method["feature"])})
+    if hop_known:
+        st = dataclasses.replace(  # the camera 1 m above the print: the depth is its height
+            st, bootstrap=hop_needs_bootstrap(start, goal, cam.fx, float(goal[2, 3]), st.final_registration_px),
+            bootstrap_similarity=hop_needs_similarity(start, goal))
+    return st
+
+
 def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
-    """Part 3 of the module doc at one image size: the ZN row and the field row."""
-    from servonav.profiles import FIELD_METHOD
+    """Part 3 of the module doc at one image size: the ZN row and the field rows."""
     from servonav.servo import bootstrap_twist, final_registration_twist
 
     f = 1740.0 * width / 640
@@ -130,42 +160,48 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
     goal = pose_to_matrix([0, 0, 1, np.pi, 0, 0])
     start = goal @ pose_to_matrix(START)
     base = dict(dof=6, gain=1.0, eps_d=5e-4, eps_o=5e-4, eps_t=1500, patience=10_000)
-    method = {key: v for (table, key), v in FIELD_METHOD.items() if table == "servo"}
-    field = {"feature": FeatureSpec(method.pop("feature")), **method}
+    runs = (("zn", "zn", ServoSettings.make(**base, feature=FeatureSpec("zn"))),
+            ("field", "field, the plan's hop", field_settings(base, start, goal, cam, True)),
+            ("field", "field, hop unknown", field_settings(base, start, goal, cam, False)))
     out = []
-    for name, kw in (("zn", {"feature": FeatureSpec("zn")}), ("field", field)):
-        st = ServoSettings.make(**base, **kw)
+    img, mask = view(start)
+    for profile, name, st in runs:
+        t0 = time.perf_counter()
         target = make_target(st, cam, *view(goal), goal)
+        target_ms = 1e3 * (time.perf_counter() - t0)
         robot = KinematicRobot(view, start)
         r = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False)
         law = target.law(st)
-        img, mask = view(start)
-        feat, ctrl = [], []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            e, _ = current_error(target, img, mask)
-            t1 = time.perf_counter()
-            law.velocity(e, None)
-            feat.append(t1 - t0)
-            ctrl.append(time.perf_counter() - t1)
+        e, _ = current_error(target, img, mask)
         row = {"table": "field against zn", "image": f"{width}x{height}", "dof": 6, "workers": 1,
-               "who": name, "converged": r.converged, "iterations": r.iterations,
+               "who": name, "profile": profile, "converged": r.converged, "iterations": r.iterations,
                "ms_per_iteration": r.ms_per_iteration, "task_s": r.seconds,
-               "position_error_m": r.position_error,
-               "feature_ms": 1e3 * statistics.median(feat), "control_ms": 1e3 * statistics.median(ctrl)}
-        if name == "field":
+               "position_error_m": r.position_error, "target_ms": target_ms,
+               "render_ms": _median_ms(lambda: view(start), repeats),
+               "feature_ms": _median_ms(lambda: current_error(target, img, mask), repeats),
+               "control_ms": _median_ms(lambda: law.velocity(e, None), repeats),
+               "finest_px": f"{target.levels[-1].mapping.camera(cam).width}" if target.mapping else str(width),
+               "bootstrap_run": bool(st.bootstrap), "bootstrap_similarity": bool(
+                   st.bootstrap and st.bootstrap_similarity and 5 in st.dof)}
+        row["finest_iteration_ms"] = row["render_ms"] + row["feature_ms"] + row["control_ms"]
+        if profile == "field":
             t0 = time.perf_counter()
-            bootstrap_twist(target, (img, mask), st)
+            bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=False))
             row["bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=True))
+            row["similarity_bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
             near = view(r.final_wMc if r.final_wMc is not None else goal)
             t0 = time.perf_counter()
             final_registration_twist(target, near, st)
             row["final_registration_ms"] = 1e3 * (time.perf_counter() - t0)
         row["frames_per_s"] = 1e3 / max(r.ms_per_iteration, 1e-9)
         out.append(row)
-    zn, fd = out
-    fd["per_iteration_vs_zn"] = fd["ms_per_iteration"] / zn["ms_per_iteration"]
-    fd["task_vs_zn"] = (fd["task_s"] + 1e-3 * fd["final_registration_ms"]) / zn["task_s"]
+    zn = out[0]
+    for fd in out[1:]:
+        fd["per_iteration_vs_zn"] = fd["ms_per_iteration"] / zn["ms_per_iteration"]
+        fd["finest_iteration_vs_zn"] = fd["finest_iteration_ms"] / zn["finest_iteration_ms"]
+        fd["task_vs_zn"] = (fd["task_s"] + 1e-3 * fd["final_registration_ms"]) / zn["task_s"]
     return out
 
 
@@ -233,28 +269,33 @@ def profiles_table(repeats: int) -> None:
         print(f"skipped: {KLIMT} not found (`apt-get install visp-images-data`)")
         return
     print("## The field servo against plain ZN (Klimt, 6 DoF, start 5 cm and 2.9° off, one process)\n")
-    print("| image | servo | converged | iterations | ms/iteration | task s | feature + error ms | "
-          "control ms | bootstrap ms | final registration ms | frames/s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    print("| image | servo | finest level px | converged | iterations | ms/iteration | task s | interaction "
+          "matrix ms | render ms | feature + error ms | solve ms | bootstrap ms (run) | yaw/scale "
+          "bootstrap ms | final registration ms | frames/s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
+    nan = float("nan")
     for w, h in ((160, 120), (320, 240), (640, 480)):
         for r in field_against_zn(w, h, repeats):
             rows.append(r)
-            print(f"| {r['image']} | {r['who']} | {r['converged']} | {r['iterations']} | "
-                  f"{r['ms_per_iteration']:.2f} | {r['task_s']:.3f} | {r['feature_ms']:.2f} | "
-                  f"{r['control_ms']:.2f} | {r.get('bootstrap_ms', float('nan')):.0f} | "
-                  f"{r.get('final_registration_ms', float('nan')):.0f} | {r['frames_per_s']:.0f} |",
-                  flush=True)
-    zn_its = {r["image"]: r["iterations"] for r in rows if r["who"] == "zn"}
-    summary = "; ".join(
-        f"{r['image'].replace('x', '×')}: field {r['ms_per_iteration']:.1f} ms per iteration "
-        f"({r['per_iteration_vs_zn']:.1f}x ZN), whole task {r['task_vs_zn']:.1f}x ZN's ({r['iterations']} "
-        f"against the ZN task's {zn_its[r['image']]} iterations)" for r in rows if r["who"] == "field")
+            run = "" if r["profile"] == "zn" else (" (yes)" if r["bootstrap_run"] else " (no)")
+            print(f"| {r['image']} | {r['who']} | {r['finest_px']} | {r['converged']} | {r['iterations']} | "
+                  f"{r['ms_per_iteration']:.2f} | {r['task_s']:.3f} | {r['target_ms']:.0f} | "
+                  f"{r['render_ms']:.2f} | {r['feature_ms']:.2f} | {r['control_ms']:.2f} | "
+                  f"{r.get('bootstrap_ms', nan):.0f}{run} | {r.get('similarity_bootstrap_ms', nan):.0f} | "
+                  f"{r.get('final_registration_ms', nan):.0f} | {r['frames_per_s']:.0f} |", flush=True)
+    zn = {r["image"]: r for r in rows if r["who"] == "zn"}
+    parts = [f"{r['image'].replace('x', '×')} {r['who']}: {r['ms_per_iteration']:.1f} ms per iteration "
+             f"({r['per_iteration_vs_zn']:.2f}x ZN's {zn[r['image']]['ms_per_iteration']:.1f}; an iteration "
+             f"on the finest level {r['finest_iteration_vs_zn']:.2f}x), whole task with the final "
+             f"registration {r['task_vs_zn']:.2f}x ZN's ({r['iterations']} against {zn[r['image']]['iterations']} "
+             f"iterations)" for r in rows if r["profile"] == "field"]
+    summary = "; ".join(parts)
     print(f"\n{summary}")
     save("bench_servo_profiles", rows, summary=summary + " (6 DoF, one process)",
-         what="the field profile's servo (pyramid MIND, 4 levels, bootstrap, CFOG final registration) "
-              "against plain ZN on ViSP's Klimt scene at 160×120, 320×240 and 640×480, per iteration, per "
-              "stage and to converge",
+         what="the field profile's servo (pyramid MIND, 4 levels, the finest at most 320 px wide, the "
+              "bootstrap as the plan's hop decides or always, CFOG final registration) against plain ZN on "
+              "ViSP's Klimt scene at 160×120, 320×240 and 640×480, per iteration, per stage and to converge",
          meta={"repeats": repeats, "start_offset": list(START)})
 
 

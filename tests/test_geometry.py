@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")  # the test extra: skip, not a collection error
-from hypothesis import given, settings  # noqa: E402
+from hypothesis import example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from servonav.geometry import (  # noqa: E402
@@ -26,6 +26,7 @@ pose_st = st.tuples(coords, coords, coords, angles, angles, angles).map(np.array
 
 @settings(max_examples=60, deadline=None)
 @given(pose_st)
+@example(np.array([0.0, 0.0, 0.0, 0.0, 1.572265625, 2.7195799920778505]))  # θ 2.3e-4 short of π
 def test_pose_roundtrip(p):
     M = pose_to_matrix(p)
     assert np.allclose(pose_to_matrix(matrix_to_pose(M)), M, atol=1e-9)

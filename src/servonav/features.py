@@ -136,30 +136,30 @@ def mind(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     by the same Gaussian: their image gradients, of which the interaction matrix is made, hold over a
     wider basin (bench_crossdate's single tasks from a quarter of the view).
     """
-    filled = np.where(mask, image, 0.0).astype(np.float32)
+    full = bool(mask.all())
+    filled = image.astype(np.float32, copy=False) if full else np.where(mask, image, 0.0).astype(np.float32)
     h, w = filled.shape
-    padded = np.pad(filled, 1, mode="edge")  # the offsets are one pixel: the edge replicated once
+    # the offsets are one pixel: the edge replicated once
+    padded = cv2.copyMakeBorder(filled, 1, 1, 1, 1, cv2.BORDER_REPLICATE)
     d = np.empty((MIND_CHANNELS, h, w), np.float32)
+    diff = np.empty((h, w), np.float32)
     for i, (du, dv) in enumerate(MIND_OFFSETS):  # in place: the arithmetic of the textbook form
-        diff = filled - padded[1 + dv:1 + dv + h, 1 + du:1 + du + w]
+        np.subtract(filled, padded[1 + dv:1 + dv + h, 1 + du:1 + du + w], out=diff)
         cv2.GaussianBlur(np.multiply(diff, diff, out=diff), (0, 0), sigma, dst=d[i])
     v = d.mean(axis=0)
-    valid = mask.copy()
-    if not mask.all():
-        k = 2 * (1 + int(np.ceil(6 * sigma))) + 1
-        valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
-    ref = float(v[valid].mean()) if valid.any() else 0.0
-    v = np.clip(v, 1e-3 * ref + 1e-12, 1e3 * ref + 1e-12)
-    np.subtract(d, d.min(axis=0, keepdims=True), out=d)
-    np.negative(d, out=d)
+    valid = mask if full else cv2.erode(
+        mask.astype(np.uint8), np.ones((2 * (1 + int(np.ceil(6 * sigma))) + 1,) * 2, np.uint8)).astype(bool)
+    ref = float(v.reshape(-1).mean()) if full else (float(v[valid].mean()) if valid.any() else 0.0)
+    np.clip(v, 1e-3 * ref + 1e-12, 1e3 * ref + 1e-12, out=v)
+    np.subtract(d.min(axis=0), d, out=d)  # -(d - min): IEEE subtraction is antisymmetric
     np.divide(d, v[None], out=d)
     np.exp(d, out=d)  # max over the channels = 1
     out = np.empty_like(d)
     for i in range(MIND_CHANNELS):  # smooth for its gradients
         cv2.GaussianBlur(d[i], (0, 0), sigma, dst=out[i])
-    if not valid.all():
+    if not full and not valid.all():
         out[:, ~valid] = 0.0
-    return out, valid
+    return out, valid.copy() if full else valid
 
 
 CFOG_PRESMOOTH = 0.8  # Gaussian σ [px] before the gradients (the image's noise, not its structure)
@@ -362,17 +362,31 @@ class PyramidLevel:
         return Camera(w, h, camera.fx * s, camera.fy * s, camera.cx * s, camera.cy * s)
 
 
-def pyramid_levels(levels: int, shape: tuple[int, int], min_side: int = 12) -> list[PyramidLevel]:
-    """The coarse levels of a ``levels``-level pyramid of an image of ``shape`` (coarsest first).
+def pyramid_levels(levels: int, shape: tuple[int, int], min_side: int = 12, first: int = 0
+                   ) -> list[PyramidLevel]:
+    """The coarse levels of a ``levels``-level pyramid of an image of ``shape`` (coarsest first) whose
+    finest level is level ``first`` (0: the image itself).
 
-    Level 0 (the image itself) is not included; levels whose smaller side would fall under
-    ``min_side`` pixels are dropped (too few pixels inside the border for a feature).
+    The finest level is not included; levels whose smaller side would fall under ``min_side`` pixels
+    are dropped (too few pixels inside the border for a feature).
     """
     out = []
     h, w = shape
-    for lv in range(1, max(int(levels), 1)):
+    for _ in range(first):
+        h, w = (h + 1) // 2, (w + 1) // 2
+    for lv in range(first + 1, first + max(int(levels), 1)):
         h, w = (h + 1) // 2, (w + 1) // 2
         if min(h, w) < min_side:
             break
         out.append(PyramidLevel(lv))
     return out[::-1]
+
+
+def finest_level(width: int, max_width: int | None) -> int:
+    """The pyramid level a feature is taken on for an image ``width`` pixels wide: 0 (the image
+    itself) without ``max_width`` or within it, else the first level at most ``max_width`` wide (each
+    level halves the width, rounding up: :class:`PyramidLevel`)."""
+    level = 0
+    while max_width and width > max_width:
+        width, level = (width + 1) // 2, level + 1
+    return level

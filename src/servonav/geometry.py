@@ -39,18 +39,19 @@ def thetau_from_rotation(R: np.ndarray) -> np.ndarray:
     :func:`rotation_from_thetau`. Robust near 0 and π."""
     R = np.asarray(R, dtype=float)
     cos_t = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    theta = float(np.arccos(cos_t))
-    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    vee = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # 2 sin θ u
+    sin_t = 0.5 * float(np.linalg.norm(vee))
+    theta = float(np.arctan2(sin_t, cos_t))  # well conditioned at every θ (arccos is not near π)
     if theta < 1e-6:
         return 0.5 * vee
     if np.pi - theta > 1e-4:
-        return theta / (2.0 * np.sin(theta)) * vee
-    # Near π: axis from the symmetric part, sign from the skew part.
-    B = (R + np.eye(3)) / 2.0
-    axis = np.sqrt(np.clip(np.diag(B), 0.0, None))
-    i = int(np.argmax(axis))
-    axis = B[:, i] / max(axis[i], _EPS)
-    axis /= np.linalg.norm(axis)
+        return theta / (2.0 * sin_t) * vee
+    # Near π: axis from the symmetric part (R + Rᵀ) / 2 - cos θ I = (1 - cos θ) u uᵀ, whose skew part
+    # sin θ [u]x is left out (of the order of π - θ, it would tilt the axis by as much), sign from the
+    # skew part.
+    S = 0.5 * (R + R.T) - cos_t * np.eye(3)
+    i = int(np.argmax(np.diag(S)))
+    axis = S[:, i] / max(np.linalg.norm(S[:, i]), _EPS)
     if np.dot(axis, vee) < 0:
         axis = -axis
     return theta * axis

@@ -34,7 +34,7 @@ from pydantic import (
 from .camera import Camera
 from .control import DOF_NAMES, dof_indices
 from .errors import SUBKEY, InputError, MissionError, MissionWarning, validation_error
-from .features import FeatureSpec
+from .features import FeatureSpec, finest_level
 from .geo import Frame, RasterError, goal_pose, place_in_frame, read_raster, scene_frame
 from .geometry import inverse, matrix_to_pose, pose_to_matrix
 from .plan_params import PlanParams
@@ -42,6 +42,7 @@ from .profiles import (
     DEFAULT,
     EXTENT_VIEW,
     FIELD_METHOD,
+    FIELD_RATE,
     FIELD_THRESHOLDS,
     PROFILES,
     RESOLVED,
@@ -360,6 +361,11 @@ class ServoTable(_Strict):
         "loop (1 = the plain feature); a level hands over to the finer one when its command fell to a "
         "tenth of its largest, its cost stopped falling for 3 images or it ran ε_t / levels iterations; "
         "the coarse levels servo the task's DoF less roll and pitch, the finest level every DoF")
+    max_width: Annotated[int, Field(strict=True, ge=16)] | None = Field(
+        _SERVO.max_width, description="beyond the thesis: the servo's finest level; an image wider than "
+        "this is servoed on the first Gaussian-pyramid level at most this wide (its final registration "
+        "too, its bootstrap at most 160 px wide), the frame rate a companion computer keeps at any "
+        "camera size (absent: the image itself)", json_schema_extra={"unit": "px"})
     bootstrap: bool = Field(
         _SERVO.bootstrap, description="one gated global registration when a task starts (the shift that "
         "maximises the correlation of the servo's own feature; with vz and wz also yaw and scale), applied "
@@ -723,6 +729,8 @@ class Mission:
             for k, v in getattr(self.raw, table).model_dump().items():
                 if f"{table}.{k}" not in RUN_TIME_KEYS:
                     parts[f"{table}.{k}"] = h(v)
+        if finest_level(c.width, self.raw.servo.max_width) == 0:  # no cap on this camera: as before it
+            del parts["servo.max_width"]
         return parts
 
     def digest(self) -> str:
@@ -984,7 +992,8 @@ def mission_view(m: Mission) -> View:
 
 
 # The thesis' method keys and run-time constants reported with the thresholds: (table, key, unit)
-REPORTED = (("servo", "feature", None), ("servo", "levels", None), ("servo", "bootstrap", None),
+REPORTED = (("servo", "feature", None), ("servo", "levels", None), ("servo", "max_width", "px"),
+            ("servo", "bootstrap", None),
             ("servo", "final_registration", None), ("servo", "law", None), ("servo", "gain", "1/s"),
             ("servo", "eps_t", "iterations"), ("planning", "domain_ratio", None),
             ("planning", "max_extent_steps", "steps of delta"))
@@ -1000,7 +1009,7 @@ def apply_profile(m: Mission) -> None:
         ("planning", k) for k in raw.planning.model_fields_set}
     up: dict[str, dict[str, Any]] = {"servo": {}, "planning": {}}
     if profile == "field":
-        for (t, k), v in FIELD_METHOD.items():
+        for (t, k), v in (FIELD_METHOD | FIELD_RATE).items():
             if (t, k) not in named:
                 up[t][k] = v
     view = m.view = mission_view(m)

@@ -52,7 +52,7 @@ from .lost import (
 )
 from .memory import SensoryMemory
 from .outcome import Outcome, element_text
-from .registration import SCALE_HYPOTHESES, bootstrap_gate
+from .registration import SCALE_HYPOTHESES, bootstrap_gate, hop_needs_bootstrap, hop_needs_similarity
 from .robots import FrameTap, Odometry, altitude, gravity_direction
 from .servo import (
     GRAVITY,
@@ -576,11 +576,18 @@ class Retries:
 def element_settings(settings: ServoSettings, route: Route, index: int, retries: Retries,
                      budget: int | None) -> ServoSettings:
     """The task settings of element ``index``: the bootstrap's gate at the hop the plan expects
-    (where ``bootstrap_max`` is not set), the retries' finest level or levelled DoF, and at most
-    ``budget`` iterations."""
+    (where ``bootstrap_max`` is not set), the bootstrap and its yaw and scale search only where that
+    hop needs them (:mod:`servonav.registration`; the first element's hop is unknown), the
+    retries' finest level or levelled DoF, and at most ``budget`` iterations."""
     change: dict = {}
     if settings.bootstrap and settings.bootstrap_max is None:
         change["bootstrap_max"] = bootstrap_gate(route.positions, index, route.spacing)
+    if settings.bootstrap and index > 0:  # the plan's hop: planning.navigability judged it alike
+        a, b = pose_to_matrix(route.memory.poses[index - 1]), pose_to_matrix(route.memory.poses[index])
+        if not hop_needs_bootstrap(a, b, route.focal, float(b[2, 3]), settings.final_registration_px):
+            change["bootstrap"] = False
+        elif settings.bootstrap_similarity:
+            change["bootstrap_similarity"] = hop_needs_similarity(a, b)
     if index in retries.finest or index in retries.levelled:
         change.update(levels=1, bootstrap=False)
     if index in retries.levelled:
@@ -796,8 +803,9 @@ class _Navigation:
         frame = self.tap.frame
         if not verdict.why or not self.settings.bootstrap or index in done or frame is None:
             return False
-        twist, decision = bootstrap_twist(self.element_target(index), frame,
-                                          dataclasses.replace(st, bootstrap_max=None))
+        twist, decision = bootstrap_twist(  # lost: the hop no guide, the mission's own search
+            self.element_target(index), frame, dataclasses.replace(
+                st, bootstrap_max=None, bootstrap_similarity=self.settings.bootstrap_similarity))
         if twist is None:
             return False
         done.add(index)  # the recovery: register, move, run the element's task again

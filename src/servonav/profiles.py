@@ -8,7 +8,7 @@ always wins over it.
   benchmarks name it.
 * ``"field"``: what works on a real map from another date at the mission's own scale: the method
   :data:`FIELD_METHOD` (pyramid MIND, the bootstrap, the CFOG final registration, half the evaluated
-  d_min) and every threshold the thesis states in metres, m/s or radians derived from the view
+  d_min), :data:`FIELD_RATE` (an image wider than 320 px servoed on a pyramid level) and every threshold the thesis states in metres, m/s or radians derived from the view
   (:data:`FIELD_THRESHOLDS`), so that one mission behaves alike from 25 cm to 1 km.
 
 The view's unit is the **ground pixel** ``g = Z / f``: the metres one image pixel covers on the scene
@@ -50,6 +50,11 @@ FIELD_METHOD: dict[tuple[str, str], object] = {
     ("servo", "final_registration"): "cfog",
     ("planning", "domain_ratio"): 0.5,
 }
+
+#: The field profile's frame-rate key: an image wider than 320 px (the thesis' camera) is servoed on
+#: the first pyramid level at most that wide, its bootstrap on one at most 160 px (bench_servo: a
+#: 640 x 480 camera then runs at about the cost of plain ZN); narrower images are servoed whole.
+FIELD_RATE: dict[tuple[str, str], object] = {("servo", "max_width"): 320}
 
 
 @dataclass(frozen=True)

@@ -606,6 +606,40 @@ def bootstrap(
     return displacement_twist(cMd, dt), dec
 
 
+YAW_STEP = float(YAW_HYPOTHESES[1] - YAW_HYPOTHESES[0])  # the grid's yaw step [rad] (5°)
+SCALE_STEP = max(b / a for a, b in zip(SCALE_HYPOTHESES, SCALE_HYPOTHESES[1:]))  # its scale step (8 %)
+
+
+def hop_needs_similarity(wMa: np.ndarray, wMb: np.ndarray) -> bool:
+    """Whether the bootstrap of a task from camera pose ``wMa`` to a target taken at ``wMb`` (4 x 4,
+    cameras above the plane z = 0) searches yaw and scale: the hop turns the camera about its optical
+    axis by more than the grid's yaw step (:data:`YAW_STEP`) or changes its height by more than its
+    scale step (:data:`SCALE_STEP`).
+
+    Within a step the grid's hypotheses nearest the truth are the identity and its neighbours, and
+    the servo's own basin is wider (the pyramid's coarse levels servo wz and vz: bench_servo's field
+    task starts within a step and runs no search). A lattice hop (one attitude and
+    height: the planner's edges and the memory's elements) is a translation."""
+    aRb = wMa[:3, :3].T @ wMb[:3, :3]
+    yaw = abs(float(np.arctan2(aRb[1, 0], aRb[0, 0])))
+    za, zb = float(wMa[2, 3]), float(wMb[2, 3])
+    ratio = max(za, zb) / max(min(za, zb), 1e-12) if min(za, zb) > 0 else np.inf
+    return yaw > YAW_STEP + 1e-9 or ratio > SCALE_STEP + 1e-9
+
+
+def hop_needs_bootstrap(wMa: np.ndarray, wMb: np.ndarray, focal_px: float | None, depth_m: float | None,
+                        within_px: float) -> bool:
+    """Whether a task from camera pose ``wMa`` to a target taken at ``wMb`` (4 x 4) runs the bootstrap
+    at all: the hop moves the view by more than ``within_px`` pixels (the target's focal length
+    ``focal_px`` at its depth ``depth_m``; the positioning task passes ``final_registration_px``,
+    the shift that is no distance to cover but a converged task's bias), or it needs the yaw and
+    scale search (:func:`hop_needs_similarity`). Unknown focal length or depth: it does."""
+    if focal_px is None or not depth_m or hop_needs_similarity(wMa, wMb):
+        return True
+    bMa = np.linalg.solve(wMb, wMa)
+    return float(np.linalg.norm(bMa[:2, 3])) * focal_px / depth_m > within_px
+
+
 def bootstrap_gate(positions: np.ndarray, index: int, spacing: float, factor: float = 1.5) -> float:
     """Largest bootstrap displacement (m) accepted when the task to element ``index`` starts:
     ``factor`` times the hop from the previous element (the median spacing for the first one)."""

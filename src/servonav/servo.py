@@ -22,7 +22,11 @@ also on the servo's cost falling); the decision is logged in :attr:`ServoResult.
 way. An applied bootstrap has put the robot within a pixel or two of the target, so the task then
 goes on on the finest level: the
 coarse levels of a coarse-to-fine task could only move it away (bench_crossdate measures the single
-tasks both ways: its results page).
+tasks both ways: its results page). The navigation and the planner run it only where the plan's hop
+needs it (:func:`~servonav.registration.hop_needs_bootstrap`: a hop beyond ``final_registration_px``
+or beyond a step of the yaw and scale search; the search itself only for such a hop:
+:func:`~servonav.registration.hop_needs_similarity`); a hop within that is the servo's own. With
+``max_width`` set it registers on the first pyramid level at most :data:`BOOTSTRAP_WIDTH` wide.
 
 **Final registration** (``final_registration``, beyond the thesis): when a task ends on the
 navigability criterion, one registration of the last image against the desired one with a structure
@@ -44,6 +48,11 @@ failed restart sends the robot back there (its own commands, integrated:
 :class:`~servonav.robots.Odometry`), where the final registration then refuses the shift as
 before. Each restart and its outcome is logged in :attr:`ServoResult.restarts` (bench_crossdate's
 single tasks and chains with and without it).
+
+**Finest level** (``max_width``, beyond the thesis): an image wider than ``max_width`` pixels is
+servoed on the first Gaussian-pyramid level at most that wide (the target's ``mapping``), and its
+final registration registers there: the cost of an iteration and of a registration stays that of a
+``max_width`` image whatever the camera (the field profile: 320 px, the thesis' camera).
 
 **Coarse to fine** (``levels`` > 1, beyond the thesis): a target holds, besides its own feature, the
 same feature on coarser levels of a Gaussian pyramid of its image (each a :class:`Target` whose
@@ -82,7 +91,9 @@ from .control import ControlLaw, SingularTask, dof_indices
 from .features import (
     FeatureSpec,
     ImageMapping,
+    PyramidLevel,
     channels,
+    finest_level,
     gradients,
     luminance_interaction,
     normalize,
@@ -160,6 +171,9 @@ class ServoSettings:
         robust_c: its tuning constant [MAD scale units] (None: 1.345 Huber, 4.685 Tukey).
         levels, level_tol, level_patience: coarse to fine (module doc): pyramid levels [count],
             the level-switch rule's relative cost change [fraction] and patience [iterations].
+        max_width: the servo's finest level [px]: an image wider than this is servoed on the first
+            pyramid level at most this wide, and its registrations too (module doc); None: the image
+            itself.
         bootstrap, bootstrap_psr, bootstrap_max: the start-of-task registration (module doc), its
             least peak-to-sidelobe ratio [dimensionless] and largest displacement [m] (None: any).
         bootstrap_similarity: where the task controls wz, the bootstrap searches yaw (and, with vz,
@@ -195,6 +209,7 @@ class ServoSettings:
     robust_c: float | None = None
     # Coarse to fine (module doc): pyramid levels (1 = the plain feature) and the level-switch rule.
     levels: int = 1
+    max_width: int | None = None  # the finest level's largest width [px] (None: the image itself)
     level_tol: float = 0.1
     level_patience: int = 3
     # Bootstrap (registration.py): one registration when the task starts, applied as one twist when
@@ -342,12 +357,29 @@ def make_target(
     Depth: the exact plane depth at ``wMc`` when ``settings.depth == "plane"`` and ``wMc`` is known,
     else the constant ``settings.constant_z`` (or the camera height of ``wMc``, or 1 m).
     ``mapping``: take the feature on ``mapping.map(image)`` seen by ``mapping.camera(camera)``; without
-    it, the coarse levels of ``settings.levels`` are made too (``Target.coarse``).
+    it, the feature is taken on the image itself or, wider than ``settings.max_width``, on the first
+    pyramid level at most that wide (:func:`~servonav.features.finest_level`), and the coarse levels
+    of ``settings.levels`` below it are made too (``Target.coarse``).
     """
-    spec = settings.feature
     if mask is None:
         mask = np.isfinite(image)
-    full_image, full_mask, full_camera = image, mask, camera
+    if mapping is not None:
+        return _level_target(settings, camera, image, mask, wMc, mapping)
+    first = finest_level(camera.width, settings.max_width)
+    fine = _level_target(settings, camera, image, mask, wMc, PyramidLevel(first) if first else None)
+    fine.coarse = tuple(
+        _level_target(settings, camera, image, mask, wMc, lv)
+        for lv in pyramid_levels(settings.levels, mask.shape, coarsest_side(settings.dof), first))
+    return fine
+
+
+def _level_target(settings: ServoSettings, camera: Camera, image: np.ndarray, mask: np.ndarray,
+                  wMc: np.ndarray | None, mapping: ImageMapping | None) -> Target:
+    """The target of one level: the feature of ``mapping`` (None: the image itself) of the desired
+    image, its support and interaction matrix; ``image`` and ``camera`` kept whole (the registrations
+    read them)."""
+    spec = settings.feature
+    full_image, full_camera = image, camera
     if mapping is not None:
         image, mask = mapping.map(image, mask)
         camera = mapping.camera(camera)
@@ -372,10 +404,7 @@ def make_target(
         s = np.where(support, flat, 0.0).astype(np.float32)
     L[~support] = 0.0
     pose = None if wMc is None else matrix_to_pose(wMc)
-    coarse = () if mapping is not None else tuple(
-        make_target(settings, full_camera, full_image, full_mask, wMc, lv)
-        for lv in pyramid_levels(settings.levels, full_mask.shape, coarsest_side(settings.dof)))
-    return Target(s, support, L, spec, full_image, pose, mapping, coarse, depth, full_camera)
+    return Target(s, support, L, spec, full_image, pose, mapping, (), depth, full_camera)
 
 
 def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
@@ -389,11 +418,11 @@ def current_error(target: Target, image: np.ndarray, mask: np.ndarray):
     pre, pmask = preprocess(target.spec, image, mask)
     chans, pmask = channels(target.spec, pre, pmask)
     flat = chans.reshape(-1)
-    if len(chans) > 1:
-        pmask = np.tile(pmask, (len(chans), 1))
     if pmask.all():
         common, w = target.support, target.weight
     else:
+        if len(chans) > 1:
+            pmask = np.tile(pmask, (len(chans), 1))
         common = target.support & pmask.reshape(-1)
         w = common.astype(np.float32)
         flat = np.where(common, flat, 0.0).astype(np.float32)
@@ -1221,12 +1250,17 @@ def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tupl
     """The bootstrap's twist from ``frame`` ``(image, mask)`` to ``target`` under the gate of
     ``settings`` (None if refused) and its decision (a dict, for the log)."""
     similarity = 5 in settings.dof and settings.bootstrap_similarity  # wz: yaw too, scale with vz
+    width = None if settings.max_width is None else min(settings.max_width, BOOTSTRAP_WIDTH)
     return _registration_twist(target, frame, settings, settings.feature, similarity,
                                settings.bootstrap_psr, settings.bootstrap_max, check_cost=similarity,
-                               scale=2 in settings.dof)
+                               scale=2 in settings.dof, width=width)
 
 
 FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its descriptor's scale)
+# With ``max_width`` set, the bootstrap registers on the first pyramid level at most this wide [px]:
+# the resolution bench_crossdate measures it at (160 x 120); it puts the robot within a pixel or two
+# of the target there, and the servo's finest level takes it from there.
+BOOTSTRAP_WIDTH = 160
 
 
 def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings, restart: bool = False
@@ -1240,7 +1274,8 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
         return _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
     bound = settings.final_registration_px * target.depth / target.camera.fx
     twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0,
-                                     None if restart else bound, check_cost=False)
+                                     None if restart else bound, check_cost=False,
+                                     width=settings.max_width)
     if twist is None or dec["displacement_m"] <= bound:
         return twist, dec
     if settings.bootstrap_max is None or dec["displacement_m"] <= settings.bootstrap_max:
@@ -1256,14 +1291,22 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
 
 def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,
                         rotation_and_scale: bool, min_psr: float, max_displacement: float | None,
-                        check_cost: bool = True, scale: bool = True) -> tuple[np.ndarray | None, dict]:
+                        check_cost: bool = True, scale: bool = True, width: int | None = None
+                        ) -> tuple[np.ndarray | None, dict]:
     """:func:`~servonav.registration.bootstrap` of ``frame`` to ``target`` as a twist in the task's
-    DoF (None if refused) and its decision (a dict, for the log)."""
+    DoF (None if refused) and its decision (a dict, for the log); on the first pyramid level at most
+    ``width`` pixels wide (None: the images themselves)."""
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
     img, mask = frame
+    desired, camera = target.image, target.camera
+    level = finest_level(camera.width, width)
+    if level:
+        lv = PyramidLevel(level)
+        desired, camera = lv.map(desired, np.isfinite(desired))[0], lv.camera(camera)
+        img, mask = lv.map(img, mask)
     current = np.where(mask, img, np.nan).astype(np.float32)
-    twist, dec = bootstrap(target.image, current, target.camera, target.depth,
+    twist, dec = bootstrap(desired, current, camera, target.depth,
                            rotation_and_scale=rotation_and_scale, spec=spec, min_psr=min_psr,
                            max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost,
                            scale=scale)
