@@ -35,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigation.py",
          "tests/test_robust.py", "tests/test_control.py",
          "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py",
-         "tests/test_attitude_hold.py", "tests/test_experiences.py"]
+         "tests/test_attitude_hold.py", "tests/test_experiences.py", "tests/test_rate.py"]
 
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
@@ -96,6 +96,14 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
         "experiences.py", "    if not completed:\n", "    if False:\n"),
     "experiences: the least alike candidate chosen": (
         "experiences.py", "    best = int(np.argmax(peaks))", "    best = int(np.argmin(peaks))"),
+    "rate: the yaw and scale search on every hop": (
+        "registration.py", "    return yaw > YAW_STEP + 1e-9 or ratio > SCALE_STEP + 1e-9",
+        "    return True"),
+    "rate: the bootstrap on a hop within the servo's reach": (
+        "registration.py", "    return float(np.linalg.norm(bMa[:2, 3])) * focal_px / depth_m > within_px",
+        "    return True"),
+    "rate: max_width ignored": (
+        "features.py", "    while max_width and width > max_width:", "    while False:"),
     "planning: A* heuristic inflated (not admissible)": (
         "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
         "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),

@@ -128,9 +128,30 @@ def thesis_table(doc: dict) -> list[str]:
             f"{ours['nodes']} | {ours['memory']} | {ours['planning_s']:.1f} s |"]
 
 
+def rate_table(doc: dict) -> list[str]:
+    """bench_servo --profiles: the field servo against plain ZN per iteration and to converge."""
+    rows = doc["rows"]
+    zn = {r["image"]: r for r in rows if r.get("profile") == "zn"}
+    field = [r for r in rows if r.get("profile") == "field" and r["image"] in zn]
+    if not field:
+        return []
+    out = ["**At camera rate** (`bench_servo --profiles`: ViSP's Klimt scene, 6 DoF, one worker, one "
+           "start 5 cm and 2.9° off; the field servo's whole task counts its final registration):", "",
+           "| image | servo | finest level | iterations | ms per iteration (vs ZN) | finest-level "
+           "iteration vs ZN | whole task vs ZN | frames/s |", "|---|---|---|---|---|---|---|---|"]
+    for r in [r for k in zn for r in (zn[k], *(f for f in field if f["image"] == k))]:
+        z = zn[r["image"]]
+        ratio = "" if r is z else f" ({r['per_iteration_vs_zn']:.2f}x)"
+        fin = "1x" if r is z else f"{r['finest_iteration_vs_zn']:.2f}x"
+        task = "1x" if r is z else f"{r['task_vs_zn']:.2f}x"
+        out.append(f"| {r['image'].replace('x', '×')} | {r['who']} | {r['finest_px']} px | {r['iterations']} | "
+                   f"{r['ms_per_iteration']:.2f}{ratio} | {fin} | {task} | {r['frames_per_s']:.0f} |")
+    return out
+
+
 # the README's headline tables: results file -> its table
 HEADLINES = {"bench_defaults": defaults_table, "bench_crossdate": crossdate_table,
-             "bench_planning": thesis_table}
+             "bench_planning": thesis_table, "bench_servo_profiles": rate_table}
 
 
 def table(docs: list[dict]) -> str:

@@ -91,6 +91,17 @@ class LawWrapper:
         self.base.set_mu(mu)
 
 
+def normal_equations(L: np.ndarray, support: np.ndarray, dof: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+    """``(LsT, H)`` of an interaction matrix ``L`` (N, 6) on its ``support`` (N,) bool for the
+    controlled ``dof``: the controlled columns transposed (k, N) float32, C order (``Lᵀ e`` is then a
+    row-major matvec, 4x faster than ``L.T @ e``), and ``H = Lᵀ L`` over the support (k, k) float64.
+    The desired feature's own: a target computes them once per DoF set
+    (:meth:`servonav.servo.ServoTarget.normal_equations`)."""
+    LsT = np.ascontiguousarray(L[:, np.asarray(dof, dtype=int)].T, dtype=np.float32)
+    Lv = np.compress(support, LsT, axis=1).T.astype(np.float64)  # = LsT[:, support], 3x faster
+    return LsT, Lv.T @ Lv
+
+
 class ControlLaw:
     """A control law bound to one desired feature: its interaction matrix ``L`` (N, 6) [feature units
     per m or rad of the camera-frame twist] and support (N,) bool.
@@ -110,6 +121,7 @@ class ControlLaw:
         max_condition: float = 1e9,
         robust: str = "none",
         robust_c: float | None = None,
+        normal: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         if law not in LAWS:
             raise ValueError(f"unknown control law {law!r}; expected one of {', '.join(LAWS)}")
@@ -122,10 +134,7 @@ class ControlLaw:
         self.dof = np.asarray(dof, dtype=int)
         self.support = support
         self.n_support = int(support.sum())
-        # Stored transposed (k x N, C order): Lᵀ e is then a row-major matvec, 4x faster than L.T @ e.
-        self.LsT = np.ascontiguousarray(L[:, self.dof].T, dtype=np.float32)
-        Lv = np.compress(support, self.LsT, axis=1).T.astype(np.float64)  # = LsT[:, support], 3x faster
-        self.H = Lv.T @ Lv
+        self.LsT, self.H = normal if normal is not None else normal_equations(L, support, self.dof)
         self._check(self.H, max_condition)
         self.max_condition = max_condition
         self._solver = self._factor(self.H)

@@ -87,7 +87,7 @@ from typing import ClassVar, Protocol
 import numpy as np
 
 from .camera import Camera
-from .control import ControlLaw, SingularTask, dof_indices
+from .control import ControlLaw, SingularTask, dof_indices, normal_equations
 from .features import (
     FeatureSpec,
     ImageMapping,
@@ -307,7 +307,18 @@ class ServoTarget:
 
     def _make_law(self, settings: ServoSettings) -> ControlLaw:
         return ControlLaw(self.L, self.support, settings.dof, settings.law, settings.gain, settings.mu,
-                          robust=settings.robust, robust_c=settings.robust_c)
+                          robust=settings.robust, robust_c=settings.robust_c,
+                          normal=self.normal_equations(settings.dof))
+
+    def normal_equations(self, dof: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """:func:`~servonav.control.normal_equations` of this target for ``dof``, computed once per
+        DoF set (the interaction matrix at the desired feature is constant, Eq. 2.19: every law and
+        task to this target shares them)."""
+        cache = self.__dict__.setdefault("_normal", {})
+        key = tuple(int(i) for i in dof)
+        if key not in cache:
+            cache[key] = normal_equations(self.L, self.support, key)
+        return cache[key]
 
 
 @dataclass
@@ -370,6 +381,9 @@ def make_target(
     fine.coarse = tuple(
         _level_target(settings, camera, image, mask, wMc, lv)
         for lv in pyramid_levels(settings.levels, mask.shape, coarsest_side(settings.dof), first))
+    fine.normal_equations(settings.dof)  # made with the target, as its interaction matrix
+    for level in fine.coarse:
+        level.normal_equations(coarse_dof(settings.dof))
     return fine
 
 
@@ -1312,7 +1326,11 @@ def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spe
                            scale=scale)
     if twist is not None:
         twist = np.where(np.isin(np.arange(6), settings.dof), twist, 0.0)
-    return twist, dec.to_json()
+    out = dec.to_json()
+    if level:  # the shift in the camera's pixels, and the width it was registered at
+        out["shift_px"] = [v * 2.0**level for v in out["shift_px"]]
+        out["registered_width_px"] = camera.width
+    return twist, out
 
 
 def _level_step(ladder: CoarseToFine, frame, min_overlap: float
