@@ -184,9 +184,10 @@ def test_a_terminated_logged_navigation_keeps_its_record_and_log(planned, tmp_pa
                           str(planned / "plan" / "memory"), "--out", str(out), "--mcap", str(log)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
     tmp = log.with_name(".f.mcap.tmp")
-    deadline = time.time() + 60
+    deadline = time.time() + 180  # a loaded machine: wait for the frames, never signal before them
     while time.time() < deadline and not (tmp.exists() and tmp.stat().st_size > 200_000):
         time.sleep(0.05)
+    assert tmp.exists() and tmp.stat().st_size > 200_000, "no frames logged in 180 s"
     assert p.poll() is None, "the navigation ended before the signal"
     p.send_signal(signal.SIGTERM)
     stdout, stderr = p.communicate(timeout=60)
