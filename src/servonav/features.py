@@ -310,12 +310,15 @@ def zn_interaction(L_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: flo
     """
     if std <= 1e-9:
         return np.zeros_like(L_I)
-    Lv = L_I[mask].astype(np.float64)
-    sv = s_zn[mask].astype(np.float64)
+    Lv = np.compress(mask, L_I, axis=0).astype(np.float64)  # = L_I[mask], faster
+    sv = np.compress(mask, s_zn).astype(np.float64)
     mean_L = Lv.mean(axis=0)
     mean_sL = (sv[:, None] * Lv).mean(axis=0)
+    np.subtract(Lv, mean_L, out=Lv)  # in place, the same operations in the same order
+    Lv -= sv[:, None] * mean_sL
+    Lv /= std
     out = np.zeros_like(L_I)
-    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)
+    out[mask] = Lv.astype(np.float32)
     return out
 
 
