@@ -55,14 +55,11 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "control: lost pixels kept in LᵀL": (
         "control.py", "            if lost.any():", "            if False:"),
     "features: ZN interaction matrix without the Ĩ·mean(Ĩ L) term": (
-        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
-        "    out[mask] = ((Lv - mean_L) / std).astype(np.float32)"),
+        "features.py", "    Lv -= sv[:, None] * mean_sL\n", "    pass\n"),
     "features: ZN interaction matrix without the mean(L) term": (
-        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
-        "    out[mask] = ((Lv - sv[:, None] * mean_sL) / std).astype(np.float32)"),
+        "features.py", "    np.subtract(Lv, mean_L, out=Lv)", "    pass"),
     "features: ZN interaction matrix not divided by σ": (
-        "features.py", "    out[mask] = ((Lv - mean_L - sv[:, None] * mean_sL) / std).astype(np.float32)",
-        "    out[mask] = (Lv - mean_L - sv[:, None] * mean_sL).astype(np.float32)"),
+        "features.py", "    Lv /= std\n", "    pass\n"),
     "control: the command's sign flipped": (
         "control.py", "        u[self.dof] = -self.gain * (solver @ g)",
         "        u[self.dof] = self.gain * (solver @ g)"),
