@@ -17,7 +17,7 @@ from servonav.planning import (
     nodes_per_side,
     tessellate,
 )
-from servonav.planning.convergence_domain import domain_min
+from servonav.planning.convergence_domain import centre_target, domain_min
 from servonav.planning.virtual_memory import concatenate
 
 
@@ -217,3 +217,32 @@ def test_domain_min_bisection_finds_the_same_d_min_with_fewer_steps():
     assert fast.tasks < sweep.tasks / 2
     capped = domain_min(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5, search="bisect")
     assert capped.d_min == pytest.approx(0.05) and all(capped.capped)
+
+
+@pytest.mark.parametrize("prior", [0.088, 0.092, 0.06, 0.004, 0.3, 0.4, 1.0])
+def test_domain_min_from_a_prior_finds_the_same_d_min(prior):
+    """A prior (the pair's 2-DoF d_min) brackets the bisection: the same d_min wherever it lies (below,
+    at, above the boundary, beyond the cap), in a few steps where it is close."""
+    radii = np.array([0.25, 0.13, 0.09, 0.3, 0.2, 0.11, 0.094, 0.27])
+    dirs = lattice_directions(2)
+    plain = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100, search="bisect")
+    fast = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100, search="bisect",
+                      prior=prior)
+    assert fast.d_min == plain.d_min == pytest.approx(0.088)
+    if abs(prior - 0.088) < 0.005:
+        assert fast.tasks <= 2 * len(dirs) < plain.tasks
+    capped = domain_min(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5, search="bisect", prior=prior)
+    assert capped.d_min == pytest.approx(0.05) and all(capped.capped)
+    sweep = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100, prior=prior)
+    assert sweep.tasks == 23 * len(dirs)  # the thesis' sweep ignores it: every step from δ
+
+
+def test_a_lock_step_builds_its_centre_target_once_per_centre():
+    checker = ReachChecker()
+    built = []
+    checker.target = lambda wMc: built.append(1) or wMc[:3, 3].copy()
+    a, b = nadir(0, 0, 1), nadir(0.1, 0, 1)
+    assert centre_target(checker, a) is centre_target(checker, a) and len(built) == 1
+    centre_target(checker, b)
+    centre_target(checker, a)
+    assert len(built) == 3  # the last centre only: a changed centre is never served stale

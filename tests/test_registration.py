@@ -268,7 +268,7 @@ def test_a_translation_bootstrap_near_its_target_is_not_refused_by_interpolation
 
 
 @pytest.mark.parametrize("kind", ["zn", "mind", "cfog"])
-def test_single_precision_search_matches_double(monkeypatch, kind):
+def test_single_precision_search_matches_double(kind):
     """The correlations run in single precision (registration.SPECTRA_DTYPE): on a view with a masked
     border and noise the peak, its shift and its psr are those of double precision to 1e-5."""
     from servonav import registration
@@ -278,11 +278,37 @@ def test_single_precision_search_matches_double(monkeypatch, kind):
     ref = tex[30:150, 40:200].copy()
     mov = tex[41:161, 23:183].copy() + np.random.default_rng(1).normal(0, 15, (120, 160)).astype(np.float32)
     mov[:, :12] = np.nan  # a border without data
-    out = {}
-    for dtype in (np.float64, np.float32):
-        monkeypatch.setattr(registration, "SPECTRA_DTYPE", dtype)
-        out[dtype] = registration.feature_search(ref, mov, registration.FeatureSpec(kind, 1.0))
+    out = {dtype: registration.feature_search(ref, mov, registration.FeatureSpec(kind, 1.0), dtype=dtype)
+           for dtype in (np.float64, np.float32)}
     a, b = out[np.float64], out[np.float32]
     np.testing.assert_allclose(b.shift, a.shift, atol=1e-5)
     assert b.psr == pytest.approx(a.psr, rel=1e-5) and b.peak == pytest.approx(a.peak, abs=1e-5)
     np.testing.assert_allclose(a.shift, (17.0, -11.0), atol=0.5)  # and it is the right one
+
+
+@pytest.mark.parametrize("kind", ["zn", "mind", "cfog"])
+def test_full_views_correlate_by_box_sums_as_the_masked_transforms_do(kind):
+    """Two views without a masked pixel take their overlaps' statistics from integral images (one
+    inverse transform instead of six): the ρ surface is the masked transforms' to 1e-5, its peak at
+    the same shift, and a full view against a masked one takes the transforms."""
+    import dataclasses
+
+    from servonav import registration
+    from servonav.synth import aerial_texture
+
+    tex = aerial_texture(260, 200, seed=4).astype(np.float32)
+    ref = tex[30:150, 40:200].copy()
+    mov = tex[41:161, 23:183].copy() + np.random.default_rng(1).normal(0, 15, (120, 160)).astype(np.float32)
+    spec = registration.FeatureSpec(kind, 1.0)
+    A, B = registration._spectra(spec, ref), registration._spectra(spec, mov)
+    assert A.full and B.full
+    box = registration._surface(A, B, 0.6)
+    fft = registration._surface(dataclasses.replace(A, full=False), dataclasses.replace(B, full=False), 0.6)
+    np.testing.assert_array_equal(box[1], fft[1])
+    np.testing.assert_allclose(box[0][box[1]], fft[0][fft[1]], atol=1e-5)
+    assert np.argmax(box[0]) == np.argmax(fft[0])
+    np.testing.assert_allclose(registration.feature_search(ref, mov, spec).shift, (17.0, -11.0), atol=0.5)
+    mov[:, :12] = np.nan
+    M = registration._spectra(spec, mov)
+    assert not M.full
+    np.testing.assert_allclose(registration._search(A, M, 0.6).shift, (17.0, -11.0), atol=0.5)

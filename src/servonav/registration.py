@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 
 import cv2
 import numpy as np
@@ -132,17 +132,40 @@ def _vertex(a: float, b: float, c: float) -> float:
 
 @dataclass(frozen=True)
 class _Spectra:
-    """What :func:`feature_search` needs of one image, computed once: the zero-padded spectra of its
-    feature's valid mask, of the channels' sum, of their squares' sum and of each channel (one
-    single-precision batch: :data:`SPECTRA_DTYPE`)."""
+    """What :func:`feature_search` needs of one image, computed once: the zero-padded spectra of each
+    channel of its feature (one single-precision batch: :data:`SPECTRA_DTYPE`) and its statistics:
+    the channels' sum and their squares' sum. Where its feature's mask is full (every pixel valid: a
+    view inside the map), the statistics of every shift's overlap are box sums of their integral
+    images (exact, double precision, no transform); else the spectra of the mask and of both sums."""
 
     shape: tuple[int, int]  # the image's (H, W)
     valid: float  # valid pixels
-    planes: np.ndarray  # (3 + channels, 2H, W + 1) complex: mask, sum, sum of squares, each channel
+    channels: np.ndarray  # (channels, 2H, W + 1) complex
+    sums: np.ndarray  # (2, H, W) float64: the channels' sum and their squares' sum per pixel
+    mask: np.ndarray  # (H, W) bool
+    full: bool  # every pixel valid
+    _more: dict = field(default_factory=dict, compare=False, repr=False)
 
-    @property
-    def channels(self) -> np.ndarray:
-        return self.planes[3:]
+    def stat_spectra(self, dtype: type) -> np.ndarray:
+        """(3, 2H, W + 1) complex: the spectra of the mask, the sum and the sum of squares."""
+        hit = self._more.get("stats")
+        if hit is None:
+            h, w = self.shape
+            planes = np.zeros((3, 2 * h, 2 * w), dtype)
+            planes[0, :h, :w] = self.mask
+            planes[1:, :h, :w] = self.sums
+            hit = self._more["stats"] = sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True)
+        return hit
+
+    def integrals(self) -> np.ndarray:
+        """(2, H + 1, W + 1) float64: the integral images of the two sums (a full mask)."""
+        hit = self._more.get("integrals")
+        if hit is None:
+            h, w = self.shape
+            hit = np.zeros((2, h + 1, w + 1))
+            np.cumsum(np.cumsum(self.sums, axis=1), axis=2, out=hit[:, 1:, 1:])
+            self._more["integrals"] = hit
+        return hit
 
 
 # The correlations run in single precision (scipy.fft, one batched transform per image and one per
@@ -166,12 +189,13 @@ def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) 
     a = centred.astype(np.float64)
     h, w = image.shape
     # written straight into the zero-padded batch (the transform pads no copy of its own)
-    planes = np.zeros((3 + len(a), 2 * h, 2 * w), dtype)
-    planes[0, :h, :w] = cm
-    planes[1, :h, :w] = a.sum(0)
-    planes[2, :h, :w] = (a * a).sum(0)
-    planes[3:, :h, :w] = centred
-    return _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True))
+    planes = np.zeros((len(a), 2 * h, 2 * w), dtype)
+    planes[:, :h, :w] = centred
+    spectra = _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True),
+                       np.stack([a.sum(0), (a * a).sum(0)]), cm, bool(cm.all()))
+    if not spectra.full:
+        spectra.stat_spectra(dtype)
+    return spectra
 
 
 _REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
@@ -248,18 +272,27 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     ``-inf`` where a shift is not valid, and its valid mask; None where no shift is."""
     h, w = A.shape
     n_ch, padded = len(A.channels), (2 * h, 2 * w)
-    (ma, ta, qa), (mb, tb, qb) = A.planes[:3].conj(), B.planes[:3]
-    # Σ_p x(p) y(p + s) for every shift s: the overlap's count, the sums and squares' sums of either
-    # image over it, and the channels' products (one batched inverse transform)
-    products = np.empty((6,) + mb.shape, np.result_type(ma, mb))
-    for out, (x, y) in zip(products[:5], ((ma, mb), (ta, mb), (ma, tb), (qa, mb), (ma, qb)), strict=True):
-        np.multiply(x, y, out=out)
-    _cross(A.channels, B.channels, products[5])
-    # the sums stay single precision; each ufunc below casts them to double (no double copy of all six)
-    n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1), overwrite_x=True)
-    del products
+    if A.full and B.full:  # the overlaps' statistics by box sums; one transform, the channels'
+        cross = np.empty(B.channels.shape[1:], np.result_type(A.channels, B.channels))
+        _cross(A.channels, B.channels, cross)
+        sab = sfft.irfft2(cross, padded, axes=(-2, -1), overwrite_x=True)
+        n, sa, sb, saa, sbb = _box_statistics(A, B)
+    else:
+        (ma, ta, qa) = A.stat_spectra(A.channels.real.dtype).conj()
+        (mb, tb, qb) = B.stat_spectra(B.channels.real.dtype)
+        # Σ_p x(p) y(p + s) for every shift s: the overlap's count, the sums and squares' sums of either
+        # image over it, and the channels' products (one batched inverse transform)
+        products = np.empty((6,) + mb.shape, np.result_type(ma, mb))
+        for out, (x, y) in zip(products[:5], ((ma, mb), (ta, mb), (ma, tb), (qa, mb), (ma, qb)),
+                               strict=True):
+            np.multiply(x, y, out=out)
+        _cross(A.channels, B.channels, products[5])
+        # the sums stay single precision; each ufunc below casts them to double (no double copy)
+        n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1), overwrite_x=True)
+        del products
+        n = np.rint(n, dtype=np.float64)  # counts: exact integers
     f64 = np.float64
-    n = np.multiply(np.rint(n, dtype=f64), n_ch, out=np.empty(n.shape, f64))  # counts: exact integers
+    n = np.multiply(n, n_ch, out=np.empty(n.shape, f64))
     valid = n >= min_overlap * n_ch * min(A.valid, B.valid)
     nn = np.maximum(n, 1.0, out=n)
     tmp = np.empty_like(n)
@@ -274,6 +307,31 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
         return None
     np.copyto(rho, -np.inf, where=~valid)
     return rho, valid
+
+
+def _overlap(h: int, side: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every shift index ``i`` of a zero-padded axis of ``2 h`` (shift ``i``, or ``i − 2h`` from
+    ``h`` on), the range ``[lo, hi)`` of one image's pixels that overlap the other image's ``h``:
+    ``side`` +1 for the moved image's (``q = p + s``), −1 for the reference's (``p``)."""
+    i = np.arange(2 * h)
+    s = side * np.where(i < h, i, i - 2 * h)
+    return np.clip(s, 0, h), np.clip(h + s, 0, h)
+
+
+def _box_statistics(A: _Spectra, B: _Spectra) -> tuple[np.ndarray, ...]:
+    """Where both masks are full: every shift's overlap size and the sums and squares' sums of
+    either image over it, from their integral images: ``(n, sa, sb, saa, sbb)``, (2H, 2W) float64."""
+    h, w = A.shape
+
+    def box(integral: np.ndarray, side: int) -> np.ndarray:  # rows, then columns (separable)
+        (r0, r1), (c0, c1) = _overlap(h, side), _overlap(w, side)
+        rows = np.take(integral, r1, axis=1) - np.take(integral, r0, axis=1)
+        return np.take(rows, c1, axis=2) - np.take(rows, c0, axis=2)
+
+    (r0, r1), (c0, c1) = _overlap(h, 1), _overlap(w, 1)
+    n = np.multiply.outer((r1 - r0).astype(np.float64), (c1 - c0).astype(np.float64))
+    (sa, saa), (sb, sbb) = box(A.integrals(), -1), box(B.integrals(), 1)
+    return n, sa, sb, saa, sbb
 
 
 def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:

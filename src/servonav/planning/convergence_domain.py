@@ -21,6 +21,7 @@ renders the model; in the hybrid one it is a robot in the world (see :mod:`.navi
 from __future__ import annotations
 
 import time
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -29,6 +30,7 @@ import numpy as np
 from ..geometry import matrix_to_pose
 from .interfaces import NavigabilityChecker
 from .parallel import Workers
+from .virtual_memory import pose_key
 
 RING = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
@@ -166,6 +168,7 @@ def convergence_domain(
     *,
     until_min: bool = False,
     search: str = "sweep",
+    prior: float | None = None,
 ) -> DomainResult:
     """Evaluate the convergence domain around ``center_wMc`` (4x4, camera in the world) along
     ``directions`` (k, 3; unit vectors, world frame).
@@ -185,7 +188,10 @@ def convergence_domain(
     steps 1, 2, 4, 8, … until one direction fails, then bisection between the last step where all
     converged and that one. Where every direction converges from each step up to its extent and from
     none beyond (the assumption under which the sweep stops at the first failure), it finds the same
-    d_min with about 2 log2(d_min / δ) steps instead of d_min / δ.
+    d_min with about 2 log2(d_min / δ) steps instead of d_min / δ. ``prior`` (bisect only, metres): a
+    d_min expected near this one (the planner's: the same pair's 2-DoF domain, thesis Eq. 7.1), from
+    which the search brackets d_min (:func:`_gallop`): under the same assumption the same d_min, in a
+    few steps where the two are close.
     """
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
@@ -197,8 +203,9 @@ def convergence_domain(
     center, dirs = np.asarray(center_wMc, float), np.asarray(directions, float)
     try:
         if until_min:
+            steps = None if prior is None or prior <= 0 else int(round(prior / delta))
             ext, tasks, iters, capped, reasons = _lock_step(checker, pool, center, dirs, float(delta),
-                                                            int(max_steps), search, done)
+                                                            int(max_steps), search, done, steps)
         else:
             items = [(center, np.asarray(d, float), float(delta), int(max_steps)) for d in directions]
             out = pool.map(_sweep, items, done, on=checker)
@@ -214,25 +221,65 @@ def convergence_domain(
 def domain_min(checker: NavigabilityChecker, center_wMc: np.ndarray, directions: np.ndarray,
                delta: float, max_steps: int = 200, workers: Workers | int = 1, config: str = "virtual",
                dof: tuple[int, ...] = (), search: str = "sweep",
-               done: Callable[[int], None] | None = None) -> DomainResult:
+               done: Callable[[int], None] | None = None, prior: float | None = None) -> DomainResult:
     """d_min only (:func:`convergence_domain` with ``until_min``): what the planner needs."""
     return convergence_domain(checker, center_wMc, directions, delta, max_steps, workers, config, dof,
-                              done, until_min=True, search=search)
+                              done, until_min=True, search=search, prior=prior)
+
+
+_CENTRE_TARGETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def centre_target(checker: NavigabilityChecker, center: np.ndarray):
+    """``checker.target(center)``, kept in this process for the checker's last centre: every task of a
+    lock-step search servoes to it, and a worker process builds it (and what its tasks add to it: the
+    coarse levels' laws, the registration's reference spectra) once, not once per task."""
+    key = pose_key(center)
+    hit = _CENTRE_TARGETS.get(checker)
+    if hit is None or hit[0] != key:
+        hit = _CENTRE_TARGETS[checker] = (key, checker.target(center))
+    return hit[1]
 
 
 def _step(checker: NavigabilityChecker, item) -> tuple[bool, int, str]:
-    """One task of the lock-step search: ``item = (centre, target, start)``."""
-    center, target, start = item
-    v = checker.judge(start, target, center)
+    """One task of the lock-step search: ``item = (centre, start)``."""
+    center, start = item
+    v = checker.judge(start, centre_target(checker, center), center)
     return v.navigable, v.iterations, v.reason
 
 
+def _gallop(probe: Callable[[int], list], prior: int, max_steps: int) -> tuple[int, int | None, list | None]:
+    """The bisection's bracket from a ``prior`` step: probe it, then step away from it by 1, 2, 4, …
+    steps (outwards where every direction converged there, inwards where one failed) until the
+    verdict changes. ``(lo, hi, fail)``: every direction converged at step ``lo`` (0: none probed),
+    one failed at ``hi`` (None: none did up to ``max_steps``) with the verdicts ``fail``."""
+    out = probe(prior)
+    ok = all(o[0] for o in out)
+    lo, hi, fail = (prior, None, None) if ok else (0, prior, out)
+    k, gap = prior, 1
+    while True:
+        k = min(k + gap, max_steps) if ok else k - gap
+        if (ok and lo >= max_steps) or (not ok and k < 1):
+            return lo, hi, fail
+        out = probe(k)
+        if all(o[0] for o in out):
+            lo = k
+            if not ok:
+                return lo, hi, fail
+        else:
+            hi, fail = k, out
+            if ok:
+                return lo, hi, fail
+        gap *= 2
+
+
 def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.ndarray, delta: float,
-               max_steps: int, search: str, done: Callable[[int], None] | None = None
-               ) -> tuple[list[float], int, int, list[bool], list[str]]:
+               max_steps: int, search: str, done: Callable[[int], None] | None = None,
+               prior: int | None = None) -> tuple[list[float], int, int, list[bool], list[str]]:
     """The lock-step search of :func:`convergence_domain` (``until_min``): ``(extents, tasks,
-    iterations, capped, reasons)``."""
-    target = checker.target(center)
+    iterations, capped, reasons)``. ``prior`` (bisect only): a step near the expected d_min, which
+    brackets it instead of the doubling from step 1 (:func:`_gallop`)."""
+    centre_target(checker, center)  # built before the workers fork, which inherit it
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
     tasks = iters = 0
@@ -243,7 +290,7 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
         for d in dirs:
             start = center.copy()
             start[:3, 3] += k * delta * d
-            items.append((center, target, start))
+            items.append((center, start))
         out = pool.map(_step, items, on=checker)
         tasks += len(out)
         iters += sum(o[1] for o in out)
@@ -251,19 +298,22 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
             done(-k)
         return out
 
-    if search == "sweep":
-        steps = iter(range(1, max_steps + 1))
-    else:
-        doubling = [2 ** i for i in range(max_steps.bit_length()) if 2 ** i <= max_steps]
-        steps = iter(doubling + ([max_steps] if doubling[-1] != max_steps else []))
     lo, hi, fail = 0, None, None  # all converged at lo; some direction failed at hi
-    for k in steps:
-        out = probe(k)
-        if all(o[0] for o in out):
-            lo = k
-            continue
-        hi, fail = k, out
-        break
+    if search == "bisect" and prior is not None and 1 <= prior <= max_steps:
+        lo, hi, fail = _gallop(probe, prior, max_steps)
+    else:
+        if search == "sweep":
+            steps = iter(range(1, max_steps + 1))
+        else:
+            doubling = [2 ** i for i in range(max_steps.bit_length()) if 2 ** i <= max_steps]
+            steps = iter(doubling + ([max_steps] if doubling[-1] != max_steps else []))
+        for k in steps:
+            out = probe(k)
+            if all(o[0] for o in out):
+                lo = k
+                continue
+            hi, fail = k, out
+            break
     while hi is not None and hi - lo > 1:  # bisect only: the sweep has hi = lo + 1
         mid = (lo + hi) // 2
         out = probe(mid)

@@ -262,9 +262,10 @@ class Planner:
         if self.estimate_checkers is None:
             raise PlanningError("planning.domain", '"estimated" needs the hybrid and virtual 2-DoF '
                                 "checkers (a [world] to evaluate the hybrid domain in)")
-        hybrid2, virtual2 = (self._pair_domain(c, wMa, wMb, cfg)
-                             for c, cfg in zip(self.estimate_checkers, ("hybrid", "virtual"), strict=True))
-        dom = copy.copy(self._pair_domain(self.checker, wMa, wMb, "virtual"))
+        # each domain brackets its d_min from the one before (bisect: the same d_min, fewer probes)
+        hybrid2 = self._pair_domain(self.estimate_checkers[0], wMa, wMb, "hybrid")
+        virtual2 = self._pair_domain(self.estimate_checkers[1], wMa, wMb, "virtual", hybrid2.d_min)
+        dom = copy.copy(self._pair_domain(self.checker, wMa, wMb, "virtual", virtual2.d_min))
         r = hybrid2.d_min / virtual2.d_min if virtual2.d_min > 0 else 0.0
         dom.estimate = {"r": r, "hybrid_2dof_d_min_m": hybrid2.d_min,
                         "virtual_2dof_d_min_m": virtual2.d_min, "virtual_d_min_m": dom.d_min,
@@ -285,10 +286,10 @@ class Planner:
         return dom.d_min, dom
 
     def _pair_domain(self, checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray,
-                     config: str) -> DomainResult:
-        """:func:`pair_domain` up to d_min (:func:`~.convergence_domain.domain_min`), evaluated once
-        per pair (either way round, the same centre) and settings, kept in ``self.domains`` and the
-        store."""
+                     config: str, prior: float | None = None) -> DomainResult:
+        """:func:`pair_domain` up to d_min (:func:`~.convergence_domain.domain_min`; ``prior``: a d_min
+        expected near this one), evaluated once per pair (either way round, the same centre) and
+        settings, kept in ``self.domains`` and the store."""
         p = self.params
         ka, kb = pose_key(wMa), pose_key(wMb)
         ends = (ka, kb) if p.graph_dim == 1 else tuple(sorted((ka, kb)))
@@ -323,7 +324,7 @@ class Planner:
             self.progress(0, info=f"{config} convergence domain: {-k * p.delta:.4g} m probed, "
                           f"{time.perf_counter() - self._t0:.1f} s")
 
-        dom = pair_domain(checker, wMa, wMb, p, config, done=step, pool=pool, until_min=True)
+        dom = pair_domain(checker, wMa, wMb, p, config, done=step, pool=pool, until_min=True, prior=prior)
         self.domains[key] = dom
         self._centres.append((centre, key, setting))
         if self.store is not None:
@@ -459,7 +460,7 @@ class Planner:
 def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
                 config: str, dof: tuple[int, ...] | None = None,
                 done: Callable[[int], None] | None = None, pool: Any = None,
-                until_min: bool = False) -> DomainResult:
+                until_min: bool = False, prior: float | None = None) -> DomainResult:
     """Convergence domain of the goal pair a -> b (4x4) around its midpoint ξ_C (thesis fig. 4.2).
 
     Where the model says nothing at ξ_C (its measurement is uninformative: a singular interaction
@@ -468,7 +469,8 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
     minimum of the two; ``note`` and ``others`` of the result say so.
 
     ``pool``: the workers to use (default: a local pool of ``p.workers``, closed after); ``until_min``:
-    stop at d_min (:func:`~.convergence_domain.domain_min`, the planner) instead of every extent.
+    stop at d_min (:func:`~.convergence_domain.domain_min`, the planner) instead of every extent;
+    ``prior``: a d_min expected near this one, which its bisection brackets first.
     """
     dof = checker.dof if dof is None else dof
     dirs = lattice_directions(p.graph_dim, wMb[:3, 3] - wMa[:3, 3])
@@ -478,7 +480,7 @@ def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, 
         def domain(wMc: np.ndarray) -> DomainResult:
             if until_min:
                 return domain_min(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config, dof,
-                                  p.domain_search, done)
+                                  p.domain_search, done, prior)
             return convergence_domain(checker, wMc, dirs, p.delta, p.max_extent_steps, pool, config,
                                       dof, done)
 
