@@ -173,18 +173,25 @@ def cfog(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3)
     gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3)
     theta = np.arange(CFOG_CHANNELS) * (np.pi / CFOG_CHANNELS)
-    ch = np.stack([cv2.GaussianBlur(np.abs(np.cos(t) * gu + np.sin(t) * gv), (0, 0), sigma)
-                   for t in theta])
-    ch = 0.25 * np.roll(ch, 1, axis=0) + 0.5 * ch + 0.25 * np.roll(ch, -1, axis=0)  # θ wraps at 180°
+    raw = np.empty((CFOG_CHANNELS,) + gu.shape)  # double: the scalars cos θ, sin θ are
+    tmp = np.empty(gu.shape)
+    for i, t in enumerate(theta):  # |cos θ gu + sin θ gv|, written in place
+        np.multiply(gu, np.cos(t), out=raw[i])
+        raw[i] += np.multiply(gv, np.sin(t), out=tmp)
+        np.abs(raw[i], out=raw[i])
+        cv2.GaussianBlur(raw[i], (0, 0), sigma, dst=raw[i])
+    ch = 0.25 * np.roll(raw, 1, axis=0) + 0.5 * raw + 0.25 * np.roll(raw, -1, axis=0)  # θ wraps at 180°
+    full = bool(mask.all())
     valid = mask.copy()
-    if not mask.all():
+    if not full:
         k = 2 * (int(np.ceil(3 * sigma)) + int(np.ceil(3 * CFOG_PRESMOOTH)) + 1) + 1
         valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
     norm = np.sqrt((ch * ch).sum(axis=0))
-    ref = float(norm[valid].mean()) if valid.any() else 0.0
+    ref = float(norm.reshape(-1).mean()) if full else (float(norm[valid].mean()) if valid.any() else 0.0)
     out = ch / (norm + 1e-3 * ref + 1e-12)[None]  # a flat area keeps its weak channels weak
-    out[:, ~valid] = 0.0
-    return out.astype(np.float32), valid
+    if not full:
+        out[:, ~valid] = 0.0
+    return out.astype(np.float32, copy=False), valid
 
 
 def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

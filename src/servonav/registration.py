@@ -136,25 +136,35 @@ class _Spectra:
     channel of its feature (one single-precision batch: :data:`SPECTRA_DTYPE`) and its statistics:
     the channels' sum and their squares' sum. Where its feature's mask is full (every pixel valid: a
     view inside the map), the statistics of every shift's overlap are box sums of their integral
-    images (exact, double precision, no transform); else the spectra of the mask and of both sums."""
+    images (exact, double precision, no transform), and the channels are padded only as far as a
+    shift whose overlap can reach :data:`MIN_OVERLAP` (:func:`_full_pad`); else the spectra of the
+    mask and of both sums too, padded to twice the image."""
 
     shape: tuple[int, int]  # the image's (H, W)
     valid: float  # valid pixels
-    channels: np.ndarray  # (channels, 2H, W + 1) complex
+    channels: np.ndarray  # (channels, pad[0], pad[1] // 2 + 1) complex
+    pad: tuple[int, int]  # the transforms' size
+    centred: np.ndarray  # (channels, H, W): what was transformed (another size on demand)
     sums: np.ndarray  # (2, H, W) float64: the channels' sum and their squares' sum per pixel
     mask: np.ndarray  # (H, W) bool
     full: bool  # every pixel valid
     _more: dict = field(default_factory=dict, compare=False, repr=False)
 
-    def stat_spectra(self, dtype: type) -> np.ndarray:
+    def channels_at(self, pad: tuple[int, int]) -> np.ndarray:
+        """The channels' spectra at the transform size ``pad``."""
+        if pad == self.pad:
+            return self.channels
+        hit = self._more.get(pad)
+        if hit is None:
+            hit = self._more[pad] = _transform(self.centred, pad)
+        return hit
+
+    def stat_spectra(self) -> np.ndarray:
         """(3, 2H, W + 1) complex: the spectra of the mask, the sum and the sum of squares."""
         hit = self._more.get("stats")
         if hit is None:
-            h, w = self.shape
-            planes = np.zeros((3, 2 * h, 2 * w), dtype)
-            planes[0, :h, :w] = self.mask
-            planes[1:, :h, :w] = self.sums
-            hit = self._more["stats"] = sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True)
+            planes = np.stack([self.mask, *self.sums]).astype(self.centred.dtype)
+            hit = self._more["stats"] = _transform(planes, (2 * self.shape[0], 2 * self.shape[1]))
         return hit
 
     def integrals(self) -> np.ndarray:
@@ -168,12 +178,32 @@ class _Spectra:
         return hit
 
 
+def _transform(planes: np.ndarray, pad: tuple[int, int]) -> np.ndarray:
+    """The 2-D real spectra of ``planes`` (..., H, W) zero-padded to ``pad``: rows, then columns,
+    so the padding's zero rows are never transformed (the same values as a transform of the padded
+    array)."""
+    rows = sfft.rfft(planes, n=pad[1], axis=-1)
+    return sfft.fft(rows, n=pad[0], axis=-2, overwrite_x=True)
+
+
+def _full_pad(h: int, w: int) -> tuple[int, int]:
+    """The transform size for two full views of ``(h, w)``: unaliased up to the largest shift whose
+    overlap can reach :data:`MIN_OVERLAP` (``(1 − MIN_OVERLAP)`` of a side: 1.4 times the image
+    instead of twice, half the pixels); twice the image where that is not smaller."""
+    out = []
+    for n, real in ((h, False), (w, True)):
+        p = sfft.next_fast_len(n + int(np.floor((1.0 - MIN_OVERLAP) * n)) + 1, real=real)
+        out.append(p if p < 2 * n - 1 else 2 * n)
+    return out[0], out[1]
+
+
 # The correlations run in single precision (scipy.fft, one batched transform per image and one per
 # search: the transforms about twice as fast as numpy's double-precision ones, bench_registration):
 # their sums reach ~1e4 feature units per pixel and a float32 transform's error is ~1e-7 of the
 # energy, so ρ moves by ~1e-6, far below what the gates read (psr to 0.1, the peak to a hundredth of
 # a pixel); the normalisation is in double.
 SPECTRA_DTYPE = np.float32
+MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
 
 
 def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) -> _Spectra:
@@ -181,20 +211,22 @@ def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) 
     if image.ndim != 2:
         raise ValueError(f"need a 2-D image, got shape {image.shape}")
     mask = np.isfinite(image)
-    ch, cm = feature_channels(spec, np.where(mask, image, 0.0).astype(np.float32), mask)
+    whole = bool(mask.all())
+    ch, cm = feature_channels(spec, image.copy() if whole else np.where(mask, image, 0.0).astype(np.float32),
+                              mask)
     # centred on its pooled mean (ρ over any overlap does not change; the transforms then carry the
     # variations, not a large constant that single precision would have to cancel)
-    mean = float(ch[:, cm].mean()) if cm.any() else 0.0
-    centred = np.where(cm, ch - mean, 0.0)
+    full = bool(cm.all())
+    mean = float(ch.reshape(len(ch), -1).mean()) if full else float(ch[:, cm].mean()) if cm.any() else 0.0
+    centred = ch - mean if full else np.where(cm, ch - mean, 0.0)
     a = centred.astype(np.float64)
     h, w = image.shape
-    # written straight into the zero-padded batch (the transform pads no copy of its own)
-    planes = np.zeros((len(a), 2 * h, 2 * w), dtype)
-    planes[:, :h, :w] = centred
-    spectra = _Spectra((h, w), float(cm.sum()), sfft.rfft2(planes, axes=(-2, -1), overwrite_x=True),
-                       np.stack([a.sum(0), (a * a).sum(0)]), cm, bool(cm.all()))
-    if not spectra.full:
-        spectra.stat_spectra(dtype)
+    pad = _full_pad(h, w) if full else (2 * h, 2 * w)
+    centred = centred.astype(dtype)
+    spectra = _Spectra((h, w), float(cm.sum()), _transform(centred, pad), pad, centred,
+                       np.stack([a.sum(0), (a * a).sum(0)]), cm, full)
+    if not full:
+        spectra.stat_spectra()
     return spectra
 
 
@@ -216,9 +248,6 @@ def _reference_spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECT
     else:
         _REFERENCE_SPECTRA.move_to_end(key)
     return hit
-
-
-MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
 
 
 def feature_search(
@@ -269,24 +298,27 @@ def feature_search(
 
 def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The ρ surface of :func:`feature_search` over every shift (reference ``A``, moving ``B``),
-    ``-inf`` where a shift is not valid, and its valid mask; None where no shift is."""
+    ``-inf`` where a shift is not valid, and its valid mask, (2H, 2W): shift ``i`` at index ``i``,
+    ``−i`` at ``2H − i``; None where no shift is."""
     h, w = A.shape
     n_ch, padded = len(A.channels), (2 * h, 2 * w)
     if A.full and B.full:  # the overlaps' statistics by box sums; one transform, the channels'
-        cross = np.empty(B.channels.shape[1:], np.result_type(A.channels, B.channels))
-        _cross(A.channels, B.channels, cross)
-        sab = sfft.irfft2(cross, padded, axes=(-2, -1), overwrite_x=True)
-        n, sa, sb, saa, sbb = _box_statistics(A, B)
+        pad = A.pad if min_overlap >= MIN_OVERLAP and A.pad == B.pad else padded
+        ca, cb = A.channels_at(pad), B.channels_at(pad)
+        cross = np.empty(cb.shape[1:], np.result_type(ca, cb))
+        _cross(ca, cb, cross)
+        sab = sfft.irfft2(cross, pad, axes=(-2, -1), overwrite_x=True)
+        n, sa, sb, saa, sbb = _box_statistics(A, B, pad)
     else:
-        (ma, ta, qa) = A.stat_spectra(A.channels.real.dtype).conj()
-        (mb, tb, qb) = B.stat_spectra(B.channels.real.dtype)
+        pad = padded
+        (ma, ta, qa), (mb, tb, qb) = A.stat_spectra().conj(), B.stat_spectra()
         # Σ_p x(p) y(p + s) for every shift s: the overlap's count, the sums and squares' sums of either
         # image over it, and the channels' products (one batched inverse transform)
         products = np.empty((6,) + mb.shape, np.result_type(ma, mb))
         for out, (x, y) in zip(products[:5], ((ma, mb), (ta, mb), (ma, tb), (qa, mb), (ma, qb)),
                                strict=True):
             np.multiply(x, y, out=out)
-        _cross(A.channels, B.channels, products[5])
+        _cross(A.channels_at(pad), B.channels_at(pad), products[5])
         # the sums stay single precision; each ufunc below casts them to double (no double copy)
         n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1), overwrite_x=True)
         del products
@@ -294,6 +326,7 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     f64 = np.float64
     n = np.multiply(n, n_ch, out=np.empty(n.shape, f64))
     valid = n >= min_overlap * n_ch * min(A.valid, B.valid)
+    valid &= n > 0
     nn = np.maximum(n, 1.0, out=n)
     tmp = np.empty_like(n)
     va = np.subtract(saa, np.divide(np.multiply(sa, sa, out=tmp, dtype=f64), nn, out=tmp), dtype=f64)
@@ -306,29 +339,44 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     if not valid.any():
         return None
     np.copyto(rho, -np.inf, where=~valid)
-    return rho, valid
+    return (rho, valid) if pad == padded else _embed(rho, valid, (h, w))
 
 
-def _overlap(h: int, side: int) -> tuple[np.ndarray, np.ndarray]:
-    """For every shift index ``i`` of a zero-padded axis of ``2 h`` (shift ``i``, or ``i − 2h`` from
-    ``h`` on), the range ``[lo, hi)`` of one image's pixels that overlap the other image's ``h``:
-    ``side`` +1 for the moved image's (``q = p + s``), −1 for the reference's (``p``)."""
-    i = np.arange(2 * h)
-    s = side * np.where(i < h, i, i - 2 * h)
-    return np.clip(s, 0, h), np.clip(h + s, 0, h)
+def _embed(rho: np.ndarray, valid: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """A surface of a smaller transform (shifts ``0..P − H`` first, the negative ones last) in the
+    (2H, 2W) layout of :func:`_surface` (``-inf`` and invalid at the shifts it does not reach)."""
+    (h, w), (p, q) = shape, rho.shape
+    out, ok = np.full((2 * h, 2 * w), -np.inf), np.zeros((2 * h, 2 * w), bool)
+    rows = ((slice(0, p - h + 1), slice(0, p - h + 1)), (slice(h, p), slice(3 * h - p, 2 * h)))
+    cols = ((slice(0, q - w + 1), slice(0, q - w + 1)), (slice(w, q), slice(3 * w - q, 2 * w)))
+    for rs, rd in rows:
+        for cs, cd in cols:
+            out[rd, cd], ok[rd, cd] = rho[rs, cs], valid[rs, cs]
+    return out, ok
 
 
-def _box_statistics(A: _Spectra, B: _Spectra) -> tuple[np.ndarray, ...]:
+def _overlap(h: int, p: int, side: int) -> tuple[np.ndarray, np.ndarray]:
+    """For every shift index ``i`` of an axis padded to ``p`` (shift ``i`` up to ``p − h``, shift
+    ``i − p`` from ``h`` on; none between, where the two alias), the range ``[lo, hi)`` of one image's
+    pixels that overlap the other image's ``h``: ``side`` +1 for the moved image's (``q = p + s``),
+    −1 for the reference's (``p``)."""
+    i = np.arange(p)
+    s = side * np.where(i <= p - h, i, i - p)
+    lo, hi = np.clip(s, 0, h), np.clip(h + s, 0, h)
+    return lo, np.where((i <= p - h) | (i >= h), hi, lo)
+
+
+def _box_statistics(A: _Spectra, B: _Spectra, pad: tuple[int, int]) -> tuple[np.ndarray, ...]:
     """Where both masks are full: every shift's overlap size and the sums and squares' sums of
-    either image over it, from their integral images: ``(n, sa, sb, saa, sbb)``, (2H, 2W) float64."""
+    either image over it, from their integral images: ``(n, sa, sb, saa, sbb)``, ``pad`` float64."""
     h, w = A.shape
 
     def box(integral: np.ndarray, side: int) -> np.ndarray:  # rows, then columns (separable)
-        (r0, r1), (c0, c1) = _overlap(h, side), _overlap(w, side)
+        (r0, r1), (c0, c1) = _overlap(h, pad[0], side), _overlap(w, pad[1], side)
         rows = np.take(integral, r1, axis=1) - np.take(integral, r0, axis=1)
         return np.take(rows, c1, axis=2) - np.take(rows, c0, axis=2)
 
-    (r0, r1), (c0, c1) = _overlap(h, 1), _overlap(w, 1)
+    (r0, r1), (c0, c1) = _overlap(h, pad[0], 1), _overlap(w, pad[1], 1)
     n = np.multiply.outer((r1 - r0).astype(np.float64), (c1 - c0).astype(np.float64))
     (sa, saa), (sb, sbb) = box(A.integrals(), -1), box(B.integrals(), 1)
     return n, sa, sb, saa, sbb
