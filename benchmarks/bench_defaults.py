@@ -35,7 +35,7 @@ from bench_missions import HALF, NAIP, missions, run, write
 
 from servonav.apps.demo import install_demo
 from servonav.mission import MissionError, load_mission
-from servonav.pns import mission_domain
+from servonav.pns import mission_domain, plan_mission
 
 # name: (profile, more [servo] lines)
 VARIANTS = {
@@ -192,12 +192,35 @@ def main() -> None:
             print(f"| {variant} | {name} | {r['d_min_m'] * k:.1f} {unit} | {r['memory']} | "
                   f"{r['planning_s']:.1f} | {'yes' if r['reached'] else 'no'} | {err} | "
                   f"{r.get('iterations', 0)} | {r.get('navigation_s', 0.0):.1f} |", flush=True)
+        if variant == "field":  # the settled rule's effect (planning only): the same missions without it
+            rows += unsettled_rows(tmp, half, delta, dom, naip)
         save_rows(rows, args, time.perf_counter() - t_all)
     for profile in ("thesis", "field"):
         if tifs and not args.quick:
             rows += crossdate_rows(Path(tempfile.mkdtemp(prefix="servonav-defaults-")), profile, tifs)
             save_rows(rows, args, time.perf_counter() - t_all)
     print(f"\n{summary(rows)}\ntotal {time.perf_counter() - t_all:.0f} s")
+
+
+UNSETTLED = "field, without the settled rule"
+
+
+def unsettled_rows(tmp: Path, half: float, delta: float, dom: dict, naip) -> list[dict]:
+    """The field profile's 4- and 6-DoF missions planned without planning's settled rule
+    (``plan_mission(settle=False)``, :data:`servonav.planning.stage.SETTLE_IMAGES`): the rule's effect
+    on their plans and planning time, in the same process."""
+    out = []
+    for name, _, kw in missions(dom, naip):
+        if kw.get("dof", 2) == 2 or kw.get("robot") is not None:
+            continue
+        m = load_mission(write(tmp, name, half, delta, profile="field", **kw))
+        t0 = time.perf_counter()
+        plan, memory = plan_mission(m, settle=False)
+        out.append({"variant": UNSETTLED, "mission": name, "dof": kw["dof"], "d_min_m": plan.d_min,
+                    "memory": 0 if memory is None else len(memory), "planning_s": time.perf_counter() - t0})
+        print(f"| {UNSETTLED} | {name} | {plan.d_min * 1e3:.1f} mm | {out[-1]['memory']} | "
+              f"{out[-1]['planning_s']:.1f} | (not navigated) | | | |", flush=True)
+    return out
 
 
 def summary(rows: list[dict]) -> str:
@@ -208,6 +231,11 @@ def summary(rows: list[dict]) -> str:
     for variant in dict.fromkeys(r["variant"] for r in rows):
         rs = [r for r in rows if r["variant"] == variant and r["mission"] not in ("domains", USER, CROSS)]
         if not rs:
+            continue
+        if variant == UNSETTLED:
+            parts.append(f"{variant}: 4 + 6 DoF planning {sum(r['planning_s'] for r in rs):.1f} s, d_min "
+                         + ", ".join(f"{r['d_min_m'] * 1e3:.1f} mm" for r in rs)
+                         + f", {sum(r['memory'] for r in rs)} images")
             continue
         dom = next(r for r in rows if r["variant"] == variant and r["mission"] == "domains")
         secs = sum(r["planning_s"] + r.get("navigation_s", 0.0) for r in rs) + dom["planning_s"]

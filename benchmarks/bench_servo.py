@@ -144,7 +144,8 @@ def field_settings(base: dict, start: np.ndarray, goal: np.ndarray, cam: Camera,
     st = ServoSettings.make(**base, **method | {"feature": FeatureSpec(method["feature"])})
     if hop_known:
         st = dataclasses.replace(  # the camera 1 m above the print: the depth is its height
-            st, bootstrap=hop_needs_bootstrap(start, goal, cam.fx, float(goal[2, 3]), st.final_registration_px),
+            st, bootstrap=hop_needs_bootstrap(start, goal, cam.fx, float(goal[2, 3]),
+                                              st.final_registration_px),
             bootstrap_similarity=hop_needs_similarity(start, goal))
     return st
 
@@ -178,9 +179,10 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
                "ms_per_iteration": r.ms_per_iteration, "task_s": r.seconds,
                "position_error_m": r.position_error, "target_ms": target_ms,
                "render_ms": _median_ms(lambda: view(start), repeats),
-               "feature_ms": _median_ms(lambda: current_error(target, img, mask), repeats),
-               "control_ms": _median_ms(lambda: law.velocity(e, None), repeats),
-               "finest_px": f"{target.levels[-1].mapping.camera(cam).width}" if target.mapping else str(width),
+               "feature_ms": _median_ms(lambda t=target: current_error(t, img, mask), repeats),
+               "control_ms": _median_ms(lambda lw=law, e=e: lw.velocity(e, None), repeats),
+               "finest_px": (f"{target.levels[-1].mapping.camera(cam).width}" if target.mapping
+                             else str(width)),
                "bootstrap_run": bool(st.bootstrap), "bootstrap_similarity": bool(
                    st.bootstrap and st.bootstrap_similarity and 5 in st.dof)}
         row["finest_iteration_ms"] = row["render_ms"] + row["feature_ms"] + row["control_ms"]
@@ -288,7 +290,8 @@ def profiles_table(repeats: int) -> None:
     parts = [f"{r['image'].replace('x', '×')} {r['who']}: {r['ms_per_iteration']:.1f} ms per iteration "
              f"({r['per_iteration_vs_zn']:.2f}x ZN's {zn[r['image']]['ms_per_iteration']:.1f}; an iteration "
              f"on the finest level {r['finest_iteration_vs_zn']:.2f}x), whole task with the final "
-             f"registration {r['task_vs_zn']:.2f}x ZN's ({r['iterations']} against {zn[r['image']]['iterations']} "
+             f"registration {r['task_vs_zn']:.2f}x ZN's ({r['iterations']} against "
+             f"{zn[r['image']]['iterations']} "
              f"iterations)" for r in rows if r["profile"] == "field"]
     summary = "; ".join(parts)
     print(f"\n{summary}")

@@ -144,7 +144,8 @@ def rate_table(doc: dict) -> list[str]:
         ratio = "" if r is z else f" ({r['per_iteration_vs_zn']:.2f}x)"
         fin = "1x" if r is z else f"{r['finest_iteration_vs_zn']:.2f}x"
         task = "1x" if r is z else f"{r['task_vs_zn']:.2f}x"
-        out.append(f"| {r['image'].replace('x', '×')} | {r['who']} | {r['finest_px']} px | {r['iterations']} | "
+        out.append(f"| {r['image'].replace('x', '×')} | {r['who']} | {r['finest_px']} px | "
+                   f"{r['iterations']} | "
                    f"{r['ms_per_iteration']:.2f}{ratio} | {fin} | {task} | {r['frames_per_s']:.0f} |")
     return out
 

@@ -9,6 +9,7 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from test_profiles import mission_text, write
 
 from servonav.camera import Camera
 from servonav.features import FeatureSpec, finest_level, pyramid_levels
@@ -21,8 +22,6 @@ from servonav.scene import PlanarScene
 from servonav.servo import ServoSettings, bootstrap_twist, make_target, positioning_task
 from servonav.synth import aerial_texture
 from servonav.worlds.kinematic import KinematicRobot
-
-from test_profiles import mission_text, write
 
 PI = np.pi
 

@@ -149,3 +149,34 @@ def test_divergence_fires_after_patience_rising_costs(scene, camera):
     res = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose)
     assert res.outcome is Outcome.DIVERGED, (res.outcome, res.reason)
     assert res.iterations <= 4 + 2 and "4 iterations in a row" in res.reason
+
+
+def test_a_pyramid_planning_task_that_settled_off_its_goal_fails_and_one_converging_does_not():
+    """Planning's settled rule (beyond the thesis): on a pyramid's finest level, a best cost that does
+    not fall by 1 % in 30 images ends the task; a falling one, or a coarse level, never does; and
+    only the planner's checkers of a pyramid get it (the thesis profile's single level never)."""
+    from types import SimpleNamespace
+
+    from servonav.planning.navigability import ServoNavigability
+    from servonav.servo import Settled
+
+    def run(costs, fine=True):
+        s = SimpleNamespace(finest_image=fine, cost=None, fine_best=None, fine_since=0, dpos=0.05)
+        for k, c in enumerate(costs):
+            s.cost = c
+            if (v := Settled(30).check(s)) is not None:
+                return k, v
+        return None
+
+    flat = run([1.0] + [0.999] * 40)
+    assert flat[0] == 30 and flat[1][0] is Outcome.DIVERGED and "planning.early_exit" in flat[1][1]
+    assert run([0.98 ** k for k in range(200)]) is None  # converging: 2 % an image
+    assert run([1.0] * 40, fine=False) is None
+    slow = [1.0] * 25 + [0.95] + [0.95] * 29  # it fell by 5 % at image 25: counted again from there
+    assert run(slow) is None and run(slow + [0.95]) is not None
+    pyramid = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4)
+    sensor = SimpleNamespace()
+    assert ServoNavigability(sensor, pyramid, give_up_ratio=1.25, settle_images=30).settings.settle_images == 30
+    assert ServoNavigability(sensor, pyramid, give_up_ratio=0.0, settle_images=30).settings.settle_images == 0
+    single = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    assert ServoNavigability(sensor, single, give_up_ratio=1.25, settle_images=30).settings.settle_images == 0

@@ -8,7 +8,8 @@ always wins over it.
   benchmarks name it.
 * ``"field"``: what works on a real map from another date at the mission's own scale: the method
   :data:`FIELD_METHOD` (pyramid MIND, the bootstrap, the CFOG final registration, half the evaluated
-  d_min), :data:`FIELD_RATE` (an image wider than 320 px servoed on a pyramid level) and every threshold the thesis states in metres, m/s or radians derived from the view
+  d_min), :data:`FIELD_RATE` (an image wider than 320 px servoed on a pyramid level) and every
+  threshold the thesis states in metres, m/s or radians derived from the view
   (:data:`FIELD_THRESHOLDS`), so that one mission behaves alike from 25 cm to 1 km.
 
 The view's unit is the **ground pixel** ``g = Z / f``: the metres one image pixel covers on the scene

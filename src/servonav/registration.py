@@ -713,7 +713,8 @@ def bootstrap(
 
 
 YAW_STEP = float(YAW_HYPOTHESES[1] - YAW_HYPOTHESES[0])  # the grid's yaw step [rad] (5°)
-SCALE_STEP = max(b / a for a, b in zip(SCALE_HYPOTHESES, SCALE_HYPOTHESES[1:]))  # its scale step (8 %)
+# its scale step (8 %)
+SCALE_STEP = max(b / a for a, b in zip(SCALE_HYPOTHESES, SCALE_HYPOTHESES[1:], strict=False))
 
 
 def hop_needs_similarity(wMa: np.ndarray, wMb: np.ndarray) -> bool:

@@ -232,6 +232,10 @@ class ServoSettings:
     # is converging in the image even where its position first moves away (6 DoF: the tilts and
     # the translations trade off at the start).
     give_up_ratio: float = 0.0
+    # With it, on a pyramid (levels > 1): fail once the finest level's best cost has not fallen by 1 %
+    # in settle_images images (:class:`Settled`; 0: off). The field servo's finest level converges in
+    # a few images or not at all (a 6-DoF probe beyond the domain wandered 350 images at a flat cost).
+    settle_images: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dof", _dof_tuple(self.dof))
@@ -856,6 +860,8 @@ class TaskState:
     restart: _Restart | None = None
     least_u: float = np.inf
     least_d: float = np.inf
+    fine_best: float | None = None
+    fine_since: int = 0
 
     @classmethod
     def start(cls, robot: Robot, ladder: CoarseToFine, res: ServoResult, odometry: bool) -> TaskState:
@@ -873,6 +879,7 @@ class TaskState:
     def new_level(self) -> None:
         """The costs before here do not compare with those to come (a new level, a restart)."""
         self.rising, self.cost, self.cost_ref = 0, np.inf, None
+        self.fine_best, self.fine_since = None, 0
 
     def measure(self, min_overlap: float, log: bool) -> Verdict | None:
         """Error, cost and command of this iteration's image on the ladder's level (a dropped frame
@@ -976,6 +983,32 @@ class EarlyExit:
                 and s.cost >= s.cost_ref):
             return Outcome.DIVERGED, (f"moved away: {s.dpos / max(s.d_start, 1e-12):.1f} times the "
                                       "starting error, the cost not below its start (planning.early_exit)")
+        return None
+
+
+SETTLE_FRACTION = 0.01  # Settled: the least fall of the finest level's best cost that counts [fraction]
+
+
+@dataclass(frozen=True)
+class Settled:
+    """Planning's early exit on a pyramid (``settle_images``, beyond the thesis): on the finest level
+    the best cost has not fallen by ``fraction`` in ``images`` images in a row while the evaluation
+    criteria are not met: the task settled, or wanders along a valley of the cost, off its goal."""
+
+    images: int
+    fraction: float = SETTLE_FRACTION
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if not s.finest_image:
+            return None
+        if s.fine_best is None or s.cost < s.fine_best * (1.0 - self.fraction):
+            s.fine_best, s.fine_since = s.cost, 0
+            return None
+        s.fine_since += 1
+        if s.fine_since >= self.images:
+            return Outcome.DIVERGED, (f"settled {s.dpos:.3g} m from the goal: the finest level's cost "
+                                      f"fell less than {self.fraction:.0%} in {self.images} images "
+                                      "(planning.early_exit)")
         return None
 
 
@@ -1129,6 +1162,8 @@ class TaskParts:
             criteria = (Evaluation(goal_wMc, truth, st.eps_d, st.eps_o),)
             if st.give_up_ratio > 0:
                 criteria += (EarlyExit(st.give_up_ratio, st.eps_d),)
+            if st.settle_images > 0:
+                criteria += (Settled(st.settle_images),)
             if st.false_convergence:
                 criteria += (FalseConvergence(st.eps_v, st.false_convergence_margin, st.dt),)
             criteria += (Stall(st.stall, st.eps_d, st.dt),)

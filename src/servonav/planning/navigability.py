@@ -34,7 +34,9 @@ class ServoNavigability:
     only if the online switch (‖u‖ < ε_v) cannot fire before it converges
     (:class:`~servonav.servo.ServoSettings`). False: the thesis' evaluation criteria alone
     (ε_d, ε_o, ε_t). ``give_up_ratio`` (``[planning] early_exit``): a task fails as soon as its
-    position error exceeds that multiple of its starting error (0: off).
+    position error exceeds that multiple of its starting error (0: off); ``settle_images`` (with it,
+    a pyramid's tasks): once its finest level's best cost has not fallen by 1 % in that many images
+    (0: off; :class:`~servonav.servo.Settled`).
     """
 
     def __init__(
@@ -44,9 +46,11 @@ class ServoNavigability:
         robot_factory: Callable[[np.ndarray], Any] | None = None,
         false_convergence: bool = True,
         give_up_ratio: float = 0.0,
+        settle_images: int = 0,
     ) -> None:
+        settle = int(settle_images) if give_up_ratio > 0 and settings.levels > 1 else 0
         settings = dataclasses.replace(settings, false_convergence=bool(false_convergence),
-                                       give_up_ratio=float(give_up_ratio))
+                                       give_up_ratio=float(give_up_ratio), settle_images=settle)
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     @property

@@ -51,6 +51,10 @@ from .tessellate import lattice_nodes, tessellate
 from .virtual_memory import MeasurementCache, concatenate, pose_key
 
 EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails past this multiple of its starting error [m/m]
+# [planning] early_exit on a pyramid: a task fails once its finest level's best cost has not fallen by
+# 1 % in this many images (ten times the coarse levels' level_patience; the field servo's probes that
+# converge improve it at every finest image, bench_defaults' 2-, 4- and 6-DoF missions) [images]
+SETTLE_IMAGES = 30
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
 
 
