@@ -35,7 +35,8 @@ ROOT = Path(__file__).resolve().parents[1]
 TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigation.py",
          "tests/test_robust.py", "tests/test_control.py",
          "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py",
-         "tests/test_attitude_hold.py", "tests/test_experiences.py", "tests/test_rate.py"]
+         "tests/test_attitude_hold.py", "tests/test_experiences.py", "tests/test_rate.py",
+         "tests/test_registration.py"]
 
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
@@ -101,6 +102,16 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
         "    return True"),
     "rate: max_width ignored": (
         "features.py", "    while max_width and width > max_width:", "    while False:"),
+    "registration: box sums over the other image's overlap": (
+        "registration.py", "    s = side * np.where(i <= p - h, i, i - p)",
+        "    s = -side * np.where(i <= p - h, i, i - p)"),
+    "planning: the domain's prior ignored": (
+        "planning/convergence_domain.py",
+        '    if search == "bisect" and prior is not None and 1 <= prior <= max_steps:',
+        '    if search == "bisect" and prior is not None and 1 <= prior <= max_steps and False:'),
+    "planning: a settled probe never fails": (
+        "servo.py", "        if s.fine_since >= self.images:",
+        "        if s.fine_since >= 1000 * self.images:"),
     "planning: A* heuristic inflated (not admissible)": (
         "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
         "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),

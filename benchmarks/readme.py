@@ -92,8 +92,8 @@ def defaults_table(doc: dict) -> list[str]:
            "320×240 demo, 2 DoF unless stated, 2 workers; the NAIP mission at 160×120 names only map, "
            "camera, DoF and goals):", "",
            "| profile | missions and demo reached | memory images | planning + navigation | "
-           "NAIP user mission | demo final error |", "|---|---|---|---|---|---|"]
-    base = None
+           "4 + 6 DoF planning | NAIP user mission | demo final error |", "|---|---|---|---|---|---|---|"]
+    base = high0 = None
     for variant in ("thesis", "field"):
         rs = [r for r in rows if r.get("variant") == variant and r.get("segment") is None
               and r.get("mission") not in ("domains", user)]
@@ -102,13 +102,16 @@ def defaults_table(doc: dict) -> list[str]:
             continue
         secs = sum(r["planning_s"] + r.get("navigation_s", 0.0) for r in rs + dom)
         base = base or secs
+        high = sum(r["planning_s"] for r in rs if r.get("dof", 2) > 2)
+        high0 = high0 or high
         u = next((r for r in rows if r.get("variant") == variant and r.get("mission") == user), None)
         demo = next((r for r in rows if r.get("variant") == variant and r.get("mission") == "demo"), None)
         naip = ("n/a" if u is None else f"reached, {u['final_error_m']:.2f} m" if u["reached"]
                 else "not reached: " + _short(u["reason"]))
         dem = "n/a" if demo is None else f"{demo['final_error_m'] * 1e3:.3g} mm"
         out.append(f"| {variant} | {sum(bool(r['reached']) for r in rs)}/{len(rs)} | "
-                   f"{sum(r['memory'] for r in rs)} | {secs:.0f} s ({secs / base:.2f}x) | {naip} | {dem} |")
+                   f"{sum(r['memory'] for r in rs)} | {secs:.0f} s ({secs / base:.2f}x) | "
+                   f"{high:.1f} s ({high / high0:.2f}x) | {naip} | {dem} |")
     return out
 
 
