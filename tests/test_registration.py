@@ -312,3 +312,28 @@ def test_full_views_correlate_by_box_sums_as_the_masked_transforms_do(kind):
     M = registration._spectra(spec, mov)
     assert not M.full
     np.testing.assert_allclose(registration._search(A, M, 0.6).shift, (17.0, -11.0), atol=0.5)
+
+
+def test_a_flat_overlap_is_not_scored_whatever_the_precision():
+    """Shifts whose overlap is flat in one view (a uniform field: most of this moving view) have no
+    correlation; scored, the transforms' rounding made ρ reach 1215 there (box sums in double against a
+    single-precision cross term). They are left out alike by the full views' box sums and the masked
+    transforms, in single and double precision."""
+    import dataclasses
+
+    from servonav import registration
+    from servonav.synth import aerial_texture
+
+    tex = np.full((400, 400), 116.0, np.float32)
+    texture = aerial_texture(400, 400, seed=4).astype(np.float32)
+    tex[:, :150], tex[300:, :] = texture[:, :150], texture[300:, :]  # an L of texture, uniform elsewhere
+    ref, mov = tex[100:220, 120:280].copy(), tex[190:310, 160:320].copy()  # mov: 10 textured rows
+    spec = registration.FeatureSpec("mind", 1.0)
+    for dtype in (np.float32, np.float64):
+        A, B = registration._spectra(spec, ref, dtype), registration._spectra(spec, mov, dtype)
+        box = registration._surface(A, B, 0.6)
+        masked = dataclasses.replace(A, full=False), dataclasses.replace(B, full=False)
+        fft = registration._surface(*masked, 0.6)
+        np.testing.assert_array_equal(box[1], fft[1])
+        assert box[0].max() <= 1.0 and fft[0].max() <= 1.0
+        assert box[0].max() == pytest.approx(fft[0].max(), abs=1e-6)

@@ -176,7 +176,8 @@ def test_a_pyramid_planning_task_that_settled_off_its_goal_fails_and_one_converg
     assert run(slow) is None and run(slow + [0.95]) is not None
     pyramid = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4)
     sensor = SimpleNamespace()
-    assert ServoNavigability(sensor, pyramid, give_up_ratio=1.25, settle_images=30).settings.settle_images == 30
+    settled = ServoNavigability(sensor, pyramid, give_up_ratio=1.25, settle_images=30)
+    assert settled.settings.settle_images == 30
     assert ServoNavigability(sensor, pyramid, give_up_ratio=0.0, settle_images=30).settings.settle_images == 0
     single = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
     assert ServoNavigability(sensor, single, give_up_ratio=1.25, settle_images=30).settings.settle_images == 0

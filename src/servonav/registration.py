@@ -150,6 +150,15 @@ class _Spectra:
     full: bool  # every pixel valid
     _more: dict = field(default_factory=dict, compare=False, repr=False)
 
+    @property
+    def variance(self) -> float:
+        """The channels' variance per valid sample (they are centred on their pooled mean)."""
+        hit = self._more.get("variance")
+        if hit is None:
+            n = len(self.centred) * self.valid
+            hit = self._more["variance"] = float(self.sums[1][self.mask].sum()) / n if n else 0.0
+        return hit
+
     def channels_at(self, pad: tuple[int, int]) -> np.ndarray:
         """The channels' spectra at the transform size ``pad``."""
         if pad == self.pad:
@@ -204,6 +213,7 @@ def _full_pad(h: int, w: int) -> tuple[int, int]:
 # a pixel); the normalisation is in double.
 SPECTRA_DTYPE = np.float32
 MIN_OVERLAP = 0.6  # feature_search's default: least shared fraction of the smaller valid area
+FLAT_OVERLAP = 1e-3  # a shift whose overlap varies less than this fraction of its view is not scored
 
 
 def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) -> _Spectra:
@@ -334,8 +344,10 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     num = np.subtract(sab, np.divide(np.multiply(sa, sb, out=tmp, dtype=f64), nn, out=tmp), dtype=f64)
     den = np.sqrt(np.maximum(np.multiply(va, vb, out=tmp), 1e-24, out=tmp), out=tmp)
     rho = np.divide(num, den, out=num)
-    valid &= va > 1e-12
-    valid &= vb > 1e-12
+    # an overlap flat in either view (its variance under FLAT_OVERLAP of the view's own, per sample)
+    # has no correlation: there the transforms' rounding would be all of it
+    valid &= va > FLAT_OVERLAP * A.variance * n
+    valid &= vb > FLAT_OVERLAP * B.variance * n
     if not valid.any():
         return None
     np.copyto(rho, -np.inf, where=~valid)
