@@ -123,6 +123,9 @@ def stage_times(width: int, height: int, repeats: int) -> dict:
 START = (0.0, 0.0, 0.05, 0.0, 0.0, 0.05)
 
 
+TASK_RUNS = 5  # runs of each task in part 3 (the median one is reported)
+
+
 def _median_ms(fn, repeats: int) -> float:
     out = []
     for _ in range(repeats):
@@ -152,6 +155,7 @@ def field_settings(base: dict, start: np.ndarray, goal: np.ndarray, cam: Camera,
 
 def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
     """Part 3 of the module doc at one image size: the ZN row and the field rows."""
+    from servonav.registration import clear_reference_cache
     from servonav.servo import bootstrap_twist, final_registration_twist
 
     f = 1740.0 * width / 640
@@ -170,8 +174,12 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
         t0 = time.perf_counter()
         target = make_target(st, cam, *view(goal), goal)
         target_ms = 1e3 * (time.perf_counter() - t0)
-        robot = KinematicRobot(view, start)
-        r = positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False)
+        tasks = []  # the task from the same start, TASK_RUNS times: the median run (a noisy machine)
+        for _ in range(TASK_RUNS):
+            clear_reference_cache()  # each run cold, as an element's first task is
+            robot = KinematicRobot(view, start)
+            tasks.append(positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False))
+        r = sorted(tasks, key=lambda t: t.seconds)[len(tasks) // 2]
         law = target.law(st)
         e, _ = current_error(target, img, mask)
         row = {"table": "field against zn", "image": f"{width}x{height}", "dof": 6, "workers": 1,
@@ -186,14 +194,17 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
                "bootstrap_run": bool(st.bootstrap), "bootstrap_similarity": bool(
                    st.bootstrap and st.bootstrap_similarity and 5 in st.dof)}
         row["finest_iteration_ms"] = row["render_ms"] + row["feature_ms"] + row["control_ms"]
-        if profile == "field":
+        if profile == "field":  # each registration cold (the target's spectra not kept)
+            clear_reference_cache()
             t0 = time.perf_counter()
             bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=False))
             row["bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
+            clear_reference_cache()
             t0 = time.perf_counter()
             bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=True))
             row["similarity_bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
             near = view(r.final_wMc if r.final_wMc is not None else goal)
+            clear_reference_cache()
             t0 = time.perf_counter()
             final_registration_twist(target, near, st)
             row["final_registration_ms"] = 1e3 * (time.perf_counter() - t0)

@@ -244,6 +244,12 @@ _REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
 REFERENCE_CACHE = 4  # reference images whose spectra a process keeps (a domain's probes share one)
 
 
+def clear_reference_cache() -> None:
+    """Forget the reference images' spectra this process keeps (the next search against each starts
+    cold: a benchmark's per-task timings)."""
+    _REFERENCE_SPECTRA.clear()
+
+
 def _reference_spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) -> _Spectra:
     """:func:`_spectra` of a reference image, kept for the next search against the same image (the
     planner's domain probes and an element's recoveries register against one desired image):
