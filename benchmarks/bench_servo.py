@@ -15,8 +15,9 @@
    5 cm and 2.9° off (``START``); both tasks judged by the same evaluation criteria (0.5 mm, 0.5 mrad)
    in the same process. ZN: Gauss-Newton on the thesis' feature. Field: the field profile's method and
    rate keys (pyramid MIND, 4 levels, the finest at most 320 px wide, the bootstrap; its CFOG final
-   registration, which acts only on the navigability criterion, is timed as one call on the
-   converged image and counted in the whole task), twice: with the plan's hop (START, as the
+   registration, which acts only on the navigability criterion, every shift on the level at most
+   160 px wide and its peak refined on the finest level, is timed as one call on the converged
+   image, cold, and counted in the whole task), twice: with the plan's hop (START, as the
    navigation and the planner decide the bootstrap and its yaw and scale search from it) and with the
    hop unknown (the bootstrap and its search always: a first element). Per size: iterations, ms per
    iteration, the whole task, the interaction matrix (the target, made once per element), the stages

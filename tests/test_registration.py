@@ -337,3 +337,39 @@ def test_a_flat_overlap_is_not_scored_whatever_the_precision():
         np.testing.assert_array_equal(box[1], fft[1])
         assert box[0].max() <= 1.0 and fft[0].max() <= 1.0
         assert box[0].max() == pytest.approx(fft[0].max(), abs=1e-6)
+
+
+@pytest.mark.parametrize("masked", [False, True])
+def test_the_pyramid_search_finds_the_full_resolution_shift(masked):
+    """Every shift on the level at most 160 px wide, then a climb at full resolution from its peak:
+    the same shift as the search over every full-resolution shift (full views and masked ones),
+    each climbed shift's ρ that of the full-resolution surface; the psr is the coarse level's."""
+    import cv2
+
+    from servonav import registration
+    from servonav.synth import aerial_texture
+
+    tex = aerial_texture(700, 520, seed=6).astype(np.float32)
+    spec = registration.FeatureSpec("cfog", 1.0)
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        du, dv = rng.uniform(-25, 25, 2)
+        moved = cv2.warpAffine(tex, np.float32([[1, 0, du], [0, 1, dv]]), tex.shape[::-1])
+        ref, mov = tex[90:330, 120:440].copy(), moved[90:330, 120:440].copy()
+        if masked:
+            mov[:30] = np.nan
+        whole = registration.feature_search(ref, mov, spec)
+        pyramid = registration.pyramid_search(ref, mov, spec, 160)
+        assert pyramid.shift == pytest.approx(whole.shift, abs=1e-3)
+        assert pyramid.shift == pytest.approx((du, dv), abs=0.3)
+        coarse = registration.feature_search(registration.reduced(ref, 160), registration.reduced(mov, 160),
+                                             spec)
+        assert pyramid.psr == coarse.psr
+    A, B = registration._spectra(spec, ref), registration._spectra(spec, mov)
+    rho, valid = registration._surface(A, B, 0.6)
+    for s in ((round(du), round(dv)), (round(du) + 1, round(dv) - 1), (0, 0)):
+        assert registration._rho_at(A, B, s, 0.6) == pytest.approx(rho[s[1], s[0]], abs=1e-5)
+    far = (int(0.9 * 320), 0)  # an overlap under 60 %: not a shift
+    assert registration._rho_at(A, B, far, 0.6) == -np.inf and not valid[far[1], far[0]]
+    small = registration.reduced(ref, 160), registration.reduced(mov, 160)
+    assert registration.pyramid_search(*small, spec, 160) == registration.feature_search(*small, spec)

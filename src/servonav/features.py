@@ -173,25 +173,31 @@ def cfog(image: np.ndarray, mask: np.ndarray, sigma: float) -> tuple[np.ndarray,
     gu = cv2.Sobel(filled, cv2.CV_32F, 1, 0, ksize=3)
     gv = cv2.Sobel(filled, cv2.CV_32F, 0, 1, ksize=3)
     theta = np.arange(CFOG_CHANNELS) * (np.pi / CFOG_CHANNELS)
-    raw = np.empty((CFOG_CHANNELS,) + gu.shape)  # double: the scalars cos θ, sin θ are
-    tmp = np.empty(gu.shape)
+    raw = np.empty((CFOG_CHANNELS,) + gu.shape, np.float32)  # single precision end to end
+    tmp = np.empty(gu.shape, np.float32)
     for i, t in enumerate(theta):  # |cos θ gu + sin θ gv|, written in place
-        np.multiply(gu, np.cos(t), out=raw[i])
-        raw[i] += np.multiply(gv, np.sin(t), out=tmp)
+        np.multiply(gu, np.float32(np.cos(t)), out=raw[i])
+        raw[i] += np.multiply(gv, np.float32(np.sin(t)), out=tmp)
         np.abs(raw[i], out=raw[i])
         cv2.GaussianBlur(raw[i], (0, 0), sigma, dst=raw[i])
-    ch = 0.25 * np.roll(raw, 1, axis=0) + 0.5 * raw + 0.25 * np.roll(raw, -1, axis=0)  # θ wraps at 180°
+    ch = np.empty_like(raw)  # [1, 2, 1] / 4 across orientations; θ wraps at 180°
+    np.add(raw[:-2], raw[2:], out=ch[1:-1])
+    np.add(raw[-1], raw[1], out=ch[0])
+    np.add(raw[-2], raw[0], out=ch[-1])
+    ch *= np.float32(0.25)
+    ch += np.multiply(raw, np.float32(0.5), out=raw)
     full = bool(mask.all())
     valid = mask.copy()
     if not full:
         k = 2 * (int(np.ceil(3 * sigma)) + int(np.ceil(3 * CFOG_PRESMOOTH)) + 1) + 1
         valid = cv2.erode(mask.astype(np.uint8), np.ones((k, k), np.uint8)).astype(bool)
-    norm = np.sqrt((ch * ch).sum(axis=0))
-    ref = float(norm.reshape(-1).mean()) if full else (float(norm[valid].mean()) if valid.any() else 0.0)
-    out = ch / (norm + 1e-3 * ref + 1e-12)[None]  # a flat area keeps its weak channels weak
+    norm = np.sqrt(np.einsum("chw,chw->hw", ch, ch))
+    ref = float(norm.mean(dtype=np.float64)) if full else (float(norm[valid].mean()) if valid.any() else 0.0)
+    norm += np.float32(1e-3 * ref + 1e-12)  # a flat area keeps its weak channels weak
+    ch /= norm[None]
     if not full:
-        out[:, ~valid] = 0.0
-    return out.astype(np.float32, copy=False), valid
+        ch[:, ~valid] = 0.0
+    return ch, valid
 
 
 def channels(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import hashlib
 from collections import OrderedDict
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -132,18 +132,18 @@ def _vertex(a: float, b: float, c: float) -> float:
 
 @dataclass(frozen=True)
 class _Spectra:
-    """What :func:`feature_search` needs of one image, computed once: the zero-padded spectra of each
-    channel of its feature (one single-precision batch: :data:`SPECTRA_DTYPE`) and its statistics:
-    the channels' sum and their squares' sum. Where its feature's mask is full (every pixel valid: a
-    view inside the map), the statistics of every shift's overlap are box sums of their integral
-    images (exact, double precision, no transform), and the channels are padded only as far as a
-    shift whose overlap can reach :data:`MIN_OVERLAP` (:func:`_full_pad`); else the spectra of the
-    mask and of both sums too, padded to twice the image."""
+    """What :func:`feature_search` and :func:`_refine` need of one image, each part made once, when
+    first asked for: the zero-padded spectra of each channel of its feature (one single-precision
+    batch: :data:`SPECTRA_DTYPE`) and its statistics: the channels' sum and their squares' sum. Where
+    its feature's mask is full (every pixel valid: a view inside the map), the statistics of every
+    shift's overlap are box sums of their integral images (exact, double precision, no transform),
+    and the channels are padded only as far as a shift whose overlap can reach :data:`MIN_OVERLAP`
+    (:func:`_full_pad`); else the spectra of the mask and of both sums too, padded to twice the
+    image. A local search (:func:`_refine`) reads the channels themselves, no transform."""
 
     shape: tuple[int, int]  # the image's (H, W)
     valid: float  # valid pixels
-    channels: np.ndarray  # (channels, pad[0], pad[1] // 2 + 1) complex
-    pad: tuple[int, int]  # the transforms' size
+    pad: tuple[int, int]  # the whole search's transform size
     centred: np.ndarray  # (channels, H, W): what was transformed (another size on demand)
     sums: np.ndarray  # (2, H, W) float64: the channels' sum and their squares' sum per pixel
     mask: np.ndarray  # (H, W) bool
@@ -160,9 +160,8 @@ class _Spectra:
         return hit
 
     def channels_at(self, pad: tuple[int, int]) -> np.ndarray:
-        """The channels' spectra at the transform size ``pad``."""
-        if pad == self.pad:
-            return self.channels
+        """The channels' spectra at the transform size ``pad``: (channels, pad[0], pad[1] // 2 + 1)
+        complex."""
         hit = self._more.get(pad)
         if hit is None:
             hit = self._more[pad] = _transform(self.centred, pad)
@@ -229,15 +228,12 @@ def _spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECTRA_DTYPE) 
     full = bool(cm.all())
     mean = float(ch.reshape(len(ch), -1).mean()) if full else float(ch[:, cm].mean()) if cm.any() else 0.0
     centred = ch - mean if full else np.where(cm, ch - mean, 0.0)
-    a = centred.astype(np.float64)
+    sums = np.empty((2,) + centred.shape[1:])  # in double, as the box sums read them
+    centred.sum(axis=0, dtype=np.float64, out=sums[0])
+    np.einsum("chw,chw->hw", centred, centred, dtype=np.float64, out=sums[1])
     h, w = image.shape
     pad = _full_pad(h, w) if full else (2 * h, 2 * w)
-    centred = centred.astype(dtype)
-    spectra = _Spectra((h, w), float(cm.sum()), _transform(centred, pad), pad, centred,
-                       np.stack([a.sum(0), (a * a).sum(0)]), cm, full)
-    if not full:
-        spectra.stat_spectra()
-    return spectra
+    return _Spectra((h, w), float(cm.sum()), pad, centred.astype(dtype, copy=False), sums, cm, full)
 
 
 _REFERENCE_SPECTRA: OrderedDict[tuple, _Spectra] = OrderedDict()
@@ -312,12 +308,106 @@ def feature_search(
     return _search(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype), min_overlap)
 
 
+def pyramid_search(
+    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, width: int,
+    min_overlap: float = MIN_OVERLAP, dtype: type = SPECTRA_DTYPE,
+) -> PhaseCorrelation:
+    """:func:`feature_search` coarse to fine: every shift on the first Gaussian-pyramid level at most
+    ``width`` pixels wide (:func:`reduced`), then its peak refined at the images' own resolution by a
+    local search (:func:`_refine`: the same ρ, shift by shift, climbed from the coarse peak to a
+    local maximum and its parabola), so the shift is that of :func:`feature_search` wherever the
+    full-resolution peak is the one the coarse level found, at the cost of a search on a level with
+    ``4^k`` times fewer pixels and one descriptor of each image. ``psr``, ``peak``, ``here`` and
+    ``spread`` are the coarse surface's. Images no wider than ``width``: :func:`feature_search`."""
+    reference, moving = np.asarray(reference, np.float32), np.asarray(moving, np.float32)
+    if reference.shape != moving.shape or reference.ndim != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
+    small = reduced(reference, width)
+    if small.shape == reference.shape:
+        return feature_search(reference, moving, spec, min_overlap, dtype)
+    coarse = feature_search(small, reduced(moving, width), spec, min_overlap, dtype)
+    k = 2.0 ** round(np.log2(reference.shape[1] / small.shape[1]))  # pyrDown: pixel i on 2 i
+    guess = (coarse.shift[0] * k, coarse.shift[1] * k)
+    if coarse.peak == 0.0 and coarse.psr == 0.0:  # no valid shift at the coarse level
+        return coarse
+    shift = _refine(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype),
+                    (int(round(guess[0])), int(round(guess[1]))), min_overlap, steps=int(k) + 2)
+    return replace(coarse, shift=guess if shift is None else shift)
+
+
+def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float) -> float:
+    """ρ of :func:`_surface` at one integer ``shift = (du, dv)`` (``-inf`` where it is not valid):
+    the same statistics over the same overlap, summed directly (reference pixel ``p`` against moving
+    pixel ``p + shift``)."""
+    (h, w), (du, dv) = A.shape, shift
+    if abs(du) >= w or abs(dv) >= h:
+        return -np.inf
+    ra = (slice(max(0, -dv), min(h, h - dv)), slice(max(0, -du), min(w, w - du)))
+    rb = (slice(ra[0].start + dv, ra[0].stop + dv), slice(ra[1].start + du, ra[1].stop + du))
+    n_ch = len(A.centred)
+    if A.full and B.full:  # box sums of the integral images, as _box_statistics
+        n = float((ra[0].stop - ra[0].start) * (ra[1].stop - ra[1].start))
+        sa, saa = _box(A.integrals(), ra)
+        sb, sbb = _box(B.integrals(), rb)
+    else:
+        ma, mb = A.mask[ra], B.mask[rb]
+        both = ma & mb
+        n = float(both.sum())
+        sa, saa = (float(v[ra][mb].sum()) for v in A.sums)  # zero off A's own mask
+        sb, sbb = (float(v[rb][ma].sum()) for v in B.sums)
+    n *= n_ch
+    sab = float(np.einsum("chw,chw->", A.centred[(slice(None),) + ra], B.centred[(slice(None),) + rb]))
+    if n <= 0 or n < min_overlap * n_ch * min(A.valid, B.valid):
+        return -np.inf
+    va, vb = saa - sa * sa / n, sbb - sb * sb / n
+    if not (va > FLAT_OVERLAP * A.variance * n and vb > FLAT_OVERLAP * B.variance * n):
+        return -np.inf
+    return (sab - sa * sb / n) / np.sqrt(max(va * vb, 1e-24))
+
+
+def _box(integral: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
+    """The sums of an integral image's planes (..., H + 1, W + 1) over the pixels of ``box``."""
+    (r0, r1), (c0, c1) = (box[0].start, box[0].stop), (box[1].start, box[1].stop)
+    return integral[..., r1, c1] - integral[..., r0, c1] - integral[..., r1, c0] + integral[..., r0, c0]
+
+
+def _refine(A: _Spectra, B: _Spectra, start: tuple[int, int], min_overlap: float, steps: int
+            ) -> tuple[float, float] | None:
+    """The local maximum of ρ (:func:`_rho_at`) reached from the integer shift ``start`` by steps to
+    the best of the 8 neighbours (at most ``steps``), and its sub-pixel vertex (the parabola of
+    :func:`_correlation`); None where no shift near ``start`` is valid."""
+    rho: dict[tuple[int, int], float] = {}
+
+    def at(s: tuple[int, int]) -> float:
+        if s not in rho:
+            rho[s] = _rho_at(A, B, s, min_overlap)
+        return rho[s]
+
+    c = start
+    for _ in range(steps):
+        best = max(((c[0] + i, c[1] + j) for j in (-1, 0, 1) for i in (-1, 0, 1)), key=at)
+        if at(best) <= at(c):
+            break
+        c = best
+    peak = at(c)
+    if not np.isfinite(peak):
+        return None
+
+    def near(s: tuple[int, int]) -> float:
+        v = at(s)
+        return v if np.isfinite(v) else peak
+
+    sx = _vertex(near((c[0] - 1, c[1])), peak, near((c[0] + 1, c[1])))
+    sy = _vertex(near((c[0], c[1] - 1)), peak, near((c[0], c[1] + 1)))
+    return float(c[0] + sx), float(c[1] + sy)
+
+
 def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, np.ndarray] | None:
     """The ρ surface of :func:`feature_search` over every shift (reference ``A``, moving ``B``),
     ``-inf`` where a shift is not valid, and its valid mask, (2H, 2W): shift ``i`` at index ``i``,
     ``−i`` at ``2H − i``; None where no shift is."""
     h, w = A.shape
-    n_ch, padded = len(A.channels), (2 * h, 2 * w)
+    n_ch, padded = len(A.centred), (2 * h, 2 * w)
     if A.full and B.full:  # the overlaps' statistics by box sums; one transform, the channels'
         pad = A.pad if min_overlap >= MIN_OVERLAP and A.pad == B.pad else padded
         ca, cb = A.channels_at(pad), B.channels_at(pad)
@@ -553,6 +643,7 @@ def similarity_registration(
     spec: FeatureSpec | None = None,
     scale: bool = True,
     dtype: type = SPECTRA_DTYPE,
+    search_width: int | None = None,
 ) -> Similarity:
     """Similarity (translation; with ``rotation_and_scale``, yaw and scale too, or yaw only with
     ``scale`` false: the height known) of ``moving`` w.r.t. ``reference`` about ``center`` (pixels).
@@ -566,10 +657,13 @@ def similarity_registration(
     levels' amplitude spectra, which a change of season or sensor rewrites, so that across dates it
     seldom finds the yaw; the grid, scored by the servo's own feature, finds it far more often (at
     full resolution). ``dtype``: the transforms' precision (:func:`feature_search`).
+    ``search_width``: the translation alone is searched coarse to fine (:func:`pyramid_search`), every
+    shift on the first pyramid level at most that wide.
     """
     spec = spec or FeatureSpec("zn")
     if not rotation_and_scale:
-        pc = feature_search(reference, moving, spec, dtype=dtype)
+        pc = (feature_search(reference, moving, spec, dtype=dtype) if search_width is None
+              else pyramid_search(reference, moving, spec, search_width, dtype=dtype))
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
     angle, ratio = rotation_scale(reference, moving)
     ratio, scales = (ratio, SCALE_HYPOTHESES) if scale else (1.0, (1.0,))
@@ -657,6 +751,7 @@ def bootstrap(
     dt: float = 1.0,
     check_cost: bool = True,
     scale: bool = True,
+    search_width: int | None = None,
 ) -> tuple[np.ndarray | None, BootstrapDecision]:
     """One-shot registration of ``current`` to ``desired`` turned into a twist, and its gate.
 
@@ -685,6 +780,9 @@ def bootstrap(
         by construction, is its own check: the warped image's interpolation and lost border make the
         cost of a small shift noisier than the gain it measures (NAIP 2012, a robot 3.6 m from its
         element: the right 1.2 px shift at psr 4.5 refused on 1.12 against 1.06).
+    search_width : int or None
+        A translation's search coarse to fine from the first pyramid level at most this wide
+        (:func:`pyramid_search`; None: every shift at the images' resolution).
 
     Returns
     -------
@@ -703,7 +801,8 @@ def bootstrap(
     """
     h, w = desired.shape
     center = (float(camera.cx), float(camera.cy))
-    sim = similarity_registration(desired, current, center, rotation_and_scale, spec, scale)
+    sim = similarity_registration(desired, current, center, rotation_and_scale, spec, scale,
+                                  search_width=search_width)
     cMd = similarity_displacement(sim, camera, depth)
     dist = float(np.linalg.norm(cMd[:3, 3]))
     dec = BootstrapDecision(False, "", sim.shift, sim.angle, sim.scale, sim.psr, dist,

@@ -35,7 +35,11 @@ becomes one translation twist, applied only when it is at most ``final_registrat
 task has converged: what is left is the servo's bias, not a distance to cover); the decision is
 logged in :attr:`ServoResult.final_registration`. Across dates the servo's minimum sits a few pixels
 off the place more often than a structure descriptor's correlation peak does (bench_crossdate's single
-tasks with and without it).
+tasks with and without it). With ``max_width`` set, every shift is searched on the first pyramid level
+at most :data:`BOOTSTRAP_WIDTH` wide (its psr is read there, as the bootstrap's), and the peak refined on
+the servo's finest level by a local climb of the same correlation
+(:func:`~servonav.registration.pyramid_search`: the full-resolution search's shift, bench_servo: 40 ms
+to about 22 at 320 x 240).
 
 **Restart** (``final_registration_restart``, beyond the thesis): where the final registration's
 shift is beyond ``final_registration_px`` (the task converged in a false minimum, its target
@@ -1324,7 +1328,8 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
     bound = settings.final_registration_px * target.depth / target.camera.fx
     twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0,
                                      None if restart else bound, check_cost=False,
-                                     width=settings.max_width)
+                                     width=settings.max_width,
+                                     search_width=None if settings.max_width is None else BOOTSTRAP_WIDTH)
     if twist is None or dec["displacement_m"] <= bound:
         return twist, dec
     if settings.bootstrap_max is None or dec["displacement_m"] <= settings.bootstrap_max:
@@ -1340,11 +1345,12 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
 
 def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spec: FeatureSpec,
                         rotation_and_scale: bool, min_psr: float, max_displacement: float | None,
-                        check_cost: bool = True, scale: bool = True, width: int | None = None
-                        ) -> tuple[np.ndarray | None, dict]:
+                        check_cost: bool = True, scale: bool = True, width: int | None = None,
+                        search_width: int | None = None) -> tuple[np.ndarray | None, dict]:
     """:func:`~servonav.registration.bootstrap` of ``frame`` to ``target`` as a twist in the task's
     DoF (None if refused) and its decision (a dict, for the log); on the first pyramid level at most
-    ``width`` pixels wide (None: the images themselves)."""
+    ``width`` pixels wide (None: the images themselves), its translation searched coarse to fine from
+    one at most ``search_width`` wide (None: every shift at that level)."""
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
     img, mask = frame
@@ -1358,7 +1364,7 @@ def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spe
     twist, dec = bootstrap(desired, current, camera, target.depth,
                            rotation_and_scale=rotation_and_scale, spec=spec, min_psr=min_psr,
                            max_displacement=max_displacement, dt=settings.dt, check_cost=check_cost,
-                           scale=scale)
+                           scale=scale, search_width=search_width)
     if twist is not None:
         twist = np.where(np.isin(np.arange(6), settings.dof), twist, 0.0)
     out = dec.to_json()
