@@ -126,6 +126,18 @@ def test_workers_results_in_order_single_threaded_opencv():
     assert cv2.getNumThreads() == before  # the parent's OpenCV threads are given back
 
 
+@pytest.mark.parametrize("n", [1, 2])
+def test_workers_map_stops_after_the_first_result_that_says_so_in_item_order(n):
+    """``stop``: the items after the first (in their order) whose result it holds true are not run or
+    their results dropped: the same list on one process or two, whatever finished first."""
+    if n > usable_cpus():
+        pytest.skip("needs two CPUs for a pool")
+    with Workers(10, n) as w:
+        assert w.map(_echo, range(8), stop=lambda r: r in (12, 14)) == [10, 11, 12] + [None] * 5
+        assert w.map(_echo, range(4), stop=lambda r: False) == [10, 11, 12, 13]
+        assert w.map(_echo, range(3), stop=lambda r: True) == [10, None, None]
+
+
 @pytest.mark.skipif(usable_cpus() < 2, reason="needs two CPUs for a pool")
 def test_a_stuck_worker_ends_at_the_deadline_with_a_reason():
     w = Workers(0, 2, deadline_s=0.5)

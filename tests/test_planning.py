@@ -237,6 +237,25 @@ def test_domain_min_from_a_prior_finds_the_same_d_min(prior):
     assert sweep.tasks == 23 * len(dirs)  # the thesis' sweep ignores it: every step from δ
 
 
+def test_a_bisection_step_stops_at_its_first_failure_and_tries_that_direction_first():
+    """A failing step of the bisection runs its directions in order until one fails (the verdict is
+    known): the rest are not run, and the direction that failed goes first at the next step, so a
+    failing step costs one task where one direction bounds the domain. The same d_min; every extent
+    still a lower bound of its direction's reach."""
+    radii = np.array([0.25, 0.13, 0.3, 0.27, 0.2, 0.11, 0.3, 0.089])  # the last direction bounds it
+    dirs = lattice_directions(2)
+    checker = radial_checker(radii, dirs)
+    fast = domain_min(checker, nadir(0, 0, 1), dirs, 0.004, 100, search="bisect")
+    sweep = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100)
+    assert fast.d_min == sweep.d_min == pytest.approx(0.088)
+    assert all(e <= r + 1e-9 for e, r in zip(fast.extents, radii, strict=True))
+    assert sum("not run" in r for r in fast.reasons) >= len(dirs) - 2
+    bounded = int(np.argmin(radii))
+    assert "not run" not in fast.reasons[bounded] and "converging" not in fast.reasons[bounded]
+    full_steps = sum(1 for k in (1, 2, 4, 8, 16, 32) if k * 0.004 <= radii.min())  # every direction
+    assert fast.tasks <= full_steps * len(dirs) + 8 * len(dirs)  # the failing steps: one task or two
+
+
 def test_a_lock_step_builds_its_centre_target_once_per_centre():
     checker = ReachChecker()
     built = []

@@ -273,6 +273,10 @@ def _gallop(probe: Callable[[int], list], prior: int, max_steps: int) -> tuple[i
         gap *= 2
 
 
+# a direction a bisection's step did not run (another failed first there): it converged one step below
+NOT_RUN = (True, 0, "not run (the step stopped at another direction's failure)")
+
+
 def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.ndarray, delta: float,
                max_steps: int, search: str, done: Callable[[int], None] | None = None,
                prior: int | None = None) -> tuple[list[float], int, int, list[bool], list[str]]:
@@ -283,17 +287,30 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
     tasks = iters = 0
+    order = list(range(len(dirs)))  # bisect: the direction that failed last goes first
+    stop = (lambda o: not o[0]) if search == "bisect" else None
 
     def probe(k: int) -> list[tuple[bool, int, str]]:
+        """Every direction's verdict from step ``k``; with ``stop`` (bisect), a step stops at its
+        first failure in ``order`` (its verdict is known), the directions after it not run
+        (:data:`NOT_RUN`)."""
         nonlocal tasks, iters
         items = []
-        for d in dirs:
+        for j in order:
             start = center.copy()
-            start[:3, 3] += k * delta * d
+            start[:3, 3] += k * delta * dirs[j]
             items.append((center, start))
-        out = pool.map(_step, items, on=checker)
-        tasks += len(out)
-        iters += sum(o[1] for o in out)
+        ran = pool.map(_step, items, on=checker, stop=stop)
+        out = [NOT_RUN] * len(dirs)
+        for j, o in zip(order, ran, strict=True):
+            if o is not None:
+                out[j] = o
+                tasks += 1
+                iters += o[1]
+        failed = [j for j, o in zip(order, ran, strict=True) if o is not None and not o[0]]
+        if failed:
+            order.remove(failed[0])
+            order.insert(0, failed[0])
         if done is not None:
             done(-k)
         return out
@@ -325,7 +342,8 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
         ext[j] = lo * delta
         if fail is not None:
             capped[j] = False
-            reasons[j] = fail[j][2] if not fail[j][0] else "converging (stopped at d_min)"
-            if fail[j][0]:
-                ext[j] = hi * delta
+            if fail[j][0] and fail[j] is not NOT_RUN:  # converged at hi too
+                ext[j], reasons[j] = hi * delta, "converging (stopped at d_min)"
+            else:
+                reasons[j] = fail[j][2]
     return ext, tasks, iters, capped, reasons

@@ -73,18 +73,24 @@ class RayWorkers:
         self._ref = self.ray.put(context)  # the scene goes to the object store once
 
     def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any],
-            done: Callable[[int], None] | None = None, on: Any = None) -> list[Any]:
+            done: Callable[[int], None] | None = None, on: Any = None,
+            stop: Callable[[Any], bool] | None = None) -> list[Any]:
         """Results in the order of ``items``; ``done(i)`` is called as each result is collected.
-        ``on`` (the :class:`~.parallel.Workers` interface) must be None or this pool's context."""
+        ``on`` (the :class:`~.parallel.Workers` interface) must be None or this pool's context;
+        ``stop`` as there: after the first result it holds true, the rest are cancelled and None."""
         if on is not None and on is not self.context:
             raise ValueError("a Ray pool has one context; make one pool per context")
         call = _REMOTE["call"]
         refs = [call.remote(self._ref, fn, it) for it in items]
-        out = []
+        out: list[Any] = [None] * len(refs)
         for i, r in enumerate(refs):
-            out.append(self.ray.get(r))
+            out[i] = self.ray.get(r)
             if done is not None:
                 done(i)
+            if stop is not None and stop(out[i]):
+                for rest in refs[i + 1:]:
+                    self.ray.cancel(rest)
+                break
         return out
 
     def close(self) -> None:

@@ -179,23 +179,29 @@ class Workers:
         return self._pool.submit(_call, key, fn, item)
 
     def map(self, fn: Callable[[Any, Any], Any], items: Iterable[Any],
-            done: Callable[[int], None] | None = None, on: Any = None) -> list[Any]:
+            done: Callable[[int], None] | None = None, on: Any = None,
+            stop: Callable[[Any], bool] | None = None) -> list[Any]:
         """Results in the order of ``items``; ``done(i)`` is called as each result is collected.
-        ``on``: the context to call ``fn`` with (default: the pool's first context)."""
+        ``on``: the context to call ``fn`` with (default: the pool's first context). ``stop``: the
+        items after the first one (in their order) whose result it holds true are not run (or their
+        results dropped), and their results are None: the same list whatever the workers' timing."""
         items = list(items)
         ctx = self.context if on is None else on
         key = self._register(ctx)
         tick = done or (lambda i: None)
+        halt = stop or (lambda r: False)
         if self.n == 1 or len(items) <= 1:
-            out = []
+            out: list[Any] = [None] * len(items)
             for i, it in enumerate(items):
-                out.append(fn(ctx, it))
+                out[i] = fn(ctx, it)
                 tick(i)
+                if halt(out[i]):
+                    break
             return out
         futures = [self._submit(key, fn, it) for it in items]
         results: dict[int, Any] = {}
         index = {f: i for i, f in enumerate(futures)}
-        pending, nxt = set(futures), 0
+        pending, nxt, first = set(futures), 0, len(items)
         try:
             while pending:
                 ready, pending = wait(pending, timeout=self.deadline_s, return_when=FIRST_COMPLETED)
@@ -205,8 +211,15 @@ class Workers:
                         f"({len(pending)} of {len(items)} tasks pending): a worker is stuck, or a task "
                         "is slower than the deadline (planning.task_timeout_s)")
                 for f in ready:
-                    results[index[f]] = f.result()
-                while nxt in results:
+                    i = index[f]
+                    if i < first:
+                        results[i] = f.result()
+                        if halt(results[i]):
+                            first = i
+                for f in [f for f in pending if index[f] > first]:  # not needed: not run, or dropped
+                    f.cancel()
+                    pending.discard(f)
+                while nxt in results and nxt <= first:
                     tick(nxt)
                     nxt += 1
         except BrokenProcessPool:
@@ -216,7 +229,7 @@ class Workers:
         except BaseException:
             self.close(kill=True)
             raise
-        return [results[i] for i in range(len(items))]
+        return [results[i] if i <= first else None for i in range(len(items))]
 
     def close(self, kill: bool = False) -> None:
         """Stop the workers: let them finish (``kill=False``) or kill them at once."""
