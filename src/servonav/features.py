@@ -323,15 +323,16 @@ def zn_interaction(L_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: flo
     """
     if std <= 1e-9:
         return np.zeros_like(L_I)
-    Lv = np.compress(mask, L_I, axis=0).astype(np.float64)  # = L_I[mask], faster
-    sv = np.compress(mask, s_zn).astype(np.float64)
-    mean_L = Lv.mean(axis=0)
-    mean_sL = (sv[:, None] * Lv).mean(axis=0)
-    np.subtract(Lv, mean_L, out=Lv)  # in place, the same operations in the same order
-    Lv -= sv[:, None] * mean_sL
-    Lv /= std
-    out = np.zeros_like(L_I)
-    out[mask] = Lv.astype(np.float32)
+    w = mask.astype(np.float64)
+    n = float(w.sum())
+    L = L_I.astype(np.float64)  # every row in double, the masked ones zeroed at the end (no gather)
+    mean_L = w @ L / n  # the means over the valid rows as two products (BLAS)
+    mean_sL = (w * s_zn) @ L / n
+    L -= mean_L
+    L -= np.multiply.outer(s_zn, mean_sL)
+    L /= std
+    out = L.astype(np.float32)
+    out[~mask] = 0.0
     return out
 
 

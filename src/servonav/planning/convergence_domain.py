@@ -287,14 +287,18 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
     tasks = iters = 0
-    order = list(range(len(dirs)))  # bisect: the direction that failed last goes first
+    # bisect: a step's directions run likeliest failure first (the one that failed last, then the
+    # slowest to converge last time: nearest its extent), and the step stops at its first failure
+    failed_last, slow = -1, [0] * len(dirs)
     stop = (lambda o: not o[0]) if search == "bisect" else None
 
     def probe(k: int) -> list[tuple[bool, int, str]]:
         """Every direction's verdict from step ``k``; with ``stop`` (bisect), a step stops at its
-        first failure in ``order`` (its verdict is known), the directions after it not run
-        (:data:`NOT_RUN`)."""
-        nonlocal tasks, iters
+        first failure (its verdict is known), the directions after it not run (:data:`NOT_RUN`)."""
+        nonlocal tasks, iters, failed_last
+        order = list(range(len(dirs)))
+        if stop is not None:
+            order.sort(key=lambda j: (j != failed_last, -slow[j], j))
         items = []
         for j in order:
             start = center.copy()
@@ -307,10 +311,10 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
                 out[j] = o
                 tasks += 1
                 iters += o[1]
-        failed = [j for j, o in zip(order, ran, strict=True) if o is not None and not o[0]]
-        if failed:
-            order.remove(failed[0])
-            order.insert(0, failed[0])
+                if o[0]:
+                    slow[j] = o[1]
+                else:
+                    failed_last = j
         if done is not None:
             done(-k)
         return out
