@@ -20,7 +20,8 @@
    image, cold, and counted in the whole task), twice: with the plan's hop (START, as the
    navigation and the planner decide the bootstrap and its yaw and scale search from it) and with the
    hop unknown (the bootstrap and its search always: a first element). Per size: iterations, ms per
-   iteration, the whole task, the interaction matrix (the target, made once per element), the stages
+   iteration, the whole task (the median of TASK_RUNS runs; each registration the median of CALL_RUNS
+   cold calls), the interaction matrix (the target, made once per element), the stages
    of one finest-level iteration (render, feature + error, solve), the bootstrap (translation; with
    yaw and scale) and the final registration, and the frames per second a navigation at that rate
    sustains.
@@ -124,7 +125,8 @@ def stage_times(width: int, height: int, repeats: int) -> dict:
 START = (0.0, 0.0, 0.05, 0.0, 0.0, 0.05)
 
 
-TASK_RUNS = 5  # runs of each task in part 3 (the median one is reported)
+TASK_RUNS = 15  # runs of each task in part 3 (the median one is reported: a 320 x 240 ZN task is ~10 ms)
+CALL_RUNS = 7  # cold calls of each registration in part 3 (their median is reported)
 
 
 def _median_ms(fn, repeats: int) -> float:
@@ -196,19 +198,19 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
                    st.bootstrap and st.bootstrap_similarity and 5 in st.dof)}
         row["finest_iteration_ms"] = row["render_ms"] + row["feature_ms"] + row["control_ms"]
         if profile == "field":  # each registration cold (the target's spectra not kept)
-            clear_reference_cache()
-            t0 = time.perf_counter()
-            bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=False))
-            row["bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
-            clear_reference_cache()
-            t0 = time.perf_counter()
-            bootstrap_twist(target, (img, mask), dataclasses.replace(st, bootstrap_similarity=True))
-            row["similarity_bootstrap_ms"] = 1e3 * (time.perf_counter() - t0)
+            def cold(fn) -> float:
+                def call() -> None:
+                    clear_reference_cache()
+                    fn()
+                return _median_ms(call, CALL_RUNS)
+
+            row["bootstrap_ms"] = cold(lambda t=target, s=st: bootstrap_twist(
+                t, (img, mask), dataclasses.replace(s, bootstrap_similarity=False)))
+            row["similarity_bootstrap_ms"] = cold(lambda t=target, s=st: bootstrap_twist(
+                t, (img, mask), dataclasses.replace(s, bootstrap_similarity=True)))
             near = view(r.final_wMc if r.final_wMc is not None else goal)
-            clear_reference_cache()
-            t0 = time.perf_counter()
-            final_registration_twist(target, near, st)
-            row["final_registration_ms"] = 1e3 * (time.perf_counter() - t0)
+            row["final_registration_ms"] = cold(
+                lambda t=target, s=st, n=near: final_registration_twist(t, n, s))
         row["frames_per_s"] = 1e3 / max(r.ms_per_iteration, 1e-9)
         out.append(row)
     zn = out[0]

@@ -175,6 +175,17 @@ class _Spectra:
             hit = self._more["stats"] = _transform(planes, (2 * self.shape[0], 2 * self.shape[1]))
         return hit
 
+    def row_sums(self) -> np.ndarray:
+        """(2, H, W + 1) float64: the two sums' running totals along each row (a full mask), from which
+        a rectangle's sums are one subtraction per row (:func:`_box`)."""
+        hit = self._more.get("rows")
+        if hit is None:
+            h, w = self.shape
+            hit = np.zeros((2, h, w + 1))
+            np.cumsum(self.sums, axis=2, out=hit[:, :, 1:])
+            self._more["rows"] = hit
+        return hit
+
     def integrals(self) -> np.ndarray:
         """(2, H + 1, W + 1) float64: the integral images of the two sums (a full mask)."""
         hit = self._more.get("integrals")
@@ -345,10 +356,10 @@ def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float
     ra = (slice(max(0, -dv), min(h, h - dv)), slice(max(0, -du), min(w, w - du)))
     rb = (slice(ra[0].start + dv, ra[0].stop + dv), slice(ra[1].start + du, ra[1].stop + du))
     n_ch = len(A.centred)
-    if A.full and B.full:  # box sums of the integral images, as _box_statistics
+    if A.full and B.full:  # box sums of the rows' running totals
         n = float((ra[0].stop - ra[0].start) * (ra[1].stop - ra[1].start))
-        sa, saa = _box(A.integrals(), ra)
-        sb, sbb = _box(B.integrals(), rb)
+        sa, saa = _box(A.row_sums(), ra)
+        sb, sbb = _box(B.row_sums(), rb)
     else:
         ma, mb = A.mask[ra], B.mask[rb]
         both = ma & mb
@@ -365,10 +376,11 @@ def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float
     return (sab - sa * sb / n) / np.sqrt(max(va * vb, 1e-24))
 
 
-def _box(integral: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
-    """The sums of an integral image's planes (..., H + 1, W + 1) over the pixels of ``box``."""
-    (r0, r1), (c0, c1) = (box[0].start, box[0].stop), (box[1].start, box[1].stop)
-    return integral[..., r1, c1] - integral[..., r0, c1] - integral[..., r1, c0] + integral[..., r0, c0]
+def _box(rows: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
+    """The sums over the pixels of ``box`` of the planes whose running totals along each row are
+    ``rows`` (..., H, W + 1)."""
+    part = rows[..., box[0], :]
+    return (part[..., box[1].stop] - part[..., box[1].start]).sum(axis=-1)
 
 
 def _refine(A: _Spectra, B: _Spectra, start: tuple[int, int], min_overlap: float, steps: int
