@@ -118,11 +118,12 @@ class DomainResult:
 def informative(checker: NavigabilityChecker, wMc: np.ndarray) -> bool:
     """Whether the measurement at ``wMc`` can be servoed to at all (a textureless view cannot): the
     checker's own ``informative`` when it has one (no robot built: a simulator's renderer may not be
-    created before the workers fork), else a task started *at* ``wMc``."""
+    created before the workers fork), else a task started *at* ``wMc``. Either reads the target at
+    ``wMc`` a domain search there servoes to (:func:`centre_target`: made once)."""
     probe = getattr(checker, "informative", None)
     if probe is not None:
-        return bool(probe(wMc))
-    v = checker.judge(np.asarray(wMc, float), checker.target(wMc), np.asarray(wMc, float))
+        return bool(probe(wMc, centre_target(checker, wMc)))
+    v = checker.judge(np.asarray(wMc, float), centre_target(checker, wMc), np.asarray(wMc, float))
     return not v.target_unusable
 
 

@@ -69,11 +69,12 @@ class ServoNavigability:
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)
 
-    def informative(self, wMc: np.ndarray) -> bool:
+    def informative(self, wMc: np.ndarray, target=None) -> bool:
         """Whether the measurement at ``wMc`` can be servoed to at all (its interaction matrix is not
-        singular; a textureless view's is). Uses the sensor model only: no robot is built."""
+        singular; a textureless view's is). Uses the sensor model only: no robot is built.
+        ``target``: the target at ``wMc`` where the caller has made it."""
         try:
-            self.target(wMc).law(self.settings)
+            (self.target(wMc) if target is None else target).law(self.settings)
         except SingularTask:
             return False
         return True
