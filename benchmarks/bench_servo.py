@@ -141,19 +141,15 @@ def _median_ms(fn, repeats: int) -> float:
 def field_settings(base: dict, start: np.ndarray, goal: np.ndarray, cam: Camera, hop_known: bool
                    ) -> ServoSettings:
     """The field profile's servo (its method and rate keys); with ``hop_known``, the bootstrap and its
-    search as a plan's hop decides them (registration.hop_needs_bootstrap, hop_needs_similarity: what
-    the navigation and the planner do), else both on (an element whose start is unknown)."""
+    search as a plan's hop decides them (servo.hop_settings: what the navigation and the planner do),
+    else both on (an element whose start is unknown)."""
     from servonav.profiles import FIELD_METHOD, FIELD_RATE
-    from servonav.registration import hop_needs_bootstrap, hop_needs_similarity
+    from servonav.servo import hop_settings
 
     method = {key: v for (table, key), v in (FIELD_METHOD | FIELD_RATE).items() if table == "servo"}
     st = ServoSettings.make(**base, **method | {"feature": FeatureSpec(method["feature"])})
-    if hop_known:
-        st = dataclasses.replace(  # the camera 1 m above the print: the depth is its height
-            st, bootstrap=hop_needs_bootstrap(start, goal, cam.fx, float(goal[2, 3]),
-                                              st.final_registration_px),
-            bootstrap_similarity=hop_needs_similarity(start, goal))
-    return st
+    # the camera 1 m above the print: the depth is its height; no gate (the bench's own criteria)
+    return hop_settings(st, start if hop_known else None, goal, cam.fx, float(goal[2, 3]), None)
 
 
 def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:

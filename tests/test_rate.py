@@ -112,6 +112,55 @@ def test_the_navigation_runs_the_bootstrap_and_its_search_as_the_plans_hop_needs
     assert at[3].bootstrap and at[3].bootstrap_similarity  # 12° of yaw
 
 
+def test_the_planner_judges_a_hop_with_the_settings_the_navigation_runs_it_with():
+    """One rule (servo.hop_settings) for the planner's tasks and the navigation's elements: the gate
+    at the hop the plan expects (unless set), the bootstrap only beyond the servo's reach, its search
+    only for a turn or a change of height; a task whose start is unknown keeps both."""
+    from servonav.planning.navigability import ServoNavigability
+    from servonav.servo import hop_settings
+
+    a, far, near = nadir(0.0, 0.0, 100.0), nadir(40.0, 0.0, 100.0), nadir(2.0, 0.0, 100.0)
+    st = _mind(bootstrap=True)
+    lattice = hop_settings(st, a, far, 150.0, 100.0, 60.0)
+    assert lattice.bootstrap and not lattice.bootstrap_similarity and lattice.bootstrap_max == 60.0
+    assert not hop_settings(st, a, near, 150.0, 100.0, 3.0).bootstrap  # 3 px: the servo's own
+    first = hop_settings(st, None, far, 150.0, 100.0, 60.0)
+    assert first.bootstrap and first.bootstrap_similarity and first.bootstrap_max == 60.0
+    assert hop_settings(dataclasses.replace(st, bootstrap_max=9.0), a, far, 150.0, 100.0, 60.0
+                        ).bootstrap_max == 9.0
+    off = _mind()
+    assert hop_settings(off, a, far, 150.0, 100.0, 60.0) is off
+
+    seen = []
+
+    class Sensor:  # a stand-in sensor: the planner's task records the settings it is run with
+        def measure(self, wMc):
+            return np.zeros((2, 2), np.float32), np.ones((2, 2), bool)
+
+    import servonav.planning.navigability as nav
+
+    def task(robot, target, settings, *args, **kw):
+        seen.append(settings)
+        return SimpleNamespace(converged=True, reason="", iterations=1, position_error=0.0, seconds=0.0,
+                               outcome=None)
+
+    checker = ServoNavigability(Sensor(), st)
+    target = SimpleNamespace(camera=Camera(160, 120, 150.0, 150.0), depth=100.0)
+    original, nav.positioning_task = nav.positioning_task, task
+    try:
+        checker.judge(a, target, far)
+        checker.judge(a, target, near)
+    finally:
+        nav.positioning_task = original
+    poses = [np.r_[x, 0.0, 100.0, PI, 0.0, 0.0] for x in (0.0, 40.0)]
+    route = SimpleNamespace(memory=SimpleNamespace(poses=poses), focal=150.0, spacing=40.0,
+                            positions=np.asarray([p[:3] for p in poses]))
+    element = element_settings(st, route, 1, Retries(), None)
+    assert (seen[0].bootstrap, seen[0].bootstrap_similarity, seen[0].bootstrap_max) == (
+        element.bootstrap, element.bootstrap_similarity, element.bootstrap_max) == (True, False, 60.0)
+    assert not seen[1].bootstrap and seen[1].bootstrap_max == pytest.approx(3.0)
+
+
 def test_mission_digest_holds_max_width_only_where_it_caps(tmp_path):
     narrow = load_mission(write(tmp_path, mission_text(profile="field"), "a.toml"))
     assert narrow.settings.max_width == 320 and "servo.max_width" not in narrow.digest_parts()

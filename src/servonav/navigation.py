@@ -52,7 +52,7 @@ from .lost import (
 )
 from .memory import SensoryMemory
 from .outcome import Outcome, element_text
-from .registration import SCALE_HYPOTHESES, bootstrap_gate, hop_needs_bootstrap, hop_needs_similarity
+from .registration import SCALE_HYPOTHESES, bootstrap_gate
 from .robots import FrameTap, Odometry, altitude, gravity_direction
 from .servo import (
     GRAVITY,
@@ -64,6 +64,7 @@ from .servo import (
     Target,
     attitude_retry,
     bootstrap_twist,
+    hop_settings,
     positioning_task,
     sensor_holds,
     without_tilt,
@@ -579,15 +580,11 @@ def element_settings(settings: ServoSettings, route: Route, index: int, retries:
     (where ``bootstrap_max`` is not set), the bootstrap and its yaw and scale search only where that
     hop needs them (:mod:`servonav.registration`; the first element's hop is unknown), the
     retries' finest level or levelled DoF, and at most ``budget`` iterations."""
+    b = pose_to_matrix(route.memory.poses[index])  # the plan's hop: planning.navigability judged it alike
+    a = pose_to_matrix(route.memory.poses[index - 1]) if index > 0 else None
+    settings = hop_settings(settings, a, b, route.focal, float(b[2, 3]),
+                            bootstrap_gate(route.positions, index, route.spacing))
     change: dict = {}
-    if settings.bootstrap and settings.bootstrap_max is None:
-        change["bootstrap_max"] = bootstrap_gate(route.positions, index, route.spacing)
-    if settings.bootstrap and index > 0:  # the plan's hop: planning.navigability judged it alike
-        a, b = pose_to_matrix(route.memory.poses[index - 1]), pose_to_matrix(route.memory.poses[index])
-        if not hop_needs_bootstrap(a, b, route.focal, float(b[2, 3]), settings.final_registration_px):
-            change["bootstrap"] = False
-        elif settings.bootstrap_similarity:
-            change["bootstrap_similarity"] = hop_needs_similarity(a, b)
     if index in retries.finest or index in retries.levelled:
         change.update(levels=1, bootstrap=False)
     if index in retries.levelled:

@@ -23,7 +23,7 @@ way. An applied bootstrap has put the robot within a pixel or two of the target,
 goes on on the finest level: the
 coarse levels of a coarse-to-fine task could only move it away (bench_crossdate measures the single
 tasks both ways: its results page). The navigation and the planner run it only where the plan's hop
-needs it (:func:`~servonav.registration.hop_needs_bootstrap`: a hop beyond ``final_registration_px``
+needs it, by one rule (:func:`hop_settings`, which also sets its gate at the hop) (:func:`~servonav.registration.hop_needs_bootstrap`: a hop beyond ``final_registration_px``
 or beyond a step of the yaw and scale search; the search itself only for such a hop:
 :func:`~servonav.registration.hop_needs_similarity`); a hop within that is the servo's own. With
 ``max_width`` set it registers on the first pyramid level at most :data:`BOOTSTRAP_WIDTH` wide.
@@ -115,7 +115,7 @@ from .geometry import (
     rotation_from_thetau,
 )
 from .outcome import Outcome
-from .registration import bootstrap, displacement_twist
+from .registration import bootstrap, displacement_twist, hop_needs_bootstrap, hop_needs_similarity
 from .robots import Odometry, altitude, gravity_direction
 
 
@@ -1297,6 +1297,28 @@ class CoarseToFine:
                 or (self.used > 1 and un <= st.level_tol * self.u_max)):
             return self.finer()
         return False
+
+
+def hop_settings(settings: ServoSettings, wMa: np.ndarray | None, wMb: np.ndarray, focal_px: float | None,
+                 depth_m: float | None, gate: float | None) -> ServoSettings:
+    """``settings`` for a task from camera pose ``wMa`` to a target taken at ``wMb`` (4 x 4 each;
+    ``wMa`` None: not known, as a first element's start): where the bootstrap is on, its gate
+    ``bootstrap_max`` at ``gate`` [m] unless the settings set one, and the bootstrap, and its yaw and
+    scale search, only where the hop needs them (:func:`~servonav.registration.hop_needs_bootstrap`
+    at the target's focal length ``focal_px`` and depth ``depth_m``,
+    :func:`~servonav.registration.hop_needs_similarity`). The planner's edges and domain probes and
+    the navigation's elements take their settings from it alike."""
+    if not settings.bootstrap:
+        return settings
+    change: dict = {}
+    if settings.bootstrap_max is None and gate is not None:
+        change["bootstrap_max"] = gate
+    if wMa is not None:
+        if not hop_needs_bootstrap(wMa, wMb, focal_px, depth_m, settings.final_registration_px):
+            change["bootstrap"] = False  # a hop within the servo's own reach
+        elif settings.bootstrap_similarity:
+            change["bootstrap_similarity"] = hop_needs_similarity(wMa, wMb)
+    return dataclasses.replace(settings, **change) if change else settings
 
 
 def bootstrap_twist(target: ServoTarget, frame, settings: ServoSettings) -> tuple[np.ndarray | None, dict]:

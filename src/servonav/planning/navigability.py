@@ -17,8 +17,8 @@ import numpy as np
 
 from ..control import SingularTask
 from ..outcome import Outcome
-from ..registration import bootstrap_gate, hop_needs_bootstrap, hop_needs_similarity
-from ..servo import ServoSettings, positioning_task
+from ..registration import bootstrap_gate
+from ..servo import ServoSettings, hop_settings, positioning_task
 from ..worlds.kinematic import KinematicRobot
 from .interfaces import SensorModel, Verdict
 
@@ -86,18 +86,10 @@ class ServoNavigability:
             robot = KinematicRobot(self.sensor.measure, wMc_a)
         else:
             robot = self.robot_factory(wMc_a)
-        st = self.settings
-        cam = getattr(target, "camera", None)
-        if st.bootstrap and not hop_needs_bootstrap(wMc_a, wMc_b, getattr(cam, "fx", None),
-                                                    getattr(target, "depth", None), st.final_registration_px):
-            st = dataclasses.replace(st, bootstrap=False)  # a hop within the servo's own reach
-        if st.bootstrap and st.bootstrap_max is None:  # the gate navigation will apply on this edge
-            pos = np.stack([wMc_a[:3, 3], wMc_b[:3, 3]])
-            # a hop within a step of the search's yaw and scale (a lattice hop: a translation) needs
-            # no yaw or scale search, as in the navigation (navigation.element_settings)
-            st = dataclasses.replace(st, bootstrap_max=bootstrap_gate(pos, 1, 0.0),
-                                     bootstrap_similarity=st.bootstrap_similarity
-                                     and hop_needs_similarity(wMc_a, wMc_b))
+        # the bootstrap, its search and its gate as the navigation will run this hop
+        gate = bootstrap_gate(np.stack([wMc_a[:3, 3], wMc_b[:3, 3]]), 1, 0.0)
+        st = hop_settings(self.settings, wMc_a, wMc_b, getattr(getattr(target, "camera", None), "fx", None),
+                          getattr(target, "depth", None), gate)
         res = positioning_task(robot, target, st, "evaluation", wMc_b, robot.true_pose, log=False)
         unusable = res.iterations == 0 and res.outcome is Outcome.SINGULAR
         return Verdict(bool(res.converged), res.reason, res.iterations, res.position_error,
