@@ -23,9 +23,10 @@ way. An applied bootstrap has put the robot within a pixel or two of the target,
 goes on on the finest level: the
 coarse levels of a coarse-to-fine task could only move it away (bench_crossdate measures the single
 tasks both ways: its results page). The navigation and the planner run it only where the plan's hop
-needs it, by one rule (:func:`hop_settings`, which also sets its gate at the hop) (:func:`~servonav.registration.hop_needs_bootstrap`: a hop beyond ``final_registration_px``
+needs it (:func:`~servonav.registration.hop_needs_bootstrap`: a hop beyond ``final_registration_px``
 or beyond a step of the yaw and scale search; the search itself only for such a hop:
-:func:`~servonav.registration.hop_needs_similarity`); a hop within that is the servo's own. With
+:func:`~servonav.registration.hop_needs_similarity`), by one rule that also sets its gate at the hop
+(:func:`hop_settings`); a hop within that is the servo's own. With
 ``max_width`` set it registers on the first pyramid level at most :data:`BOOTSTRAP_WIDTH` wide.
 
 **Final registration** (``final_registration``, beyond the thesis): when a task ends on the
