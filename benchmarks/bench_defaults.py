@@ -15,7 +15,9 @@ sensor noise 2, WGS84 goals 1.4 km apart at 500 m, 160 x 120, f = 75 px (6.7 m p
 Each variant plans its own missions: the domains d_min (hybrid and virtual, 2 DoF) are measured with
 its law, the missions spaced by them. Per mission: d_min, memory size, planning seconds, reached,
 final error (and in ground pixels), navigation iterations and seconds; per variant the sums, and the
-ratio of its time to the first one's (the same process, one after the other).
+ratio of its time to the first one's (the same process, one after the other). Then the 4- and 6-DoF
+missions planned with each profile in turn, ``--rounds`` times (a machine whose speed drifts over
+minutes: the median of each, over the same minutes): the README's 4 + 6 DoF planning times.
 
     python benchmarks/bench_defaults.py [--quick] [--variants thesis,field]
 """
@@ -140,6 +142,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="goals 165 mm apart, coarser δ (bench_missions')")
     ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated names of VARIANTS")
+    ap.add_argument("--rounds", type=int, default=3, help="interleaved planning rounds of both profiles")
     args = ap.parse_args()
     half, delta = (0.0825, 0.004) if args.quick else (HALF, 0.002)
     tifs = sorted(NAIP.glob("*.tif")) if NAIP.is_dir() else []
@@ -195,6 +198,9 @@ def main() -> None:
         if variant == "field":  # the settled rule's effect (planning only): the same missions without it
             rows += unsettled_rows(tmp, half, delta, dom, naip)
         save_rows(rows, args, time.perf_counter() - t_all)
+    if {"thesis", "field"} <= set(args.variants.split(",")):
+        rows += interleaved_rows(half, delta, args.rounds)
+        save_rows(rows, args, time.perf_counter() - t_all)
     for profile in ("thesis", "field"):
         if tifs and not args.quick:
             rows += crossdate_rows(Path(tempfile.mkdtemp(prefix="servonav-defaults-")), profile, tifs)
@@ -203,6 +209,31 @@ def main() -> None:
 
 
 UNSETTLED = "field, without the settled rule"
+INTERLEAVED = "planning, interleaved"
+
+
+def interleaved_rows(half: float, delta: float, rounds: int) -> list[dict]:
+    """The 4- and 6-DoF missions planned (not navigated) with each profile in turn, ``rounds`` times
+    (thesis 4, field 4, thesis 6, field 6, again): on a machine whose speed drifts over minutes, the
+    median of each and the ratio of the two profiles' sums are measured over the same minutes."""
+    tmp = Path(tempfile.mkdtemp(prefix="servonav-defaults-"))
+    none = {("hybrid", 2): 0.0, ("virtual", 2): 0.0}  # the 4- and 6-DoF missions estimate their own
+    jobs = [(name, kw) for name, _, kw in missions(none, None)
+            if kw.get("dof", 2) > 2 and not kw.get("robot")]
+    paths = {(profile, name, kw["dof"]): write(tmp, f"{profile} {name}", half, delta, profile=profile, **kw)
+             for name, kw in jobs for profile in ("thesis", "field")}
+    runs: dict[tuple, list[float]] = {k: [] for k in paths}
+    for _ in range(rounds):
+        for key, path in paths.items():
+            t0 = time.perf_counter()
+            plan_mission(load_mission(path))
+            runs[key].append(time.perf_counter() - t0)
+    out = [{"variant": INTERLEAVED, "profile": profile, "mission": name, "dof": dof, "runs_s": runs[key],
+            "planning_s": statistics.median(runs[key])} for key in paths for profile, name, dof in (key,)]
+    for r in out:
+        print(f"| {INTERLEAVED} | {r['profile']}, {r['mission']} | | | {r['planning_s']:.1f} (median of "
+              f"{rounds}) | | | | |", flush=True)
+    return out
 
 
 def unsettled_rows(tmp: Path, half: float, delta: float, dom: dict, naip) -> list[dict]:
@@ -231,6 +262,12 @@ def summary(rows: list[dict]) -> str:
     for variant in dict.fromkeys(r["variant"] for r in rows):
         rs = [r for r in rows if r["variant"] == variant and r["mission"] not in ("domains", USER, CROSS)]
         if not rs:
+            continue
+        if variant == INTERLEAVED:
+            tot = {p: sum(r["planning_s"] for r in rs if r["profile"] == p) for p in ("thesis", "field")}
+            parts.append(f"4 + 6 DoF planning interleaved (median of {len(rs[0]['runs_s'])} rounds): field "
+                         f"{tot['field']:.1f} s, thesis {tot['thesis']:.1f} s "
+                         f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x)")
             continue
         if variant == UNSETTLED:
             parts.append(f"{variant}: 4 + 6 DoF planning {sum(r['planning_s'] for r in rs):.1f} s, d_min "

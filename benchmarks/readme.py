@@ -90,7 +90,8 @@ def defaults_table(doc: dict) -> list[str]:
     user = next((r["mission"] for r in rows if str(r.get("mission", "")).startswith("NAIP user")), None)
     out = ["**Which defaults** (`bench_defaults`: the seven thesis-scale missions at 160×120 and the "
            "320×240 demo, 2 DoF unless stated, 2 workers; the NAIP mission at 160×120 names only map, "
-           "camera, DoF and goals):", "",
+           "camera, DoF and goals; the 4 + 6 DoF planning is the median of the profiles' interleaved "
+           "rounds):", "",
            "| profile | missions and demo reached | memory images | planning + navigation | "
            "4 + 6 DoF planning | NAIP user mission | demo final error |", "|---|---|---|---|---|---|---|"]
     base = high0 = None
@@ -102,7 +103,9 @@ def defaults_table(doc: dict) -> list[str]:
             continue
         secs = sum(r["planning_s"] + r.get("navigation_s", 0.0) for r in rs + dom)
         base = base or secs
-        high = sum(r["planning_s"] for r in rs if r.get("dof", 2) > 2)
+        inter = [r for r in rows if r.get("variant") == "planning, interleaved" and r["profile"] == variant]
+        # the two profiles planned in turn, the median of the rounds (bench_defaults.interleaved_rows)
+        high = sum(r["planning_s"] for r in (inter or [r for r in rs if r.get("dof", 2) > 2]))
         high0 = high0 or high
         u = next((r for r in rows if r.get("variant") == variant and r.get("mission") == user), None)
         demo = next((r for r in rows if r.get("variant") == variant and r.get("mission") == "demo"), None)
