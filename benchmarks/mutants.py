@@ -56,11 +56,11 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "control: lost pixels kept in LᵀL": (
         "control.py", "            if lost.any():", "            if False:"),
     "features: ZN interaction matrix without the Ĩ·mean(Ĩ L) term": (
-        "features.py", "    Lv -= sv[:, None] * mean_sL\n", "    pass\n"),
+        "features.py", "    L -= np.multiply.outer(s_zn, mean_sL)\n", "    pass\n"),
     "features: ZN interaction matrix without the mean(L) term": (
-        "features.py", "    np.subtract(Lv, mean_L, out=Lv)", "    pass"),
+        "features.py", "    L -= mean_L\n", "    pass\n"),
     "features: ZN interaction matrix not divided by σ": (
-        "features.py", "    Lv /= std\n", "    pass\n"),
+        "features.py", "    L /= std\n", "    pass\n"),
     "control: the command's sign flipped": (
         "control.py", "        u[self.dof] = -self.gain * (solver @ g)",
         "        u[self.dof] = self.gain * (solver @ g)"),
@@ -105,6 +105,15 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "registration: box sums over the other image's overlap": (
         "registration.py", "    s = side * np.where(i <= p - h, i, i - p)",
         "    s = -side * np.where(i <= p - h, i, i - p)"),
+    "registration: the pyramid search's fine peak without its parabola": (
+        "registration.py", "    return float(c[0] + sx), float(c[1] + sy)",
+        "    return float(c[0]), float(c[1])"),
+    "planning: a bisection step runs on after its failure": (
+        "planning/convergence_domain.py", '    stop = (lambda o: not o[0]) if search == "bisect" else None',
+        "    stop = None"),
+    "rate: the planner judges a hop without the navigation's gate": (
+        "servo.py", "    if settings.bootstrap_max is None and gate is not None:",
+        "    if False:"),
     "planning: the domain's prior ignored": (
         "planning/convergence_domain.py",
         '    if search == "bisect" and prior is not None and 1 <= prior <= max_steps:',
