@@ -20,11 +20,11 @@
    image, cold, and counted in the whole task), twice: with the plan's hop (START, as the
    navigation and the planner decide the bootstrap and its yaw and scale search from it) and with the
    hop unknown (the bootstrap and its search always: a first element). Per size: iterations, ms per
-   iteration, the whole task (the median of TASK_RUNS runs; each registration the median of CALL_RUNS
-   cold calls), the interaction matrix (the target, made once per element), the stages
-   of one finest-level iteration (render, feature + error, solve), the bootstrap (translation; with
-   yaw and scale) and the final registration, and the frames per second a navigation at that rate
-   sustains.
+   iteration, the whole task (the median of TASK_RUNS runs, the servos' runs in turn; each
+   registration the median of CALL_RUNS cold calls), the interaction matrix (the target, made once
+   per element), the stages of one finest-level iteration (render, feature + error, solve), the
+   bootstrap (translation; with yaw and scale) and the final registration, and the frames per second
+   a navigation at that rate sustains.
 """
 
 from __future__ import annotations
@@ -169,16 +169,21 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
             ("field", "field, hop unknown", field_settings(base, start, goal, cam, False)))
     out = []
     img, mask = view(start)
-    for profile, name, st in runs:
+    targets, made_ms = [], []
+    for _, _, st in runs:
         t0 = time.perf_counter()
-        target = make_target(st, cam, *view(goal), goal)
-        target_ms = 1e3 * (time.perf_counter() - t0)
-        tasks = []  # the task from the same start, TASK_RUNS times: the median run (a noisy machine)
-        for _ in range(TASK_RUNS):
+        targets.append(make_target(st, cam, *view(goal), goal))
+        made_ms.append(1e3 * (time.perf_counter() - t0))
+    # each servo's task from the same start, TASK_RUNS times, the servos in turn (a machine whose speed
+    # drifts: ZN and the field timed over the same seconds); each its median run
+    tasks: list[list] = [[] for _ in runs]
+    for _ in range(TASK_RUNS):
+        for (_, _, st), target, done in zip(runs, targets, tasks, strict=True):
             clear_reference_cache()  # each run cold, as an element's first task is
             robot = KinematicRobot(view, start)
-            tasks.append(positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False))
-        r = sorted(tasks, key=lambda t: t.seconds)[len(tasks) // 2]
+            done.append(positioning_task(robot, target, st, "evaluation", goal, robot.true_pose, log=False))
+    for (profile, name, st), target, target_ms, done in zip(runs, targets, made_ms, tasks, strict=True):
+        r = sorted(done, key=lambda t: t.seconds)[len(done) // 2]
         law = target.law(st)
         e, _ = current_error(target, img, mask)
         row = {"table": "field against zn", "image": f"{width}x{height}", "dof": 6, "workers": 1,
