@@ -228,8 +228,8 @@ def interleaved_rows(half: float, delta: float, rounds: int) -> list[dict]:
             t0 = time.perf_counter()
             plan_mission(load_mission(path))
             runs[key].append(time.perf_counter() - t0)
-    out = [{"variant": INTERLEAVED, "profile": profile, "mission": name, "dof": dof, "runs_s": runs[key],
-            "planning_s": statistics.median(runs[key])} for key in paths for profile, name, dof in (key,)]
+    out = [{"variant": INTERLEAVED, "profile": profile, "mission": name, "dof": dof, "runs_s": times,
+            "planning_s": statistics.median(times)} for (profile, name, dof), times in runs.items()]
     for r in out:
         print(f"| {INTERLEAVED} | {r['profile']}, {r['mission']} | | | {r['planning_s']:.1f} (median of "
               f"{rounds}) | | | | |", flush=True)

@@ -355,25 +355,18 @@ def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float
         return -np.inf
     ra = (slice(max(0, -dv), min(h, h - dv)), slice(max(0, -du), min(w, w - du)))
     rb = (slice(ra[0].start + dv, ra[0].stop + dv), slice(ra[1].start + du, ra[1].stop + du))
-    n_ch = len(A.centred)
     if A.full and B.full:  # box sums of the rows' running totals
         n = float((ra[0].stop - ra[0].start) * (ra[1].stop - ra[1].start))
         sa, saa = _box(A.row_sums(), ra)
         sb, sbb = _box(B.row_sums(), rb)
     else:
         ma, mb = A.mask[ra], B.mask[rb]
-        both = ma & mb
-        n = float(both.sum())
+        n = float((ma & mb).sum())
         sa, saa = (float(v[ra][mb].sum()) for v in A.sums)  # zero off A's own mask
         sb, sbb = (float(v[rb][ma].sum()) for v in B.sums)
-    n *= n_ch
     sab = float(np.einsum("chw,chw->", A.centred[(slice(None),) + ra], B.centred[(slice(None),) + rb]))
-    if n <= 0 or n < min_overlap * n_ch * min(A.valid, B.valid):
-        return -np.inf
-    va, vb = saa - sa * sa / n, sbb - sb * sb / n
-    if not (va > FLAT_OVERLAP * A.variance * n and vb > FLAT_OVERLAP * B.variance * n):
-        return -np.inf
-    return (sab - sa * sb / n) / np.sqrt(max(va * vb, 1e-24))
+    rho, _ = _rho(*(np.array([v], np.float64) for v in (n, sa, sb, saa, sbb, sab)), A, B, min_overlap)
+    return float(rho[0])
 
 
 def _box(rows: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
@@ -419,7 +412,7 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     ``-inf`` where a shift is not valid, and its valid mask, (2H, 2W): shift ``i`` at index ``i``,
     ``−i`` at ``2H − i``; None where no shift is."""
     h, w = A.shape
-    n_ch, padded = len(A.centred), (2 * h, 2 * w)
+    padded = (2 * h, 2 * w)
     if A.full and B.full:  # the overlaps' statistics by box sums; one transform, the channels'
         pad = A.pad if min_overlap >= MIN_OVERLAP and A.pad == B.pad else padded
         ca, cb = A.channels_at(pad), B.channels_at(pad)
@@ -441,8 +434,22 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
         n, sa, sb, saa, sbb, sab = sfft.irfft2(products, padded, axes=(-2, -1), overwrite_x=True)
         del products
         n = np.rint(n, dtype=np.float64)  # counts: exact integers
+    rho, valid = _rho(n, sa, sb, saa, sbb, sab, A, B, min_overlap)
+    if not valid.any():
+        return None
+    return (rho, valid) if pad == padded else _embed(rho, valid, (h, w))
+
+
+def _rho(n, sa, sb, saa, sbb, sab, A: _Spectra, B: _Spectra, min_overlap: float
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """ρ of every shift from its overlap's statistics (arrays of one shape, reference ``A``, moving
+    ``B``): the overlap's pixel count, either image's channel sums and squares' sums over it and the
+    channels' products; ``-inf`` where a shift is not valid, and the valid mask. Valid: the overlap
+    holds at least ``min_overlap`` of the smaller view and is not flat in either view. The one rule of
+    :func:`_surface` (every shift) and :func:`_rho_at` (one)."""
     f64 = np.float64
-    n = np.multiply(n, n_ch, out=np.empty(n.shape, f64))
+    n_ch = len(A.centred)
+    n = np.multiply(n, n_ch, out=np.empty(np.shape(n), f64))
     valid = n >= min_overlap * n_ch * min(A.valid, B.valid)
     valid &= n > 0
     nn = np.maximum(n, 1.0, out=n)
@@ -456,10 +463,8 @@ def _surface(A: _Spectra, B: _Spectra, min_overlap: float) -> tuple[np.ndarray, 
     # has no correlation: there the transforms' rounding would be all of it
     valid &= va > FLAT_OVERLAP * A.variance * n
     valid &= vb > FLAT_OVERLAP * B.variance * n
-    if not valid.any():
-        return None
     np.copyto(rho, -np.inf, where=~valid)
-    return (rho, valid) if pad == padded else _embed(rho, valid, (h, w))
+    return rho, valid
 
 
 def _embed(rho: np.ndarray, valid: np.ndarray, shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
