@@ -225,6 +225,9 @@ def test_telemetry_older_than_the_timeout_counts_as_none(scene, camera):
         assert link.altitude() == pytest.approx(0.25, abs=1e-3)
         sim.stop()
         sim.join(5.0)
+        # read what it sent before it stopped (a message after the last read above would otherwise be
+        # stamped when first read, 0.4 s late: the navigation reads the link every frame)
+        link.altitude()
         time.sleep(0.4)
         assert link.altitude() is None  # the vehicle went silent: no reading, not the last one
     finally:
