@@ -195,8 +195,9 @@ def main() -> None:
             print(f"| {variant} | {name} | {r['d_min_m'] * k:.1f} {unit} | {r['memory']} | "
                   f"{r['planning_s']:.1f} | {'yes' if r['reached'] else 'no'} | {err} | "
                   f"{r.get('iterations', 0)} | {r.get('navigation_s', 0.0):.1f} |", flush=True)
-        if variant == "field":  # the settled rule's effect (planning only): the same missions without it
-            rows += unsettled_rows(tmp, half, delta, dom, naip)
+        if variant == "field":  # each early-exit rule's effect (planning only): the missions without it
+            for name, rules in ABLATIONS.items():
+                rows += ablation_rows(tmp, half, delta, dom, naip, name, rules)
         save_rows(rows, args, time.perf_counter() - t_all)
     if {"thesis", "field"} <= set(args.variants.split(",")):
         rows += interleaved_rows(half, delta, args.rounds)
@@ -208,7 +209,11 @@ def main() -> None:
     print(f"\n{summary(rows)}\ntotal {time.perf_counter() - t_all:.0f} s")
 
 
-UNSETTLED = "field, without the settled rule"
+# the field profile's planning without one of its early exit's rules on a pyramid (PYRAMID_RULES)
+ABLATIONS = {
+    "field, without the settled rule": ("progress",),
+    "field, without the progress rule": ("settled",),
+}
 INTERLEAVED = "planning, interleaved"
 
 
@@ -236,20 +241,22 @@ def interleaved_rows(half: float, delta: float, rounds: int) -> list[dict]:
     return out
 
 
-def unsettled_rows(tmp: Path, half: float, delta: float, dom: dict, naip) -> list[dict]:
-    """The field profile's 4- and 6-DoF missions planned without planning's settled rule
-    (``plan_mission(settle=False)``, :data:`servonav.planning.stage.SETTLE_IMAGES`): the rule's effect
-    on their plans and planning time, in the same process."""
+def ablation_rows(tmp: Path, half: float, delta: float, dom: dict, naip, variant: str,
+                  rules: tuple[str, ...]) -> list[dict]:
+    """The field profile's 4- and 6-DoF missions planned with only the early exit's ``rules`` on a
+    pyramid (``plan_mission(rules=...)``, :data:`servonav.planning.stage.PYRAMID_RULES`: the settled
+    rule, SETTLE_IMAGES, and the progress rule, PROGRESS_IMAGES): the left-out rule's effect on their
+    plans and planning time, in the same process."""
     out = []
     for name, _, kw in missions(dom, naip):
         if kw.get("dof", 2) == 2 or kw.get("robot") is not None:
             continue
         m = load_mission(write(tmp, name, half, delta, profile="field", **kw))
         t0 = time.perf_counter()
-        plan, memory = plan_mission(m, settle=False)
-        out.append({"variant": UNSETTLED, "mission": name, "dof": kw["dof"], "d_min_m": plan.d_min,
+        plan, memory = plan_mission(m, rules=rules)
+        out.append({"variant": variant, "mission": name, "dof": kw["dof"], "d_min_m": plan.d_min,
                     "memory": 0 if memory is None else len(memory), "planning_s": time.perf_counter() - t0})
-        print(f"| {UNSETTLED} | {name} | {plan.d_min * 1e3:.1f} mm | {out[-1]['memory']} | "
+        print(f"| {variant} | {name} | {plan.d_min * 1e3:.1f} mm | {out[-1]['memory']} | "
               f"{out[-1]['planning_s']:.1f} | (not navigated) | | | |", flush=True)
     return out
 
@@ -269,7 +276,7 @@ def summary(rows: list[dict]) -> str:
                          f"{tot['field']:.1f} s, thesis {tot['thesis']:.1f} s "
                          f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x)")
             continue
-        if variant == UNSETTLED:
+        if variant in ABLATIONS:
             parts.append(f"{variant}: 4 + 6 DoF planning {sum(r['planning_s'] for r in rs):.1f} s, d_min "
                          + ", ".join(f"{r['d_min_m'] * 1e3:.1f} mm" for r in rs)
                          + f", {sum(r['memory'] for r in rs)} images")

@@ -42,7 +42,7 @@ def test_zn_interaction_is_the_derivative_of_the_normalisation(seed):
     image, mask, L_I = _case(seed)
     s, _, std = normalize(image.astype(np.float32), mask)
     flat_mask = mask.reshape(-1)
-    L = zn_interaction(L_I.astype(np.float32), s.reshape(-1), flat_mask, std).astype(np.float64)
+    L = zn_interaction(L_I.T.astype(np.float32), s.reshape(-1), flat_mask, std).T.astype(np.float64)
     fd = _fd(image, mask, L_I)
     for j in range(6):
         rel = np.linalg.norm(L[flat_mask, j] - fd[flat_mask, j]) / np.linalg.norm(fd[flat_mask, j])
@@ -62,3 +62,25 @@ def test_a_dropped_term_is_far_off():
     for wrong in (no_mean, no_scale):
         rel = np.linalg.norm(wrong - fd) / np.linalg.norm(fd)
         assert rel > 0.1, rel
+
+
+def test_luminance_interaction_is_eq_2_24_for_every_channel():
+    """The factored single-precision matrix of stacked channels equals Eq. 2.24 written out in double,
+    row by row, to float32 rounding (a plane's per-pixel depth)."""
+    from servonav.camera import Camera
+    from servonav.features import luminance_interaction
+
+    cam = Camera(40, 30, 50.0, 55.0, 19.0, 14.5)
+    rng = np.random.default_rng(4)
+    gu, gv = rng.normal(size=(2, 3, 30, 40))
+    x, y = cam.normalized_grid
+    iz = 2.0 + 0.3 * x - 0.2 * y
+    LT = luminance_interaction(cam, gu, gv, iz)
+    assert LT.shape == (6, 3 * 30 * 40) and LT.dtype == np.float32
+    for c in range(3):
+        Ix, Iy = gu[c] * cam.fx, gv[c] * cam.fy
+        ref = [Ix * iz, Iy * iz, -(x * Ix + y * Iy) * iz, -Ix * x * y - Iy * (1 + y * y),
+               Ix * (1 + x * x) + Iy * x * y, -Ix * y + Iy * x]
+        for j in range(6):
+            got = LT[j, c * 1200:(c + 1) * 1200].reshape(30, 40)
+            assert np.abs(got - ref[j]).max() <= 1e-5 * np.abs(ref[j]).max(), (c, j)

@@ -219,7 +219,7 @@ def test_domain_min_bisection_finds_the_same_d_min_with_fewer_steps():
     assert capped.d_min == pytest.approx(0.05) and all(capped.capped)
 
 
-@pytest.mark.parametrize("prior", [0.088, 0.092, 0.06, 0.004, 0.3, 0.4, 1.0])
+@pytest.mark.parametrize("prior", [0.088, 0.092, 0.06, 0.004, 0.3, 0.4, 1.0, float("inf")])
 def test_domain_min_from_a_prior_finds_the_same_d_min(prior):
     """A prior (the pair's 2-DoF d_min) brackets the bisection: the same d_min wherever it lies (below,
     at, above the boundary, beyond the cap), in a few steps where it is close."""
@@ -235,6 +235,25 @@ def test_domain_min_from_a_prior_finds_the_same_d_min(prior):
     assert capped.d_min == pytest.approx(0.05) and all(capped.capped)
     sweep = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.004, 100, prior=prior)
     assert sweep.tasks == 23 * len(dirs)  # the thesis' sweep ignores it: every step from δ
+
+
+def test_a_domain_expected_near_its_cap_is_bracketed_from_the_cap_down():
+    """``prior = inf`` (a servo with the bootstrap: its basin is its registration's, a fraction of the
+    view): the cap, then half of it, ... until every direction converges, then the bisection: the same
+    d_min as the doubling from δ, in fewer steps where d_min is near the cap, more where it is far."""
+    radii = np.array([0.25, 0.13, 0.3, 0.27, 0.2, 0.11, 0.3, 0.35])
+    dirs = lattice_directions(2)
+    for cap in (40, 70, 100):
+        up = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.002, cap, search="bisect")
+        down = domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.002, cap, search="bisect",
+                          prior=float("inf"))
+        assert down.d_min == up.d_min == pytest.approx(min(0.11, cap * 0.002))
+    near = [domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.002, 70, search="bisect",
+                       prior=p).tasks for p in (None, float("inf"))]
+    assert near[1] < near[0]
+    capped = domain_min(ReachChecker(reach=9), nadir(0, 0, 1), dirs, 0.01, 5, search="bisect",
+                        prior=float("inf"))
+    assert capped.d_min == pytest.approx(0.05) and all(capped.capped) and capped.tasks == len(dirs)
 
 
 def test_a_bisection_step_stops_at_its_first_failure_and_tries_that_direction_first():

@@ -181,3 +181,37 @@ def test_a_pyramid_planning_task_that_settled_off_its_goal_fails_and_one_converg
     assert ServoNavigability(sensor, pyramid, give_up_ratio=0.0, settle_images=30).settings.settle_images == 0
     single = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
     assert ServoNavigability(sensor, single, give_up_ratio=1.25, settle_images=30).settings.settle_images == 0
+
+
+def test_a_pyramid_planning_task_that_stops_nearing_its_goal_fails_and_one_nearing_it_does_not():
+    """Planning's progress rule (beyond the thesis): a true position error that does not fall 1 %
+    below its least in 15 images, on any level, ends the task; one that falls, even slowly or after
+    a detour shorter than that, never does; only the planner's checkers of a pyramid get it."""
+    from types import SimpleNamespace
+
+    from servonav.planning.navigability import ServoNavigability
+    from servonav.servo import NoProgress
+
+    def run(errors):
+        s = SimpleNamespace(dpos=None, near=np.inf, near_since=0)
+        for k, d in enumerate(errors):
+            s.dpos = d
+            if (v := NoProgress(15).check(s)) is not None:
+                return k, v
+        return None
+
+    crawl = run([0.1 * 0.9 ** k for k in range(12)] + [0.03] * 30)  # least at image 12, then flat
+    assert crawl[0] == 12 + 15 and crawl[1][0] is Outcome.DIVERGED and "planning.early_exit" in crawl[1][1]
+    assert run([0.1 * 0.985 ** k for k in range(300)]) is None  # 1.5 % an image: nearing it
+    detour = [0.1] + [0.12] * 14 + [0.09 * 0.95 ** k for k in range(40)]  # 14 images off, then nearer
+    assert run(detour) is None
+    assert run([0.1] + [0.12] * 15) is not None
+    pyramid = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4)
+    sensor = SimpleNamespace()
+    assert ServoNavigability(sensor, pyramid, give_up_ratio=1.25, progress_images=15
+                             ).settings.progress_images == 15
+    assert ServoNavigability(sensor, pyramid, give_up_ratio=0.0, progress_images=15
+                             ).settings.progress_images == 0
+    single = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))
+    assert ServoNavigability(sensor, single, give_up_ratio=1.25, progress_images=15
+                             ).settings.progress_images == 0

@@ -97,7 +97,7 @@ def normal_equations(L: np.ndarray, support: np.ndarray, dof: Sequence[int]) -> 
     row-major matvec, 4x faster than ``L.T @ e``), and ``H = Lᵀ L`` over the support (k, k) float64.
     The desired feature's own: a target computes them once per DoF set
     (:meth:`servonav.servo.ServoTarget.normal_equations`)."""
-    LsT = np.ascontiguousarray(L[:, np.asarray(dof, dtype=int)].T, dtype=np.float32)
+    LsT = np.ascontiguousarray(L.T[np.asarray(dof, dtype=int)], dtype=np.float32)
     Lv = np.compress(support, LsT, axis=1).T.astype(np.float64)  # = LsT[:, support], 3x faster
     return LsT, Lv.T @ Lv
 

@@ -108,14 +108,18 @@ def preprocess(spec: FeatureSpec, image: np.ndarray, mask: np.ndarray | None = N
 
 def normalize(values: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, float, float]:
     """Zero mean, unit std over ``mask``; returns ``(feature, mean, std)``, masked entries 0."""
-    v = values[mask]
+    full = bool(mask.all())
+    v = values if full else values[mask]  # every value: no gather, the same sums
     if v.size == 0:
         return np.zeros_like(values, dtype=np.float32), 0.0, 0.0
     mean = float(v.mean(dtype=np.float64))
     std = float(v.std(dtype=np.float64))
+    if std <= 1e-9:
+        return np.zeros(values.shape, dtype=np.float32), mean, std
+    if full:
+        return ((v - mean) / std).astype(np.float32, copy=False), mean, std
     out = np.zeros(values.shape, dtype=np.float32)
-    if std > 1e-9:
-        out[mask] = (v - mean) / std
+    out[mask] = (v - mean) / std
     return out, mean, std
 
 
@@ -297,43 +301,53 @@ def gradients(
 def luminance_interaction(
     camera: Camera, gu: np.ndarray, gv: np.ndarray, inv_depth: np.ndarray | float
 ) -> np.ndarray:
-    """Interaction matrix ``L_I = -∇I^T L_x`` (Eq. 2.24), ``(N, 6)`` float32, columns vx..wz.
+    """Interaction matrix ``L_I = -∇I^T L_x`` (Eq. 2.24) transposed: ``(6, C N)`` float32, row ``j``
+    the derivative of every pixel along twist component ``j`` (vx..wz), channel after channel.
 
-    ``gu, gv`` are pixel gradients; ``inv_depth`` is ``1/Z`` per pixel (array) or a constant.
+    ``gu, gv`` are pixel gradients, ``(H, W)`` or ``(C, H, W)`` (channels of one image, sharing its
+    geometry); ``inv_depth`` is ``1/Z`` per pixel ``(H, W)`` or a constant. Single precision, the
+    geometry's six columns factored: ``L_I = fx I_u a + fy I_v b`` with ``a, b`` per pixel.
     """
     x, y = camera.normalized_grid
-    Ix = gu.astype(np.float64) * camera.fx
-    Iy = gv.astype(np.float64) * camera.fy
     iz = np.broadcast_to(np.asarray(inv_depth, dtype=np.float64), x.shape)
-    L = np.empty(x.shape + (6,), dtype=np.float64)
-    L[..., 0] = Ix * iz
-    L[..., 1] = Iy * iz
-    L[..., 2] = -(x * Ix + y * Iy) * iz
-    L[..., 3] = -Ix * x * y - Iy * (1.0 + y * y)
-    L[..., 4] = Ix * (1.0 + x * x) + Iy * x * y
-    L[..., 5] = -Ix * y + Iy * x
-    return L.reshape(-1, 6).astype(np.float32)
+    # (a, b) of columns vx..wz; vx has no b, vy no a
+    a = np.stack([iz, -x * iz, -x * y, 1.0 + x * x, -y]).reshape(5, -1).astype(np.float32)
+    b = np.stack([iz, -y * iz, -(1.0 + y * y), x * y, x]).reshape(5, -1).astype(np.float32)
+    n = x.size
+    Iu = np.multiply(np.asarray(gu, np.float32).reshape(-1, n), np.float32(camera.fx))
+    Iv = np.multiply(np.asarray(gv, np.float32).reshape(-1, n), np.float32(camera.fy))
+    LT = np.empty((6,) + Iu.shape, np.float32)
+    np.multiply(Iu, a[0], out=LT[0])
+    np.multiply(Iv, b[0], out=LT[1])
+    tmp = np.empty_like(Iu)
+    for j in range(2, 6):
+        np.multiply(Iu, a[j - 1], out=LT[j])
+        LT[j] += np.multiply(Iv, b[j - 1], out=tmp)
+    return LT.reshape(6, -1)
 
 
-def zn_interaction(L_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: float) -> np.ndarray:
-    """Exact interaction matrix of the ZN feature from that of the luminance.
+def zn_interaction(LT_I: np.ndarray, s_zn: np.ndarray, mask: np.ndarray, std: float) -> np.ndarray:
+    """Exact interaction matrix of the ZN feature from that of the luminance, both transposed
+    ``(6, N)`` float32 (:func:`luminance_interaction`), rows zero off ``mask`` (overwrites ``LT_I``).
 
     With ``Ĩ = (I - μ) / σ``: ``dĨ = (dI - dμ - Ĩ dσ) / σ``, ``dμ = mean(dI)``, ``dσ = mean(Ĩ dI)``
-    over the valid pixels, so ``L_Ĩ = (L_I - mean(L_I) - Ĩ mean(Ĩ L_I)) / σ``.
+    over the valid pixels, so ``L_Ĩ = (L_I - mean(L_I) - Ĩ mean(Ĩ L_I)) / σ``: the two means in
+    double precision, the rows in single.
     """
     if std <= 1e-9:
-        return np.zeros_like(L_I)
+        return np.zeros_like(LT_I)
     w = mask.astype(np.float64)
     n = float(w.sum())
-    L = L_I.astype(np.float64)  # every row in double, the masked ones zeroed at the end (no gather)
-    mean_L = w @ L / n  # the means over the valid rows as two products (BLAS)
-    mean_sL = (w * s_zn) @ L / n
-    L -= mean_L
-    L -= np.multiply.outer(s_zn, mean_sL)
-    L /= std
-    out = L.astype(np.float32)
-    out[~mask] = 0.0
-    return out
+    weights = np.stack([w, w * s_zn], axis=1)  # the two means of each row as one product (BLAS)
+    scale = np.where(mask, np.float32(1.0 / std), np.float32(0.0)).astype(np.float32)
+    s = np.asarray(s_zn, np.float32)
+    tmp = np.empty(s.shape, np.float32)
+    for row in LT_I:
+        mean_L, mean_sL = row.astype(np.float64) @ weights / n
+        row -= np.float32(mean_L)
+        row -= np.multiply(s, np.float32(mean_sL), out=tmp)
+        row *= scale
+    return LT_I
 
 
 class ImageMapping(Protocol):

@@ -39,7 +39,8 @@ class PlanParams:
         domain_reuse_m: a pair re-uses a domain evaluated within this distance [m] (0: only within δ,
             closer than the probes can tell apart).
         early_exit: planning tasks fail once their error exceeds EARLY_EXIT_RATIO × the start's, or
-            (a pyramid) their finest level settled (SETTLE_IMAGES, planning.stage).
+            (a pyramid) their finest level settled (SETTLE_IMAGES) or their true error stopped falling
+            (PROGRESS_IMAGES, planning.stage).
         edge_cache: ``servonav plan`` keeps judged edges beside the memory (edges.EdgeStore).
         domain_search: the planner's d_min: "bisect" (steps 1, 2, 4, … then bisection) or "sweep"
             (δ, 2δ, … as the thesis), directions in lock-step (convergence_domain.domain_min).

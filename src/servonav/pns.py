@@ -47,7 +47,15 @@ from .planning.convergence_domain import DomainResult
 from .planning.edges import EdgeStore
 from .planning.navigability import ServoNavigability
 from .planning.routes import Route, RoutePlan, network_routes, plan_routes
-from .planning.stage import EARLY_EXIT_RATIO, SETTLE_IMAGES, Planner, PlanResult, pair_domain
+from .planning.stage import (
+    EARLY_EXIT_RATIO,
+    PROGRESS_IMAGES,
+    PYRAMID_RULES,
+    SETTLE_IMAGES,
+    Planner,
+    PlanResult,
+    pair_domain,
+)
 from .planning.virtual_memory import build_memory
 from .sensors.plane_camera import CameraSensor
 from .worlds.factory import make_robot, make_world
@@ -99,20 +107,24 @@ def mission_access(mission, switching: str | None = None) -> MemoryAccess:
 
 
 def pns_plugins(mission, settings=None, config: str = "virtual",
-                planning: bool = False, settle: bool = True) -> tuple[CameraSensor, ServoNavigability]:
+                planning: bool = False, rules: tuple[str, ...] = PYRAMID_RULES
+                ) -> tuple[CameraSensor, ServoNavigability]:
     """``(sensor, checker)`` of PNS for a mission: camera over the planar textured scene, ZN servo.
 
     ``config="hybrid"`` gives a checker whose robot is in the simulated world (``[world]``);
     ``"real"`` also takes the desired measurements in the world (thesis Eq. 6.1: the world's view at
     the pose). ``[planning] false_convergence`` sets the checker's rule; ``planning=True`` (the
     planner's checkers, not ``servonav domain``'s) also applies ``[planning] early_exit``, on a
-    pyramid with the settled rule (:data:`~.planning.stage.SETTLE_IMAGES`; ``settle=False``: an
-    ablation, bench_defaults).
+    pyramid with the ``rules`` of :data:`~.planning.stage.PYRAMID_RULES` it names: ``"settled"``
+    (:data:`~.planning.stage.SETTLE_IMAGES`) and ``"progress"`` (:data:`~.planning.stage.PROGRESS_IMAGES`);
+    fewer: an ablation, bench_defaults.
     """
     settings = settings or mission.settings
     fc = mission.planning.false_convergence
     give_up = EARLY_EXIT_RATIO if planning and mission.planning.early_exit else 0.0
-    early = dict(false_convergence=fc, give_up_ratio=give_up, settle_images=SETTLE_IMAGES if settle else 0)
+    early = dict(false_convergence=fc, give_up_ratio=give_up,
+                 settle_images=SETTLE_IMAGES if "settled" in rules else 0,
+                 progress_images=PROGRESS_IMAGES if "progress" in rules else 0)
     sensor = CameraSensor(mission.scene, mission.camera)
     if config in ("hybrid", "real"):
         world = mission_world(mission)
@@ -123,11 +135,13 @@ def pns_plugins(mission, settings=None, config: str = "virtual",
     return sensor, ServoNavigability(sensor, settings, **early)
 
 
-def estimate_plugins(mission, settle: bool = True) -> tuple[ServoNavigability, ServoNavigability]:
+def estimate_plugins(
+    mission, rules: tuple[str, ...] = PYRAMID_RULES
+) -> tuple[ServoNavigability, ServoNavigability]:
     """The hybrid and virtual checkers at 2 DoF (vx, vy) of ``domain = "estimated"``."""
     st2 = dataclasses.replace(mission.settings, dof=dof_indices(2))
-    return (pns_plugins(mission, st2, "hybrid", planning=True, settle=settle)[1],
-            pns_plugins(mission, st2, "virtual", planning=True, settle=settle)[1])
+    return (pns_plugins(mission, st2, "hybrid", planning=True, rules=rules)[1],
+            pns_plugins(mission, st2, "virtual", planning=True, rules=rules)[1])
 
 
 def verdict_digest(mission) -> str:
@@ -152,12 +166,13 @@ def mission_routes(mission) -> list[Route]:
     return network_routes(mission.raw.routes, mission.raw.depot, len(mission.goals))
 
 
-def _planner(mission, progress=None, cache_dir=None, settle: bool = True) -> tuple[Planner, EdgeStore | None]:
+def _planner(mission, progress=None, cache_dir=None, rules: tuple[str, ...] = PYRAMID_RULES
+             ) -> tuple[Planner, EdgeStore | None]:
     p = mission.planning.to_params()
-    sensor, checker = pns_plugins(mission, planning=True, settle=settle)
-    domain_checker = (pns_plugins(mission, config="hybrid", planning=True, settle=settle)[1]
+    sensor, checker = pns_plugins(mission, planning=True, rules=rules)
+    domain_checker = (pns_plugins(mission, config="hybrid", planning=True, rules=rules)[1]
                       if p.domain == "hybrid" else None)
-    estimate = estimate_plugins(mission, settle) if p.domain == "estimated" else None
+    estimate = estimate_plugins(mission, rules) if p.domain == "estimated" else None
     store = None if cache_dir is None else EdgeStore(cache_dir, verdict_digest(mission))
     return Planner(sensor, checker, p, domain_checker, progress, estimate, store), store
 
@@ -180,18 +195,18 @@ def mission_domain(mission, config: str = "virtual", settings=None, done=None) -
         return pair_domain(checker, mission.goals[0], mission.goals[1], p, config, settings.dof, done)
 
 
-def plan_mission(mission, progress=None, cache_dir=None, settle: bool = True
+def plan_mission(mission, progress=None, cache_dir=None, rules: tuple[str, ...] = PYRAMID_RULES
                  ) -> tuple[PlanResult, SensoryMemory | None]:
     """Plan a PNS mission: ``(PlanResult, SensoryMemory)`` (memory None when planning failed).
 
     ``cache_dir``: folder of the persistent edge cache (:class:`~.planning.edges.EdgeStore`; None:
-    none); ``settle=False``: without the early exit's settled rule (an ablation, :func:`pns_plugins`).
+    none); ``rules``: the early exit's rules on a pyramid (fewer: an ablation, :func:`pns_plugins`).
     Raises :class:`~servonav.mission.MissionError` when the settings make planning impossible.
     """
     _distinct_legs(mission, [(i, i + 1) for i in range(len(mission.goals) - 1)],
                    lambda a, b: "same position as the previous goal")
     with in_file(mission):
-        planner, _ = _planner(mission, progress, cache_dir, settle)
+        planner, _ = _planner(mission, progress, cache_dir, rules)
         res = planner.plan(mission.goals)
     res.mission = str(mission.path.resolve())
     res.extra["false_convergence"] = planner.params.false_convergence

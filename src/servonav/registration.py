@@ -501,9 +501,13 @@ def _box_statistics(A: _Spectra, B: _Spectra, pad: tuple[int, int]) -> tuple[np.
         rows = np.take(integral, r1, axis=1) - np.take(integral, r0, axis=1)
         return np.take(rows, c1, axis=2) - np.take(rows, c0, axis=2)
 
-    (r0, r1), (c0, c1) = _overlap(h, pad[0], 1), _overlap(w, pad[1], 1)
-    n = np.multiply.outer((r1 - r0).astype(np.float64), (c1 - c0).astype(np.float64))
-    (sa, saa), (sb, sbb) = box(A.integrals(), -1), box(B.integrals(), 1)
+    hit = A._more.get(("box", pad))  # the reference's half, kept with its spectra (a domain's probes)
+    if hit is None:
+        (r0, r1), (c0, c1) = _overlap(h, pad[0], 1), _overlap(w, pad[1], 1)
+        n = np.multiply.outer((r1 - r0).astype(np.float64), (c1 - c0).astype(np.float64))
+        hit = A._more[("box", pad)] = (n, *box(A.integrals(), -1))
+    n, sa, saa = hit
+    sb, sbb = box(B.integrals(), 1)
     return n, sa, sb, saa, sbb
 
 

@@ -241,6 +241,9 @@ class ServoSettings:
     # in settle_images images (:class:`Settled`; 0: off). The field servo's finest level converges in
     # a few images or not at all (a 6-DoF probe beyond the domain wandered 350 images at a flat cost).
     settle_images: int = 0
+    # With it too: fail once the true position error has not fallen 1 % below its least in
+    # progress_images images in a row, on any level (:class:`NoProgress`; 0: off).
+    progress_images: int = 0
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "dof", _dof_tuple(self.dof))
@@ -417,15 +420,17 @@ def _level_target(settings: ServoSettings, camera: Camera, image: np.ndarray, ma
         inv_z, depth = 1.0 / z, z
     chans, pmask = channels(spec, pre, pmask)
     grads = [gradients(ch, pmask) for ch in chans]
-    L = np.concatenate([luminance_interaction(camera, gu, gv, inv_z) for gu, gv, _ in grads])
+    gu, gv = np.stack([g[0] for g in grads]), np.stack([g[1] for g in grads])
+    LT = luminance_interaction(camera, gu, gv, inv_z)
     support = np.tile((grads[0][2] & pmask).reshape(-1), len(chans))
     flat = chans.reshape(-1)
     if spec.normalized:
         s, _, std = normalize(flat, support)
-        L = zn_interaction(L, s, support, std)
+        LT = zn_interaction(LT, s, support, std)
     else:
         s = np.where(support, flat, 0.0).astype(np.float32)
-    L[~support] = 0.0
+        LT[:, ~support] = 0.0
+    L = LT.T  # (N, 6), each column contiguous
     pose = None if wMc is None else matrix_to_pose(wMc)
     return Target(s, support, L, spec, full_image, pose, mapping, (), depth, full_camera)
 
@@ -867,6 +872,8 @@ class TaskState:
     least_d: float = np.inf
     fine_best: float | None = None
     fine_since: int = 0
+    near: float = np.inf  # NoProgress: the least true position error, and the images since
+    near_since: int = 0
 
     @classmethod
     def start(cls, robot: Robot, ladder: CoarseToFine, res: ServoResult, odometry: bool) -> TaskState:
@@ -994,6 +1001,18 @@ class EarlyExit:
 SETTLE_FRACTION = 0.01  # Settled: the least fall of the finest level's best cost that counts [fraction]
 
 
+def _stalled(s: TaskState, value: float, least: str, since: str, fraction: float) -> int:
+    """Images in a row in which ``value`` has not fallen ``fraction`` below its least so far (kept in
+    the state's ``least`` and ``since`` fields): 0 where it just did."""
+    best = getattr(s, least)
+    if best is None or value < best * (1.0 - fraction):
+        setattr(s, least, value)
+        setattr(s, since, 0)
+        return 0
+    setattr(s, since, getattr(s, since) + 1)
+    return getattr(s, since)
+
+
 @dataclass(frozen=True)
 class Settled:
     """Planning's early exit on a pyramid (``settle_images``, beyond the thesis): on the finest level
@@ -1004,16 +1023,30 @@ class Settled:
     fraction: float = SETTLE_FRACTION
 
     def check(self, s: TaskState) -> Verdict | None:
-        if not s.finest_image:
-            return None
-        if s.fine_best is None or s.cost < s.fine_best * (1.0 - self.fraction):
-            s.fine_best, s.fine_since = s.cost, 0
-            return None
-        s.fine_since += 1
-        if s.fine_since >= self.images:
+        if s.finest_image and _stalled(s, s.cost, "fine_best", "fine_since", self.fraction) >= self.images:
             return Outcome.DIVERGED, (f"settled {s.dpos:.3g} m from the goal: the finest level's cost "
                                       f"fell less than {self.fraction:.0%} in {self.images} images "
                                       "(planning.early_exit)")
+        return None
+
+
+@dataclass(frozen=True)
+class NoProgress:
+    """Planning's early exit on a pyramid (``progress_images``, with :class:`Settled`, beyond the
+    thesis): the true position error has not fallen ``fraction`` below its least in ``images`` images
+    in a row, on whichever level: the task is not getting nearer its goal. The field servo's probes
+    that converge get nearer at nearly every image (bench_defaults' missions and the NAIP ones: at
+    most 2 images in a row without); the ones that do not crawl tens of images on the coarse levels
+    to a false convergence."""
+
+    images: int
+    fraction: float = SETTLE_FRACTION
+
+    def check(self, s: TaskState) -> Verdict | None:
+        if _stalled(s, s.dpos, "near", "near_since", self.fraction) >= self.images:
+            return Outcome.DIVERGED, (f"no progress: {s.dpos:.3g} m from the goal, the true position "
+                                      f"error not {self.fraction:.0%} below its least ({s.near:.3g} m) "
+                                      f"in {self.images} images (planning.early_exit)")
         return None
 
 
@@ -1169,6 +1202,8 @@ class TaskParts:
                 criteria += (EarlyExit(st.give_up_ratio, st.eps_d),)
             if st.settle_images > 0:
                 criteria += (Settled(st.settle_images),)
+            if st.progress_images > 0:
+                criteria += (NoProgress(st.progress_images),)
             if st.false_convergence:
                 criteria += (FalseConvergence(st.eps_v, st.false_convergence_margin, st.dt),)
             criteria += (Stall(st.stall, st.eps_d, st.dt),)

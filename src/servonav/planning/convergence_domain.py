@@ -20,8 +20,10 @@ renders the model; in the hybrid one it is a robot in the world (see :mod:`.navi
 
 from __future__ import annotations
 
+import math
 import time
 import weakref
+from collections import OrderedDict
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -192,7 +194,10 @@ def convergence_domain(
     d_min with about 2 log2(d_min / δ) steps instead of d_min / δ. ``prior`` (bisect only, metres): a
     d_min expected near this one (the planner's: the same pair's 2-DoF domain, thesis Eq. 7.1), from
     which the search brackets d_min (:func:`_gallop`): under the same assumption the same d_min, in a
-    few steps where the two are close.
+    few steps where the two are close; ``inf``: a d_min expected near the cap (a servo with the
+    bootstrap, whose basin is its registration's: a fraction of the view), bracketed from the cap
+    down (:func:`_halving`): under the assumption the same d_min, in log2(cap / d_min) steps up to
+    the bisection instead of log2(d_min / δ).
     """
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
@@ -204,9 +209,11 @@ def convergence_domain(
     center, dirs = np.asarray(center_wMc, float), np.asarray(directions, float)
     try:
         if until_min:
-            steps = None if prior is None or prior <= 0 else int(round(prior / delta))
+            steps = (None if prior is None or prior <= 0 else int(max_steps) if math.isinf(prior)
+                     else int(round(prior / delta)))
             ext, tasks, iters, capped, reasons = _lock_step(checker, pool, center, dirs, float(delta),
-                                                            int(max_steps), search, done, steps)
+                                                            int(max_steps), search, done, steps,
+                                                            top_down=prior is not None and math.isinf(prior))
         else:
             items = [(center, np.asarray(d, float), float(delta), int(max_steps)) for d in directions]
             out = pool.map(_sweep, items, done, on=checker)
@@ -229,16 +236,30 @@ def domain_min(checker: NavigabilityChecker, center_wMc: np.ndarray, directions:
 
 
 _CENTRE_TARGETS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_SHARED_TARGETS: OrderedDict = OrderedDict()  # checker.target_key(centre) -> target, the last few
+SHARED_TARGETS = 2
 
 
 def centre_target(checker: NavigabilityChecker, center: np.ndarray):
     """``checker.target(center)``, kept in this process for the checker's last centre: every task of a
     lock-step search servoes to it, and a worker process builds it (and what its tasks add to it: the
-    coarse levels' laws, the registration's reference spectra) once, not once per task."""
+    coarse levels' laws, the registration's reference spectra) once, not once per task. A checker
+    with a ``target_key(center)`` shares it with the others of that key (the planner's 2-DoF
+    estimates and its own checker, whose targets at one centre are one)."""
     key = pose_key(center)
     hit = _CENTRE_TARGETS.get(checker)
     if hit is None or hit[0] != key:
-        hit = _CENTRE_TARGETS[checker] = (key, checker.target(center))
+        shared = getattr(checker, "target_key", None)
+        if shared is None:
+            target = checker.target(center)
+        else:
+            k = shared(center)
+            target = _SHARED_TARGETS.get(k)
+            if target is None:
+                target = _SHARED_TARGETS[k] = checker.target(center)
+                while len(_SHARED_TARGETS) > SHARED_TARGETS:
+                    _SHARED_TARGETS.popitem(last=False)
+        hit = _CENTRE_TARGETS[checker] = (key, target)
     return hit[1]
 
 
@@ -274,16 +295,30 @@ def _gallop(probe: Callable[[int], list], prior: int, max_steps: int) -> tuple[i
         gap *= 2
 
 
+def _halving(probe: Callable[[int], list], max_steps: int) -> tuple[int, int | None, list | None]:
+    """The bisection's bracket from the cap down: probe ``max_steps``, then halve the step until every
+    direction converges. ``(lo, hi, fail)`` as :func:`_gallop`'s."""
+    k, hi, fail = max_steps, None, None
+    while k >= 1:
+        out = probe(k)
+        if all(o[0] for o in out):
+            return k, hi, fail
+        hi, fail, k = k, out, k // 2
+    return 0, hi, fail
+
+
 # a direction a bisection's step did not run (another failed first there): it converged one step below
 NOT_RUN = (True, 0, "not run (the step stopped at another direction's failure)")
 
 
 def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.ndarray, delta: float,
                max_steps: int, search: str, done: Callable[[int], None] | None = None,
-               prior: int | None = None) -> tuple[list[float], int, int, list[bool], list[str]]:
+               prior: int | None = None, top_down: bool = False
+               ) -> tuple[list[float], int, int, list[bool], list[str]]:
     """The lock-step search of :func:`convergence_domain` (``until_min``): ``(extents, tasks,
     iterations, capped, reasons)``. ``prior`` (bisect only): a step near the expected d_min, which
-    brackets it instead of the doubling from step 1 (:func:`_gallop`)."""
+    brackets it instead of the doubling from step 1 (:func:`_gallop`); ``top_down``: the prior is the
+    cap, bracketed by halving (:func:`_halving`)."""
     centre_target(checker, center)  # built before the workers fork, which inherit it
     ext = [0.0] * len(dirs)
     capped, reasons = [True] * len(dirs), ["cap (max_extent_steps)"] * len(dirs)
@@ -321,7 +356,9 @@ def _lock_step(checker: NavigabilityChecker, pool, center: np.ndarray, dirs: np.
         return out
 
     lo, hi, fail = 0, None, None  # all converged at lo; some direction failed at hi
-    if search == "bisect" and prior is not None and 1 <= prior <= max_steps:
+    if search == "bisect" and top_down:
+        lo, hi, fail = _halving(probe, max_steps)
+    elif search == "bisect" and prior is not None and 1 <= prior <= max_steps:
         lo, hi, fail = _gallop(probe, prior, max_steps)
     else:
         if search == "sweep":

@@ -10,6 +10,7 @@ from a robot factory (hybrid configuration: a robot in the simulated world).
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 from collections.abc import Callable
 from typing import Any
 
@@ -18,9 +19,10 @@ import numpy as np
 from ..control import SingularTask
 from ..outcome import Outcome
 from ..registration import bootstrap_gate
-from ..servo import ServoSettings, hop_settings, positioning_task
+from ..servo import ServoSettings, coarsest_side, hop_settings, positioning_task
 from ..worlds.kinematic import KinematicRobot
 from .interfaces import SensorModel, Verdict
+from .virtual_memory import pose_key
 
 
 class ServoNavigability:
@@ -36,7 +38,8 @@ class ServoNavigability:
     (ε_d, ε_o, ε_t). ``give_up_ratio`` (``[planning] early_exit``): a task fails as soon as its
     position error exceeds that multiple of its starting error (0: off); ``settle_images`` (with it,
     a pyramid's tasks): once its finest level's best cost has not fallen by 1 % in that many images
-    (0: off; :class:`~servonav.servo.Settled`).
+    (0: off; :class:`~servonav.servo.Settled`); ``progress_images`` (likewise): once its true position
+    error has not fallen 1 % below its least in that many images (:class:`~servonav.servo.NoProgress`).
     """
 
     def __init__(
@@ -47,10 +50,13 @@ class ServoNavigability:
         false_convergence: bool = True,
         give_up_ratio: float = 0.0,
         settle_images: int = 0,
+        progress_images: int = 0,
     ) -> None:
-        settle = int(settle_images) if give_up_ratio > 0 and settings.levels > 1 else 0
+        pyramid = give_up_ratio > 0 and settings.levels > 1
         settings = dataclasses.replace(settings, false_convergence=bool(false_convergence),
-                                       give_up_ratio=float(give_up_ratio), settle_images=settle)
+                                       give_up_ratio=float(give_up_ratio),
+                                       settle_images=int(settle_images) if pyramid else 0,
+                                       progress_images=int(progress_images) if pyramid else 0)
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     @property
@@ -68,6 +74,18 @@ class ServoNavigability:
         (4, 4, camera in the world)."""
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)
+
+    def target_key(self, wMc_b: np.ndarray) -> tuple:
+        """What :meth:`target` at ``wMc_b`` is made of: the sensor's measurement there (its bytes'
+        digest), the pose and the settings a target reads; checkers of one sensor model at other DoF
+        share it where their pyramids are one (:func:`~servonav.servo.coarsest_side`)."""
+        meas, mask = self.sensor.measure(wMc_b)
+        st = self.settings
+        digest = hashlib.blake2b(np.ascontiguousarray(meas, np.float32).tobytes()
+                                 + np.ascontiguousarray(mask).tobytes(), digest_size=16).digest()
+        return (type(self.sensor).__name__, repr(getattr(self.sensor, "camera", None)), digest,
+                pose_key(wMc_b), st.feature, st.levels, st.max_width, st.depth, st.constant_z,
+                coarsest_side(st.dof))
 
     def informative(self, wMc: np.ndarray, target=None) -> bool:
         """Whether the measurement at ``wMc`` can be servoed to at all (its interaction matrix is not

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import copy
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -55,6 +56,12 @@ EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails past this multipl
 # 1 % in this many images (ten times the coarse levels' level_patience; the field servo's probes that
 # converge improve it at every finest image, bench_defaults' 2-, 4- and 6-DoF missions) [images]
 SETTLE_IMAGES = 30
+# and once the true position error has not fallen 1 % below its least in this many images, on any level
+# (the probes that converge: at most 2 such images in a row, bench_defaults' and the NAIP missions;
+# the ones that do not crawl 30 to 80 images on the coarse levels to a false convergence) [images]
+PROGRESS_IMAGES = 15
+#: The early exit's rules on a pyramid (``plan_mission(rules=...)``: fewer, an ablation)
+PYRAMID_RULES = ("settled", "progress")
 BLOCKS = ("domain", "tessellation", "graph", "search", "memory", "navigability")
 
 
@@ -261,13 +268,15 @@ class Planner:
         if not isinstance(p.domain, str):
             return float(p.domain), None
         if p.domain != "estimated":
-            dom = self._pair_domain(self.domain_checker, wMa, wMb, p.domain)
+            prior = _first_prior(self.domain_checker)
+            dom = self._pair_domain(self.domain_checker, wMa, wMb, p.domain, prior)
             return self._ratio(dom)
         if self.estimate_checkers is None:
             raise PlanningError("planning.domain", '"estimated" needs the hybrid and virtual 2-DoF '
                                 "checkers (a [world] to evaluate the hybrid domain in)")
         # each domain brackets its d_min from the one before (bisect: the same d_min, fewer probes)
-        hybrid2 = self._pair_domain(self.estimate_checkers[0], wMa, wMb, "hybrid")
+        hybrid2 = self._pair_domain(self.estimate_checkers[0], wMa, wMb, "hybrid",
+                                    _first_prior(self.estimate_checkers[0]))
         virtual2 = self._pair_domain(self.estimate_checkers[1], wMa, wMb, "virtual", hybrid2.d_min)
         dom = copy.copy(self._pair_domain(self.checker, wMa, wMb, "virtual", virtual2.d_min))
         r = hybrid2.d_min / virtual2.d_min if virtual2.d_min > 0 else 0.0
@@ -461,6 +470,13 @@ class Planner:
 
 
 # -- the convergence domain of one goal pair ---------------------------------------------------------
+def _first_prior(checker: NavigabilityChecker) -> float | None:
+    """The prior of a pair's first domain (:func:`~.convergence_domain.convergence_domain`): ``inf``,
+    from the cap down, for a servo with the bootstrap (its basin is the registration's, a fraction of
+    the view; the field profile's cap is half the view); None, doubling from δ, otherwise."""
+    return math.inf if getattr(getattr(checker, "settings", None), "bootstrap", False) else None
+
+
 def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
                 config: str, dof: tuple[int, ...] | None = None,
                 done: Callable[[int], None] | None = None, pool: Any = None,
