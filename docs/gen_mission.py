@@ -180,8 +180,9 @@ def derived(th: profiles.Threshold) -> str:
 def field_default(section: Section, key: str, f) -> str:
     """What a key the file does not name gets under ``profile = "field"``."""
     at = (section.name, key)
-    if at in profiles.FIELD_METHOD:
-        return toml(profiles.FIELD_METHOD[at])
+    field = profiles.FIELD_METHOD | profiles.FIELD_RATE
+    if at in field:
+        return toml(field[at])
     if at in profiles.FIELD_THRESHOLDS:
         return derived(profiles.FIELD_THRESHOLDS[at])
     if at == ("planning", "max_extent_steps"):
