@@ -1,3 +1,5 @@
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -186,7 +188,8 @@ def test_a_pyramid_planning_task_that_settled_off_its_goal_fails_and_one_converg
 def test_a_pyramid_planning_task_that_stops_nearing_its_goal_fails_and_one_nearing_it_does_not():
     """Planning's progress rule (beyond the thesis): a true position error that does not fall 1 %
     below its least in 15 images, on any level, ends the task; one that falls, even slowly or after
-    a detour shorter than that, never does; only the planner's checkers of a pyramid get it."""
+    a detour shorter than that, never does; only the planner's checkers of a pyramid with the
+    bootstrap get it."""
     from types import SimpleNamespace
 
     from servonav.planning.navigability import ServoNavigability
@@ -206,10 +209,13 @@ def test_a_pyramid_planning_task_that_stops_nearing_its_goal_fails_and_one_neari
     detour = [0.1] + [0.12] * 14 + [0.09 * 0.95 ** k for k in range(40)]  # 14 images off, then nearer
     assert run(detour) is None
     assert run([0.1] + [0.12] * 15) is not None
-    pyramid = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4)
+    pyramid = ServoSettings.make(dof=2, feature=FeatureSpec("mind", 1.0), levels=4, bootstrap=True)
     sensor = SimpleNamespace()
     assert ServoNavigability(sensor, pyramid, give_up_ratio=1.25, progress_images=15
                              ).settings.progress_images == 15
+    unbooted = dataclasses.replace(pyramid, bootstrap=False)  # a pyramid alone may approach slowly
+    assert ServoNavigability(sensor, unbooted, give_up_ratio=1.25, progress_images=15
+                             ).settings.progress_images == 0
     assert ServoNavigability(sensor, pyramid, give_up_ratio=0.0, progress_images=15
                              ).settings.progress_images == 0
     single = ServoSettings.make(dof=2, feature=FeatureSpec("zn"))

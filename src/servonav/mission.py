@@ -465,8 +465,8 @@ class PlanningTable(_Strict):
     early_exit: bool = Field(
         _PLAN.early_exit, description="beyond the thesis: a planning task (edge or domain probe) fails as "
         "soon as its position error exceeds 1.25 times its starting error, or (a pyramid: servo.levels > 1) "
-        "once its finest level's best cost fell less than 1 % in 30 images or its true position error "
-        "did not fall 1 % below its least in 8; false = the thesis' criteria")
+        "once its finest level's best cost fell less than 1 % in 30 images or (with the bootstrap) its true "
+        "position error did not fall 1 % below its least in 8; false = the thesis' criteria")
     domain_reuse_m: NonNegative = Field(
         _PLAN.domain_reuse_m, description="beyond the thesis: a goal pair whose centre lies within this "
         "distance of a domain already evaluated re-uses its d_min (route networks); 0 = one domain per pair",

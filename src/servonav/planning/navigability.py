@@ -38,8 +38,12 @@ class ServoNavigability:
     (ε_d, ε_o, ε_t). ``give_up_ratio`` (``[planning] early_exit``): a task fails as soon as its
     position error exceeds that multiple of its starting error (0: off); ``settle_images`` (with it,
     a pyramid's tasks): once its finest level's best cost has not fallen by 1 % in that many images
-    (0: off; :class:`~servonav.servo.Settled`); ``progress_images`` (likewise): once its true position
-    error has not fallen 1 % below its least in that many images (:class:`~servonav.servo.NoProgress`).
+    (0: off; :class:`~servonav.servo.Settled`); ``progress_images`` (likewise, a pyramid with the
+    bootstrap): once its true position error has not fallen 1 % below its least in that many images
+    (:class:`~servonav.servo.NoProgress`). A probe that converges with the bootstrap starts within a
+    few pixels of its goal and nears it at almost every image; without it a pyramid's coarse levels
+    may approach for longer (bench_defaults' pyramid ZN at 6 DoF: d_min 38 mm without the rule, 30 mm
+    with it at 8 images), so there the rule is off.
     """
 
     def __init__(
@@ -56,7 +60,8 @@ class ServoNavigability:
         settings = dataclasses.replace(settings, false_convergence=bool(false_convergence),
                                        give_up_ratio=float(give_up_ratio),
                                        settle_images=int(settle_images) if pyramid else 0,
-                                       progress_images=int(progress_images) if pyramid else 0)
+                                       progress_images=(int(progress_images) if pyramid and settings.bootstrap
+                                                        else 0))
         self.sensor, self.settings, self.robot_factory = sensor, settings, robot_factory
 
     @property

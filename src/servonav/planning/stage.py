@@ -56,10 +56,10 @@ EARLY_EXIT_RATIO = 1.25  # [planning] early_exit: a task fails past this multipl
 # 1 % in this many images (ten times the coarse levels' level_patience; the field servo's probes that
 # converge improve it at every finest image, bench_defaults' 2-, 4- and 6-DoF missions) [images]
 SETTLE_IMAGES = 30
-# and once the true position error has not fallen 1 % below its least in this many images, on any level
-# (the probes that converge: at most 2 such images in a row, bench_defaults' and the NAIP missions,
-# a quarter of this; the ones that do not crawl 30 to 80 images on the coarse levels to a false
-# convergence) [images]
+# and, with the bootstrap, once the true position error has not fallen 1 % below its least in this many
+# images, on any level (the probes that converge: at most 2 such images in a row, bench_defaults' and
+# the NAIP missions, a quarter of this; the ones that do not crawl 30 to 80 images on the coarse levels
+# to a false convergence; ServoNavigability) [images]
 PROGRESS_IMAGES = 8
 #: The early exit's rules on a pyramid (``plan_mission(rules=...)``: fewer, an ablation)
 PYRAMID_RULES = ("settled", "progress")
