@@ -256,6 +256,33 @@ def test_a_domain_expected_near_its_cap_is_bracketed_from_the_cap_down():
     assert capped.d_min == pytest.approx(0.05) and all(capped.capped) and capped.tasks == len(dirs)
 
 
+def test_a_bootstrap_servos_first_domain_is_expected_at_its_registrations_reach():
+    """The planner's first domain of a servo with the bootstrap is bracketed from the ground a shift of
+    1 − MIN_OVERLAP of the view's smaller side covers at the pair's height (its basin is the
+    registration's); from the cap down without a camera to say so; from δ up without the bootstrap."""
+    from types import SimpleNamespace
+
+    from servonav.camera import Camera
+    from servonav.planning.stage import _first_prior
+    from servonav.registration import MIN_OVERLAP
+
+    cam = Camera(160, 120, 150.0, 160.0, 80.0, 60.0)
+    a, b = nadir(-0.05, 0.0, 0.2), nadir(0.05, 0.0, 0.3)
+    booted = SimpleNamespace(settings=SimpleNamespace(bootstrap=True), sensor=SimpleNamespace(camera=cam))
+    reach = (1 - MIN_OVERLAP) * min(160 / 150.0, 120 / 160.0) * 0.25
+    assert _first_prior(booted, a, b) == pytest.approx(reach)
+    blind = SimpleNamespace(settings=SimpleNamespace(bootstrap=True), sensor=SimpleNamespace())
+    assert _first_prior(blind, a, b) == float("inf")
+    plain = SimpleNamespace(settings=SimpleNamespace(bootstrap=False), sensor=SimpleNamespace(camera=cam))
+    assert _first_prior(plain, a, b) is None
+    # a prior beyond the cap brackets from the cap down: the same d_min as a prior of inf
+    radii = np.array([0.25, 0.13, 0.3, 0.27, 0.2, 0.11, 0.3, 0.35])
+    dirs = lattice_directions(2)
+    runs = [domain_min(radial_checker(radii, dirs), nadir(0, 0, 1), dirs, 0.002, 70, search="bisect",
+                       prior=p) for p in (float("inf"), 0.2, 0.1)]
+    assert runs[0].tasks == runs[1].tasks and all(r.d_min == pytest.approx(0.11) for r in runs)
+
+
 def test_a_bisection_step_stops_at_its_first_failure_and_tries_that_direction_first():
     """A failing step of the bisection runs its directions in order until one fails (the verdict is
     known): the rest are not run, and the direction that failed goes first at the next step, so a

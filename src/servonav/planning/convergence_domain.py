@@ -20,7 +20,6 @@ renders the model; in the hybrid one it is a robot in the world (see :mod:`.navi
 
 from __future__ import annotations
 
-import math
 import time
 import weakref
 from collections import OrderedDict
@@ -194,10 +193,9 @@ def convergence_domain(
     d_min with about 2 log2(d_min / δ) steps instead of d_min / δ. ``prior`` (bisect only, metres): a
     d_min expected near this one (the planner's: the same pair's 2-DoF domain, thesis Eq. 7.1), from
     which the search brackets d_min (:func:`_gallop`): under the same assumption the same d_min, in a
-    few steps where the two are close; ``inf``: a d_min expected near the cap (a servo with the
-    bootstrap, whose basin is its registration's: a fraction of the view), bracketed from the cap
-    down (:func:`_halving`): under the assumption the same d_min, in log2(cap / d_min) steps up to
-    the bisection instead of log2(d_min / δ).
+    few steps where the two are close; at or beyond the cap (``inf``): a d_min expected near the cap,
+    bracketed from the cap down (:func:`_halving`): under the assumption the same d_min, in
+    log2(cap / d_min) steps up to the bisection instead of log2(d_min / δ).
     """
     if delta <= 0:
         raise ValueError(f"delta must be positive, got {delta}")
@@ -209,11 +207,12 @@ def convergence_domain(
     center, dirs = np.asarray(center_wMc, float), np.asarray(directions, float)
     try:
         if until_min:
-            steps = (None if prior is None or prior <= 0 else int(max_steps) if math.isinf(prior)
+            top_down = prior is not None and prior / delta >= max_steps
+            steps = (None if prior is None or prior <= 0 else int(max_steps) if top_down
                      else int(round(prior / delta)))
             ext, tasks, iters, capped, reasons = _lock_step(checker, pool, center, dirs, float(delta),
                                                             int(max_steps), search, done, steps,
-                                                            top_down=prior is not None and math.isinf(prior))
+                                                            top_down=top_down)
         else:
             items = [(center, np.asarray(d, float), float(delta), int(max_steps)) for d in directions]
             out = pool.map(_sweep, items, done, on=checker)

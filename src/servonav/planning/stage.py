@@ -33,6 +33,7 @@ import numpy as np
 from ..errors import InputError
 from ..geometry import interpolate_poses, matrix_to_pose, pose_to_matrix
 from ..plan_params import PlanParams
+from ..registration import MIN_OVERLAP
 from .astar import astar
 from .convergence_domain import (
     DomainResult,
@@ -269,7 +270,7 @@ class Planner:
         if not isinstance(p.domain, str):
             return float(p.domain), None
         if p.domain != "estimated":
-            prior = _first_prior(self.domain_checker)
+            prior = _first_prior(self.domain_checker, wMa, wMb)
             dom = self._pair_domain(self.domain_checker, wMa, wMb, p.domain, prior)
             return self._ratio(dom)
         if self.estimate_checkers is None:
@@ -277,7 +278,7 @@ class Planner:
                                 "checkers (a [world] to evaluate the hybrid domain in)")
         # each domain brackets its d_min from the one before (bisect: the same d_min, fewer probes)
         hybrid2 = self._pair_domain(self.estimate_checkers[0], wMa, wMb, "hybrid",
-                                    _first_prior(self.estimate_checkers[0]))
+                                    _first_prior(self.estimate_checkers[0], wMa, wMb))
         virtual2 = self._pair_domain(self.estimate_checkers[1], wMa, wMb, "virtual", hybrid2.d_min)
         dom = copy.copy(self._pair_domain(self.checker, wMa, wMb, "virtual", virtual2.d_min))
         r = hybrid2.d_min / virtual2.d_min if virtual2.d_min > 0 else 0.0
@@ -471,11 +472,19 @@ class Planner:
 
 
 # -- the convergence domain of one goal pair ---------------------------------------------------------
-def _first_prior(checker: NavigabilityChecker) -> float | None:
-    """The prior of a pair's first domain (:func:`~.convergence_domain.convergence_domain`): ``inf``,
-    from the cap down, for a servo with the bootstrap (its basin is the registration's, a fraction of
-    the view; the field profile's cap is half the view); None, doubling from δ, otherwise."""
-    return math.inf if getattr(getattr(checker, "settings", None), "bootstrap", False) else None
+def _first_prior(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray) -> float | None:
+    """The prior of a pair's first domain (:func:`~.convergence_domain.convergence_domain`, metres)
+    for a servo with the bootstrap, whose basin is its registration's: the ground a shift of
+    ``1 − MIN_OVERLAP`` of the view's smaller side covers at the pair's height (the farthest a
+    registration scores; the domain's d_min then a few steps away, bench_defaults), ``inf`` (from the
+    cap down) where the sensor has no camera; None, doubling from δ, without the bootstrap."""
+    if not getattr(getattr(checker, "settings", None), "bootstrap", False):
+        return None
+    cam = getattr(getattr(checker, "sensor", None), "camera", None)
+    height = 0.5 * float(wMa[2, 3] + wMb[2, 3])  # above the scene plane Z = 0
+    if cam is None or not height > 0:
+        return math.inf
+    return (1.0 - MIN_OVERLAP) * min(cam.width / cam.fx, cam.height / cam.fy) * height
 
 
 def pair_domain(checker: NavigabilityChecker, wMa: np.ndarray, wMb: np.ndarray, p: PlanParams,
