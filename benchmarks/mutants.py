@@ -116,11 +116,18 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
         "    if False:"),
     "planning: the domain's prior ignored": (
         "planning/convergence_domain.py",
-        '    if search == "bisect" and prior is not None and 1 <= prior <= max_steps:',
-        '    if search == "bisect" and prior is not None and 1 <= prior <= max_steps and False:'),
+        '    elif search == "bisect" and prior is not None and 1 <= prior <= max_steps:',
+        '    elif search == "bisect" and prior is not None and 1 <= prior <= max_steps and False:'),
     "planning: a settled probe never fails": (
-        "servo.py", "        if s.fine_since >= self.images:",
-        "        if s.fine_since >= 1000 * self.images:"),
+        "servo.py", '_stalled(s, s.cost, "fine_best", "fine_since", self.fraction) >= self.images:',
+        '_stalled(s, s.cost, "fine_best", "fine_since", self.fraction) >= 1000 * self.images:'),
+    "planning: a probe that stops nearing its goal never fails": (
+        "servo.py", '_stalled(s, s.dpos, "near", "near_since", self.fraction) >= self.images:',
+        '_stalled(s, s.dpos, "near", "near_since", self.fraction) >= 1000 * self.images:'),
+    "planning: a bootstrap servo's first domain from the cap down": (
+        "planning/stage.py",
+        "    return (1.0 - MIN_OVERLAP) * min(cam.width / cam.fx, cam.height / cam.fy) * height",
+        "    return math.inf"),
     "planning: A* heuristic inflated (not admissible)": (
         "planning/astar.py", "                heapq.heappush(heap, (nd + h(v, g), nd, v))",
         "                heapq.heappush(heap, (nd + 3 * h(v, g), nd, v))"),
