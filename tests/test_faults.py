@@ -155,3 +155,61 @@ def test_signals_at_random_moments_of_the_newer_surfaces(folder, name):
     out = folder / f"out-{name.replace(' ', '-')}"
     args = [a.format(out=out.name) for a in base] + ["--out", out.name]
     signals_then_rerun(args, folder, out, name, duration, outputs)
+
+
+@pytest.mark.parametrize("moment", ["created", "swapped", "old removed", "writing"])
+def test_a_signal_at_any_step_of_an_atomic_folder_leaves_no_temporary(tmp_path, monkeypatch, moment):
+    """SIGINT raised at a step of ``atomic_directory`` (the temporary just created, the folders just
+    swapped, the old one just removed, the block writing): the interruption still arrives (after the
+    step), the folder is the old one or the new one whole, and no temporary (``.tmp``, ``.old``) is
+    left, as a killed process's would be."""
+    import shutil
+    import tempfile
+
+    import servonav.io as sio
+
+    target = tmp_path / "memory"
+    with sio.atomic_directory(target) as d:
+        (d / "a").write_text("old")
+
+    def then_signal(fn):
+        def wrapped(*args, **kw):
+            out = fn(*args, **kw)
+            signal.raise_signal(signal.SIGINT)
+            return out
+        return wrapped
+
+    if moment == "created":
+        monkeypatch.setattr(tempfile, "mkdtemp", then_signal(tempfile.mkdtemp))
+    elif moment == "swapped":
+        monkeypatch.setattr(sio.os, "replace", then_signal(os.replace))
+    elif moment == "old removed":
+        monkeypatch.setattr(shutil, "rmtree", then_signal(shutil.rmtree))
+    with pytest.raises(KeyboardInterrupt):
+        with sio.atomic_directory(target) as d:
+            (d / "a").write_text("new")
+            if moment == "writing":
+                signal.raise_signal(signal.SIGINT)
+    monkeypatch.undo()
+    assert [p.name for p in tmp_path.iterdir()] == ["memory"]
+    assert (target / "a").read_text() == ("old" if moment in ("created", "writing") else "new")
+
+
+def test_a_signal_as_an_atomic_file_is_created_leaves_no_temporary(tmp_path, monkeypatch):
+    """The same for ``write_bytes_atomic``: SIGINT just after its temporary file is created."""
+    import tempfile
+
+    import servonav.io as sio
+
+    made = tempfile.mkstemp
+
+    def then_signal(*args, **kw):
+        out = made(*args, **kw)
+        signal.raise_signal(signal.SIGINT)
+        return out
+
+    monkeypatch.setattr(tempfile, "mkstemp", then_signal)
+    with pytest.raises(KeyboardInterrupt):
+        sio.write_bytes_atomic(tmp_path / "plan.json", b"{}")
+    monkeypatch.undo()
+    assert list(tmp_path.iterdir()) == []

@@ -154,16 +154,22 @@ def write_bytes_atomic(path: str | Path, data: bytes) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     clean_stale(path)
-    fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent)
+    tmp = fd = None
     try:
+        with signals_held():  # a signal between the create and the assignment would leave it
+            fd, tmp = tempfile.mkstemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent)
         with os.fdopen(fd, "wb") as f:
+            fd = None  # the file owns it now
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         _as_umask_allows(Path(tmp), folder=False)
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if fd is not None:
+            os.close(fd)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
         raise
     return path
 
@@ -181,24 +187,29 @@ def atomic_directory(path: str | Path):
     A crash or kill inside the block leaves ``path`` untouched (old content, or absent), and the next
     write of ``path`` removes what the killed writer left. Concurrent writers of one ``path`` swap
     their folders under a lock on the parent folder, so the last complete one wins and none is half;
-    SIGINT/SIGTERM wait for the swap to finish.
+    SIGINT/SIGTERM wait for the temporary's creation, the swap and the old folder's removal, so a
+    signal leaves no temporary behind either.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     clean_stale(path)
-    tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent))
+    old = path.with_name(f"{_tmp_prefix(path.name)}old")
+    tmp = None
     try:
+        with signals_held():  # a signal between the create and the assignment would leave it
+            tmp = Path(tempfile.mkdtemp(prefix=_tmp_prefix(path.name), suffix=".tmp", dir=path.parent))
         _as_umask_allows(tmp, folder=True)
         yield tmp
-        old = path.with_name(f"{_tmp_prefix(path.name)}old")
-        with signals_held(), _folder_lock(path.parent):
+        with signals_held():  # the swap and the old folder's removal whole; a signal after them
             moved = False
-            if path.exists() or path.is_symlink():
-                os.replace(path, old)
-                moved = True
-            os.replace(tmp, path)
-        if moved:
-            shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)
+            with _folder_lock(path.parent):
+                if path.exists() or path.is_symlink():
+                    os.replace(path, old)
+                    moved = True
+                os.replace(tmp, path)
+            if moved:
+                shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)
     finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        with signals_held():  # the temporary's removal whole
+            if tmp is not None and tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
