@@ -302,6 +302,29 @@ def test_a_bisection_step_stops_at_its_first_failure_and_tries_that_direction_fi
     assert fast.tasks <= full_steps * len(dirs) + 8 * len(dirs)  # the failing steps: one task or two
 
 
+def test_checkers_of_one_rendered_model_share_their_centre_target_and_a_worlds_do_not(scene, camera):
+    """The planner's 2- and 4-DoF checkers of one model (their pyramids one) serve one centre target;
+    a checker whose desired images come from the world (the real configuration: a noisy view, never
+    the same twice) builds its own and draws nothing from the world for a key."""
+    from servonav.features import FeatureSpec
+    from servonav.planning.navigability import ServoNavigability
+    from servonav.sensors.plane_camera import CameraSensor
+    from servonav.servo import ServoSettings
+
+    st = {d: ServoSettings.make(dof=d, feature=FeatureSpec("mind", 1.0), levels=3) for d in (2, 4)}
+    model = CameraSensor(scene, camera)
+    two, four = ServoNavigability(model, st[2]), ServoNavigability(model, st[4])
+    centre = nadir(0.01, 0.0, 0.25)
+    assert two.target_key(centre) == four.target_key(centre) is not None
+    assert centre_target(two, centre) is centre_target(four, centre)
+    assert four.target_key(nadir(0.02, 0.0, 0.25)) != four.target_key(centre)
+    draws = []
+    world = CameraSensor(scene, camera, view=lambda wMc: draws.append(1) or model.measure(wMc))
+    real = ServoNavigability(world, st[4])
+    assert real.target_key(centre) is None and draws == []
+    assert centre_target(real, centre) is not centre_target(four, centre) and len(draws) == 1
+
+
 def test_a_lock_step_builds_its_centre_target_once_per_centre():
     checker = ReachChecker()
     built = []

@@ -243,19 +243,18 @@ def centre_target(checker: NavigabilityChecker, center: np.ndarray):
     """``checker.target(center)``, kept in this process for the checker's last centre: every task of a
     lock-step search servoes to it, and a worker process builds it (and what its tasks add to it: the
     coarse levels' laws, the registration's reference spectra) once, not once per task. A checker
-    with a ``target_key(center)`` shares it with the others of that key (the planner's 2-DoF
-    estimates and its own checker, whose targets at one centre are one)."""
+    with a ``target_key(center)`` (not None) shares it with the others of that key (the planner's
+    2-DoF estimates and its own checker, whose targets at one centre are one)."""
     key = pose_key(center)
     hit = _CENTRE_TARGETS.get(checker)
     if hit is None or hit[0] != key:
         shared = getattr(checker, "target_key", None)
-        if shared is None:
+        k = None if shared is None else shared(center)
+        target = None if k is None else _SHARED_TARGETS.get(k)
+        if target is None:
             target = checker.target(center)
-        else:
-            k = shared(center)
-            target = _SHARED_TARGETS.get(k)
-            if target is None:
-                target = _SHARED_TARGETS[k] = checker.target(center)
+            if k is not None:
+                _SHARED_TARGETS[k] = target
                 while len(_SHARED_TARGETS) > SHARED_TARGETS:
                     _SHARED_TARGETS.popitem(last=False)
         hit = _CENTRE_TARGETS[checker] = (key, target)

@@ -80,10 +80,14 @@ class ServoNavigability:
         meas, mask = self.sensor.measure(wMc_b)
         return self.sensor.target(self.settings, meas, mask, wMc_b)
 
-    def target_key(self, wMc_b: np.ndarray) -> tuple:
+    def target_key(self, wMc_b: np.ndarray) -> tuple | None:
         """What :meth:`target` at ``wMc_b`` is made of: the sensor's measurement there (its bytes'
         digest), the pose and the settings a target reads; checkers of one sensor model at other DoF
-        share it where their pyramids are one (:func:`~servonav.servo.coarsest_side`)."""
+        share it where their pyramids are one (:func:`~servonav.servo.coarsest_side`). None where the
+        sensor measures in the world (the real configuration's desired images): a noisy view is not
+        the same twice, and measuring it for a key would draw from the world's generator."""
+        if getattr(self.sensor, "view", None) is not None:
+            return None
         meas, mask = self.sensor.measure(wMc_b)
         st = self.settings
         digest = hashlib.blake2b(np.ascontiguousarray(meas, np.float32).tobytes()
