@@ -17,14 +17,16 @@
    rate keys (pyramid MIND, 4 levels, the finest at most 320 px wide, the bootstrap; its CFOG final
    registration, which acts only on the navigability criterion, every shift on the level at most
    160 px wide and its peak refined on the finest level, is timed as one call on the converged
-   image, cold, and counted in the whole task), twice: with the plan's hop (START, as the
-   navigation and the planner decide the bootstrap and its yaw and scale search from it) and with the
-   hop unknown (the bootstrap and its search always: a first element). Per size: iterations, ms per
-   iteration, the whole task (the median of TASK_RUNS runs, the servos' runs in turn; each
-   registration the median of CALL_RUNS cold calls), the interaction matrix (the target, made once
-   per element), the stages of one finest-level iteration (render, feature + error, solve), the
-   bootstrap (translation; with yaw and scale) and the final registration, and the frames per second
-   a navigation at that rate sustains.
+   image, cold, and counted in the whole task; its desired image's half is made with the target, as
+   the navigation makes an element's (servo.prepare_registrations, in the interaction matrix's
+   time), and the whole task is also given with that half made at the end), twice: with the plan's
+   hop (START, as the navigation and the planner decide the bootstrap and its yaw and scale search
+   from it) and with the hop unknown (the bootstrap and its search always: a first element). Per
+   size: iterations, ms per iteration, the whole task (the median of TASK_RUNS runs, the servos'
+   runs in turn; each registration the median of CALL_RUNS cold calls), the interaction matrix (the
+   target, made once per element), the stages of one finest-level iteration (render, feature +
+   error, solve), the bootstrap (translation; with yaw and scale) and the final registration, and
+   the frames per second a navigation at that rate sustains.
 """
 
 from __future__ import annotations
@@ -155,7 +157,7 @@ def field_settings(base: dict, start: np.ndarray, goal: np.ndarray, cam: Camera,
 def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
     """Part 3 of the module doc at one image size: the ZN row and the field rows."""
     from servonav.registration import clear_reference_cache
-    from servonav.servo import bootstrap_twist, final_registration_twist
+    from servonav.servo import bootstrap_twist, final_registration_twist, prepare_registrations
 
     f = 1740.0 * width / 640
     cam = Camera(width, height, f, f)
@@ -170,9 +172,9 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
     out = []
     img, mask = view(start)
     targets, made_ms = [], []
-    for _, _, st in runs:
+    for _, _, st in runs:  # as the navigation makes an element's target (memory_targets)
         t0 = time.perf_counter()
-        targets.append(make_target(st, cam, *view(goal), goal))
+        targets.append(prepare_registrations(make_target(st, cam, *view(goal), goal), st))
         made_ms.append(1e3 * (time.perf_counter() - t0))
     # each servo's task from the same start, TASK_RUNS times, the servos in turn (a machine whose speed
     # drifts: ZN and the field timed over the same seconds); each its median run
@@ -198,7 +200,7 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
                "bootstrap_run": bool(st.bootstrap), "bootstrap_similarity": bool(
                    st.bootstrap and st.bootstrap_similarity and 5 in st.dof)}
         row["finest_iteration_ms"] = row["render_ms"] + row["feature_ms"] + row["control_ms"]
-        if profile == "field":  # each registration cold (the target's spectra not kept)
+        if profile == "field":  # each registration cold (the process's spectra not kept)
             def cold(fn) -> float:
                 def call() -> None:
                     clear_reference_cache()
@@ -212,6 +214,10 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
             near = view(r.final_wMc if r.final_wMc is not None else goal)
             row["final_registration_ms"] = cold(
                 lambda t=target, s=st, n=near: final_registration_twist(t, n, s))
+            # the same target unprepared (a copy keeps none of it): the desired image's half at the end
+            bare = dataclasses.replace(target)
+            row["final_registration_unprepared_ms"] = cold(
+                lambda t=bare, s=st, n=near: final_registration_twist(t, n, s))
         row["frames_per_s"] = 1e3 / max(r.ms_per_iteration, 1e-9)
         out.append(row)
     zn = out[0]
@@ -219,6 +225,8 @@ def field_against_zn(width: int, height: int, repeats: int) -> list[dict]:
         fd["per_iteration_vs_zn"] = fd["ms_per_iteration"] / zn["ms_per_iteration"]
         fd["finest_iteration_vs_zn"] = fd["finest_iteration_ms"] / zn["finest_iteration_ms"]
         fd["task_vs_zn"] = (fd["task_s"] + 1e-3 * fd["final_registration_ms"]) / zn["task_s"]
+        fd["task_unprepared_vs_zn"] = (fd["task_s"] + 1e-3 * fd["final_registration_unprepared_ms"]
+                                       ) / zn["task_s"]
     return out
 
 
@@ -288,7 +296,7 @@ def profiles_table(repeats: int) -> None:
     print("## The field servo against plain ZN (Klimt, 6 DoF, start 5 cm and 2.9° off, one process)\n")
     print("| image | servo | finest level px | converged | iterations | ms/iteration | task s | interaction "
           "matrix ms | render ms | feature + error ms | solve ms | bootstrap ms (run) | yaw/scale "
-          "bootstrap ms | final registration ms | frames/s |")
+          "bootstrap ms | final registration ms (reference half made at the end) | frames/s |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     nan = float("nan")
@@ -300,14 +308,16 @@ def profiles_table(repeats: int) -> None:
                   f"{r['ms_per_iteration']:.2f} | {r['task_s']:.3f} | {r['target_ms']:.0f} | "
                   f"{r['render_ms']:.2f} | {r['feature_ms']:.2f} | {r['control_ms']:.2f} | "
                   f"{r.get('bootstrap_ms', nan):.0f}{run} | {r.get('similarity_bootstrap_ms', nan):.0f} | "
-                  f"{r.get('final_registration_ms', nan):.0f} | {r['frames_per_s']:.0f} |", flush=True)
+                  f"{r.get('final_registration_ms', nan):.0f} "
+                  f"({r.get('final_registration_unprepared_ms', nan):.0f}) | {r['frames_per_s']:.0f} |",
+                  flush=True)
     zn = {r["image"]: r for r in rows if r["who"] == "zn"}
     parts = [f"{r['image'].replace('x', '×')} {r['who']}: {r['ms_per_iteration']:.1f} ms per iteration "
              f"({r['per_iteration_vs_zn']:.2f}x ZN's {zn[r['image']]['ms_per_iteration']:.1f}; an iteration "
              f"on the finest level {r['finest_iteration_vs_zn']:.2f}x), whole task with the final "
              f"registration {r['task_vs_zn']:.2f}x ZN's ({r['iterations']} against "
-             f"{zn[r['image']]['iterations']} "
-             f"iterations)" for r in rows if r["profile"] == "field"]
+             f"{zn[r['image']]['iterations']} iterations; {r['task_unprepared_vs_zn']:.2f}x with the "
+             f"target's reference half made at the end)" for r in rows if r["profile"] == "field"]
     summary = "; ".join(parts)
     print(f"\n{summary}")
     save("bench_servo_profiles", rows, summary=summary + " (6 DoF, one process)",

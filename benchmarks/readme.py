@@ -142,14 +142,17 @@ def rate_table(doc: dict) -> list[str]:
     if not field:
         return []
     out = ["**At camera rate** (`bench_servo --profiles`: ViSP's Klimt scene, 6 DoF, one worker, one "
-           "start 5 cm and 2.9° off; the field servo's whole task counts its final registration):", "",
+           "start 5 cm and 2.9° off; the field servo's whole task counts its final registration, whose "
+           "desired image's half is made with the target, as the navigation does; in brackets, that half "
+           "made at the end):", "",
            "| image | servo | finest level | iterations | ms per iteration (vs ZN) | finest-level "
            "iteration vs ZN | whole task vs ZN | frames/s |", "|---|---|---|---|---|---|---|---|"]
     for r in [r for k in zn for r in (zn[k], *(f for f in field if f["image"] == k))]:
         z = zn[r["image"]]
         ratio = "" if r is z else f" ({r['per_iteration_vs_zn']:.2f}x)"
         fin = "1x" if r is z else f"{r['finest_iteration_vs_zn']:.2f}x"
-        task = "1x" if r is z else f"{r['task_vs_zn']:.2f}x"
+        task = "1x" if r is z else f"{r['task_vs_zn']:.2f}x" + (
+            f" ({r['task_unprepared_vs_zn']:.2f}x)" if "task_unprepared_vs_zn" in r else "")
         out.append(f"| {r['image'].replace('x', '×')} | {r['who']} | {r['finest_px']} px | "
                    f"{r['iterations']} | "
                    f"{r['ms_per_iteration']:.2f}{ratio} | {fin} | {task} | {r['frames_per_s']:.0f} |")

@@ -157,8 +157,18 @@ def test_signals_at_random_moments_of_the_newer_surfaces(folder, name):
     signals_then_rerun(args, folder, out, name, duration, outputs)
 
 
+@pytest.fixture
+def sigint_raises():
+    """SIGINT raises KeyboardInterrupt in this test, as in a plain Python process (a test runner's
+    worker may ignore it)."""
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 @pytest.mark.parametrize("moment", ["created", "swapped", "old removed", "writing"])
-def test_a_signal_at_any_step_of_an_atomic_folder_leaves_no_temporary(tmp_path, monkeypatch, moment):
+def test_a_signal_at_any_step_of_an_atomic_folder_leaves_no_temporary(tmp_path, monkeypatch, moment,
+                                                                       sigint_raises):
     """SIGINT raised at a step of ``atomic_directory`` (the temporary just created, the folders just
     swapped, the old one just removed, the block writing): the interruption still arrives (after the
     step), the folder is the old one or the new one whole, and no temporary (``.tmp``, ``.old``) is
@@ -195,7 +205,7 @@ def test_a_signal_at_any_step_of_an_atomic_folder_leaves_no_temporary(tmp_path, 
     assert (target / "a").read_text() == ("old" if moment in ("created", "writing") else "new")
 
 
-def test_a_signal_as_an_atomic_file_is_created_leaves_no_temporary(tmp_path, monkeypatch):
+def test_a_signal_as_an_atomic_file_is_created_leaves_no_temporary(tmp_path, monkeypatch, sigint_raises):
     """The same for ``write_bytes_atomic``: SIGINT just after its temporary file is created."""
     import tempfile
 

@@ -242,3 +242,43 @@ def test_a_refused_final_registration_at_the_goal_is_not_an_arrival(shipped_scen
     assert not out[False].completed and "registers" in out[False].reason, out[False].reason
     assert out[False].final_position_error > 10 * PX
     assert out[True].completed and out[True].final_position_error < 0.5 * PX, out[True].reason
+
+
+@pytest.mark.parametrize("max_width", [None, 160])
+def test_a_prepared_target_registers_as_an_unprepared_one_without_its_half(shipped_scene,
+                                                                           changed_shipped_world, max_width):
+    """prepare_registrations makes the desired image's half of the final registration with the target:
+    the decision is the unprepared target's to the bit, the registration derives nothing of the desired
+    image any more (the process cache stays empty), and a bootstrap of another feature still works."""
+    import dataclasses
+
+    from servonav import registration
+    from servonav.servo import bootstrap_twist, final_registration_twist, prepare_registrations
+
+    cam = Camera(320, 240, 300.0, 300.0)
+    goal = nadir(-0.15, -0.1, 0.25)
+    here = goal.copy()
+    here[:2, 3] += (7 * 0.25 / cam.fx, -3 * 0.25 / cam.fx)
+    st = ServoSettings.make(dof=2, feature=FeatureSpec("mind"), final_registration="cfog",
+                            max_width=max_width)
+    plain = make_target(st, cam, *render(shipped_scene, cam, goal), goal)
+    prepared = prepare_registrations(dataclasses.replace(plain), st)
+    frame = render(changed_shipped_world, cam, here)
+    registration.clear_reference_cache()
+    expected = final_registration_twist(plain, frame, st)
+    registration.clear_reference_cache()
+    got = final_registration_twist(prepared, frame, st)
+    assert not registration._REFERENCE_SPECTRA  # nothing of the desired image derived again
+    assert got[1] == expected[1] and np.array_equal(got[0], expected[0])
+    assert got[1]["shift_px"] == pytest.approx([-7, -3], abs=0.5)  # the camera moved 7 px right, 3 px up
+    boot = bootstrap_twist(prepared, frame, dataclasses.replace(st, bootstrap_psr=0.0, bootstrap_max=None))
+    assert boot[1] == bootstrap_twist(plain, frame, dataclasses.replace(st, bootstrap_psr=0.0,
+                                                                        bootstrap_max=None))[1]
+    # a navigation's targets come prepared
+    from servonav.navigation import memory_targets
+
+    mem = SensoryMemory([matrix_to_pose(goal)], [render(shipped_scene, cam, goal)[0]], camera_sensor(cam),
+                        feature_info(st.feature))
+    assert "_references" in memory_targets(mem, cam, st)(0).__dict__
+    bare = dataclasses.replace(st, final_registration="none")
+    assert "_references" not in memory_targets(mem, cam, bare)(0).__dict__

@@ -66,6 +66,7 @@ from .servo import (
     bootstrap_twist,
     hop_settings,
     positioning_task,
+    prepare_registrations,
     sensor_holds,
     without_tilt,
 )
@@ -339,7 +340,8 @@ def memory_targets(
     sensor: NavigationSensor | Camera,
     settings: ServoSettings,
 ) -> Callable[[int], ServoTarget]:
-    """Lazy, cached ``k -> target`` of memory element ``k`` (feature + interaction matrix), made by
+    """Lazy, cached ``k -> target`` of memory element ``k`` (feature + interaction matrix, and the
+    reference half of its final registration: :func:`~servonav.servo.prepare_registrations`), made by
     ``sensor`` from the element's measurement and pose (for a camera: the image with the plane depth
     at the memory pose, the pose it was rendered from)."""
     cache: dict[int, ServoTarget] = {}
@@ -348,7 +350,8 @@ def memory_targets(
     def get(k: int) -> ServoTarget:
         if k not in cache:
             meas = np.asarray(memory.measurements[k], dtype=np.float32)
-            cache[k] = sensor.target(settings, meas, np.isfinite(meas), pose_to_matrix(memory.poses[k]))
+            cache[k] = prepare_registrations(
+                sensor.target(settings, meas, np.isfinite(meas), pose_to_matrix(memory.poses[k])), settings)
             for old in [i for i in cache if i < k - 1]:  # keep memory use bounded on long missions
                 del cache[old]
         return cache[k]
@@ -557,7 +560,8 @@ class Route:
 
         def experience(k: int, j: int) -> ServoTarget:
             img = np.asarray(memory.experiences[k][j].image, dtype=np.float32)
-            return sensor.target(settings, img, np.isfinite(img), pose_to_matrix(memory.poses[k]))
+            return prepare_registrations(
+                sensor.target(settings, img, np.isfinite(img), pose_to_matrix(memory.poses[k])), settings)
 
         return cls(n, memory_targets(memory, sensor, settings), positions, spacing, focal, memory,
                    experience)

@@ -273,16 +273,86 @@ def _reference_spectra(spec: FeatureSpec, image: np.ndarray, dtype: type = SPECT
     return hit
 
 
+class Reference:
+    """A reference image and what a search derives from it alone, kept with it once
+    :meth:`prepare` has made it: its spectra for a feature and precision (with the statistics of
+    the overlaps a translation search reads of it) and its pyramid levels. A target holds one for
+    its desired image (``servo.prepare_registrations``), so its final registration never derives
+    that half; a feature it was not prepared for goes through the process cache, as a plain array
+    does (keyed by the image's bytes, :data:`REFERENCE_CACHE`)."""
+
+    def __init__(self, image: np.ndarray) -> None:
+        self.image = np.ascontiguousarray(image, dtype=np.float32)
+        self._spectra: dict[tuple, _Spectra] = {}
+        self._levels: dict[int, Reference] = {}
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.image.shape
+
+    def spectra(self, spec: FeatureSpec, dtype: type = SPECTRA_DTYPE) -> _Spectra:
+        """:func:`_spectra` of the image for ``spec`` at precision ``dtype``: the prepared one, else
+        the process cache's."""
+        hit = self._spectra.get((spec, np.dtype(dtype).str))
+        return _reference_spectra(spec, self.image, dtype) if hit is None else hit
+
+    def reduced(self, width: int) -> Reference:
+        """The image's first pyramid level at most ``width`` pixels wide (:func:`reduced`), itself a
+        kept reference (``self`` where the image is no wider)."""
+        if self.shape[1] <= width:
+            return self
+        hit = self._levels.get(width)
+        if hit is None:
+            hit = self._levels[width] = Reference(reduced(self.image, width))
+        return hit
+
+    def prepare(self, spec: FeatureSpec, search_width: int | None = None,
+                dtype: type = SPECTRA_DTYPE) -> None:
+        """Make and keep what a translation search of ``spec`` against this image reads of it
+        (:func:`feature_search`, or with ``search_width`` :func:`pyramid_search`): the spectra of
+        the level searched over every shift at its transform size and its overlaps' statistics, and
+        the finest level's channels and row sums for the local refine."""
+        coarse = self if search_width is None else self.reduced(search_width)
+        A = coarse._kept(spec, dtype)
+        if A.full:
+            A.channels_at(A.pad)
+            _reference_box(A, A.pad)
+        else:
+            A.channels_at((2 * A.shape[0], 2 * A.shape[1]))
+            A.stat_spectra()
+        if coarse is not self and (fine := self._kept(spec, dtype)).full:
+            fine.row_sums()
+
+    def _kept(self, spec: FeatureSpec, dtype: type) -> _Spectra:
+        key = (spec, np.dtype(dtype).str)
+        if key not in self._spectra:
+            self._spectra[key] = _spectra(spec, self.image, dtype)
+        return self._spectra[key]
+
+
+def _image(reference: np.ndarray | Reference) -> np.ndarray:
+    """The reference's image as an array."""
+    return reference.image if isinstance(reference, Reference) else np.asarray(reference)
+
+
+def _spectra_of(reference: np.ndarray | Reference, spec: FeatureSpec, dtype: type) -> _Spectra:
+    """The reference's spectra: the :class:`Reference`'s, or the process cache's."""
+    if isinstance(reference, Reference):
+        return reference.spectra(spec, dtype)
+    return _reference_spectra(spec, reference, dtype)
+
+
 def feature_search(
-    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, min_overlap: float = MIN_OVERLAP,
-    dtype: type = SPECTRA_DTYPE,
+    reference: np.ndarray | Reference, moving: np.ndarray, spec: FeatureSpec,
+    min_overlap: float = MIN_OVERLAP, dtype: type = SPECTRA_DTYPE,
 ) -> PhaseCorrelation:
     """Translation that maximises the correlation of the servo's own feature, over every shift.
 
     Parameters
     ----------
     reference, moving : (H, W) float arrays
-        Grey images of one shape (NaN = no data).
+        Grey images of one shape (NaN = no data); the reference may be a :class:`Reference`, which
+        keeps what the search derives from it alone.
     spec : FeatureSpec
         The servo's feature: the correlation is that of its channels (the grey level for ``zn``,
         the 8 channels of ``mind`` pooled), so the peak is the minimum of the servo's ZN cost
@@ -313,14 +383,15 @@ def feature_search(
     and bench_crossdate measure both on the NAIP series).
     Requiring ``min_overlap`` keeps small overlaps, whose correlation is noisy, from winning.
     """
-    reference, moving = np.asarray(reference), np.asarray(moving)
-    if reference.shape != moving.shape or reference.ndim != 2:
-        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    return _search(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype), min_overlap)
+    moving = np.asarray(moving)
+    shape = _image(reference).shape
+    if shape != moving.shape or len(shape) != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {shape} and {moving.shape}")
+    return _search(_spectra_of(reference, spec, dtype), _spectra(spec, moving, dtype), min_overlap)
 
 
 def pyramid_search(
-    reference: np.ndarray, moving: np.ndarray, spec: FeatureSpec, width: int,
+    reference: np.ndarray | Reference, moving: np.ndarray, spec: FeatureSpec, width: int,
     min_overlap: float = MIN_OVERLAP, dtype: type = SPECTRA_DTYPE,
 ) -> PhaseCorrelation:
     """:func:`feature_search` coarse to fine: every shift on the first Gaussian-pyramid level at most
@@ -330,43 +401,51 @@ def pyramid_search(
     full-resolution peak is the one the coarse level found, at the cost of a search on a level with
     ``4^k`` times fewer pixels and one descriptor of each image. ``psr``, ``peak``, ``here`` and
     ``spread`` are the coarse surface's. Images no wider than ``width``: :func:`feature_search`."""
-    reference, moving = np.asarray(reference, np.float32), np.asarray(moving, np.float32)
-    if reference.shape != moving.shape or reference.ndim != 2:
-        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
-    small = reduced(reference, width)
-    if small.shape == reference.shape:
+    if not isinstance(reference, Reference):
+        reference = np.asarray(reference, np.float32)
+    moving, shape = np.asarray(moving, np.float32), _image(reference).shape
+    if shape != moving.shape or len(shape) != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {shape} and {moving.shape}")
+    small = reference.reduced(width) if isinstance(reference, Reference) else reduced(reference, width)
+    if small.shape == shape:
         return feature_search(reference, moving, spec, min_overlap, dtype)
     coarse = feature_search(small, reduced(moving, width), spec, min_overlap, dtype)
-    k = 2.0 ** round(np.log2(reference.shape[1] / small.shape[1]))  # pyrDown: pixel i on 2 i
+    k = 2.0 ** round(np.log2(shape[1] / small.shape[1]))  # pyrDown: pixel i on 2 i
     guess = (coarse.shift[0] * k, coarse.shift[1] * k)
     if coarse.peak == 0.0 and coarse.psr == 0.0:  # no valid shift at the coarse level
         return coarse
-    shift = _refine(_reference_spectra(spec, reference, dtype), _spectra(spec, moving, dtype),
+    shift = _refine(_spectra_of(reference, spec, dtype), _spectra(spec, moving, dtype),
                     (int(round(guess[0])), int(round(guess[1]))), min_overlap, steps=int(k) + 2)
     return replace(coarse, shift=guess if shift is None else shift)
 
 
 def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float) -> float:
-    """ρ of :func:`_surface` at one integer ``shift = (du, dv)`` (``-inf`` where it is not valid):
-    the same statistics over the same overlap, summed directly (reference pixel ``p`` against moving
-    pixel ``p + shift``)."""
-    (h, w), (du, dv) = A.shape, shift
-    if abs(du) >= w or abs(dv) >= h:
-        return -np.inf
-    ra = (slice(max(0, -dv), min(h, h - dv)), slice(max(0, -du), min(w, w - du)))
-    rb = (slice(ra[0].start + dv, ra[0].stop + dv), slice(ra[1].start + du, ra[1].stop + du))
-    if A.full and B.full:  # box sums of the rows' running totals
-        n = float((ra[0].stop - ra[0].start) * (ra[1].stop - ra[1].start))
-        sa, saa = _box(A.row_sums(), ra)
-        sb, sbb = _box(B.row_sums(), rb)
-    else:
-        ma, mb = A.mask[ra], B.mask[rb]
-        n = float((ma & mb).sum())
-        sa, saa = (float(v[ra][mb].sum()) for v in A.sums)  # zero off A's own mask
-        sb, sbb = (float(v[rb][ma].sum()) for v in B.sums)
-    sab = float(np.einsum("chw,chw->", A.centred[(slice(None),) + ra], B.centred[(slice(None),) + rb]))
-    rho, _ = _rho(*(np.array([v], np.float64) for v in (n, sa, sb, saa, sbb, sab)), A, B, min_overlap)
-    return float(rho[0])
+    """ρ of :func:`_surface` at one integer ``shift = (du, dv)`` (``-inf`` where it is not valid)."""
+    return float(_rho_many(A, B, [shift], min_overlap)[0])
+
+
+def _rho_many(A: _Spectra, B: _Spectra, shifts: list[tuple[int, int]], min_overlap: float) -> np.ndarray:
+    """ρ of :func:`_surface` at each integer shift ``(du, dv)`` (``-inf`` where it is not valid): the
+    same statistics over the same overlap, summed directly (reference pixel ``p`` against moving
+    pixel ``p + shift``), and one :func:`_rho` for them all."""
+    (h, w), stats = A.shape, np.zeros((6, len(shifts)))  # n, sa, sb, saa, sbb, sab
+    for i, (du, dv) in enumerate(shifts):
+        if abs(du) >= w or abs(dv) >= h:
+            continue  # no overlap: n = 0, not valid
+        ra = (slice(max(0, -dv), min(h, h - dv)), slice(max(0, -du), min(w, w - du)))
+        rb = (slice(ra[0].start + dv, ra[0].stop + dv), slice(ra[1].start + du, ra[1].stop + du))
+        if A.full and B.full:  # box sums of the rows' running totals
+            n = float((ra[0].stop - ra[0].start) * (ra[1].stop - ra[1].start))
+            sa, saa = _box(A.row_sums(), ra)
+            sb, sbb = _box(B.row_sums(), rb)
+        else:
+            ma, mb = A.mask[ra], B.mask[rb]
+            n = float((ma & mb).sum())
+            sa, saa = (float(v[ra][mb].sum()) for v in A.sums)  # zero off A's own mask
+            sb, sbb = (float(v[rb][ma].sum()) for v in B.sums)
+        sab = float(np.einsum("chw,chw->", A.centred[(slice(None),) + ra], B.centred[(slice(None),) + rb]))
+        stats[:, i] = n, sa, sb, saa, sbb, sab
+    return _rho(*stats, A, B, min_overlap)[0]
 
 
 def _box(rows: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
@@ -383,17 +462,23 @@ def _refine(A: _Spectra, B: _Spectra, start: tuple[int, int], min_overlap: float
     :func:`_correlation`); None where no shift near ``start`` is valid."""
     rho: dict[tuple[int, int], float] = {}
 
+    def around(c: tuple[int, int]) -> list[tuple[int, int]]:  # c and its 8 neighbours, each ρ known
+        block = [(c[0] + i, c[1] + j) for j in (-1, 0, 1) for i in (-1, 0, 1)]
+        new = [b for b in block if b not in rho]
+        if new:
+            rho.update(zip(new, map(float, _rho_many(A, B, new, min_overlap)), strict=True))
+        return block
+
     def at(s: tuple[int, int]) -> float:
-        if s not in rho:
-            rho[s] = _rho_at(A, B, s, min_overlap)
         return rho[s]
 
     c = start
     for _ in range(steps):
-        best = max(((c[0] + i, c[1] + j) for j in (-1, 0, 1) for i in (-1, 0, 1)), key=at)
+        best = max(around(c), key=at)
         if at(best) <= at(c):
             break
         c = best
+    around(c)  # the vertex reads c's neighbours
     peak = at(c)
     if not np.isfinite(peak):
         return None
@@ -494,21 +579,32 @@ def _overlap(h: int, p: int, side: int) -> tuple[np.ndarray, np.ndarray]:
 def _box_statistics(A: _Spectra, B: _Spectra, pad: tuple[int, int]) -> tuple[np.ndarray, ...]:
     """Where both masks are full: every shift's overlap size and the sums and squares' sums of
     either image over it, from their integral images: ``(n, sa, sb, saa, sbb)``, ``pad`` float64."""
-    h, w = A.shape
+    n, sa, saa = _reference_box(A, pad)
+    sb, sbb = _overlap_sums(B, pad, 1)
+    return n, sa, sb, saa, sbb
 
-    def box(integral: np.ndarray, side: int) -> np.ndarray:  # rows, then columns (separable)
-        (r0, r1), (c0, c1) = _overlap(h, pad[0], side), _overlap(w, pad[1], side)
-        rows = np.take(integral, r1, axis=1) - np.take(integral, r0, axis=1)
-        return np.take(rows, c1, axis=2) - np.take(rows, c0, axis=2)
 
-    hit = A._more.get(("box", pad))  # the reference's half, kept with its spectra (a domain's probes)
+def _overlap_sums(S: _Spectra, pad: tuple[int, int], side: int) -> np.ndarray:
+    """Every shift's sums and squares' sums of ``S`` (a full mask) over its overlap, ``(2,) + pad``:
+    ``side`` +1 for the moving image, −1 for the reference (:func:`_overlap`); from the integral
+    images, rows then columns (separable)."""
+    h, w = S.shape
+    (r0, r1), (c0, c1) = _overlap(h, pad[0], side), _overlap(w, pad[1], side)
+    integral = S.integrals()
+    rows = np.take(integral, r1, axis=1) - np.take(integral, r0, axis=1)
+    return np.take(rows, c1, axis=2) - np.take(rows, c0, axis=2)
+
+
+def _reference_box(A: _Spectra, pad: tuple[int, int]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The reference's half of :func:`_box_statistics`, ``(n, sa, saa)``: kept with its spectra (a
+    domain's probes, a target's registrations)."""
+    hit = A._more.get(("box", pad))
     if hit is None:
+        h, w = A.shape
         (r0, r1), (c0, c1) = _overlap(h, pad[0], 1), _overlap(w, pad[1], 1)
         n = np.multiply.outer((r1 - r0).astype(np.float64), (c1 - c0).astype(np.float64))
-        hit = A._more[("box", pad)] = (n, *box(A.integrals(), -1))
-    n, sa, saa = hit
-    sb, sbb = box(B.integrals(), 1)
-    return n, sa, sb, saa, sbb
+        hit = A._more[("box", pad)] = (n, *_overlap_sums(A, pad, -1))
+    return hit
 
 
 def _cross(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
@@ -657,7 +753,7 @@ def _warp(image: np.ndarray, angle: float, scale: float, center: tuple[float, fl
 
 
 def similarity_registration(
-    reference: np.ndarray,
+    reference: np.ndarray | Reference,
     moving: np.ndarray,
     center: tuple[float, float],
     rotation_and_scale: bool = False,
@@ -686,6 +782,7 @@ def similarity_registration(
         pc = (feature_search(reference, moving, spec, dtype=dtype) if search_width is None
               else pyramid_search(reference, moving, spec, search_width, dtype=dtype))
         return Similarity(pc.shift, 0.0, 1.0, pc.psr)
+    reference = _image(reference)
     angle, ratio = rotation_scale(reference, moving)
     ratio, scales = (ratio, SCALE_HYPOTHESES) if scale else (1.0, (1.0,))
     hypotheses = [(angle, ratio), (angle + np.pi, ratio)]
@@ -760,7 +857,7 @@ class BootstrapDecision:
 
 
 def bootstrap(
-    desired: np.ndarray,
+    desired: np.ndarray | Reference,
     current: np.ndarray,
     camera: Camera,
     depth: float,
@@ -779,7 +876,8 @@ def bootstrap(
     Parameters
     ----------
     desired, current : (H, W) float32
-        The desired image (from the model) and the current one (NaN = no data).
+        The desired image (from the model; or its :class:`Reference`, which keeps what the
+        searches derive from it alone) and the current one (NaN = no data).
     camera : Camera
         Intrinsics of both images.
     depth : float
@@ -840,8 +938,8 @@ def bootstrap(
         back = cv2.warpAffine(np.asarray(current, np.float32), sim.matrix(center), (w, h),
                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
                               borderMode=cv2.BORDER_CONSTANT, borderValue=float("nan"))
-        dec.cost_before = image_cost(spec, current, desired)
-        dec.cost_after = image_cost(spec, back, desired)
+        dec.cost_before = image_cost(spec, current, _image(desired))
+        dec.cost_after = image_cost(spec, back, _image(desired))
         if not dec.cost_after < dec.cost_before:
             dec.reason = (f"refused: registered cost {dec.cost_after:.3g} not below the unregistered "
                           f"{dec.cost_before:.3g}")

@@ -116,7 +116,7 @@ from .geometry import (
     rotation_from_thetau,
 )
 from .outcome import Outcome
-from .registration import bootstrap, displacement_twist, hop_needs_bootstrap, hop_needs_similarity
+from .registration import Reference, bootstrap, displacement_twist, hop_needs_bootstrap, hop_needs_similarity
 from .robots import Odometry, altitude, gravity_direction
 
 
@@ -1374,6 +1374,36 @@ FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its 
 BOOTSTRAP_WIDTH = 160
 
 
+def registration_reference(target: ServoTarget, level: int) -> Reference | np.ndarray:
+    """The target's image on pyramid level ``level`` (0: itself): the
+    :class:`~servonav.registration.Reference` :func:`prepare_registrations` made for it, else the
+    image (the process cache keeps its spectra, keyed by its bytes)."""
+    hit = target.__dict__.get("_references", {}).get(level)
+    if hit is None:
+        hit = target.image
+        if level:
+            hit = PyramidLevel(level).map(hit, np.isfinite(hit))[0]
+    return hit
+
+
+def prepare_registrations(target: ServoTarget, settings: ServoSettings) -> ServoTarget:
+    """``target``, with what its final registration reads of the desired image alone made and kept
+    now (:meth:`~servonav.registration.Reference.prepare`), as its interaction matrix is: the
+    navigation makes each element's target before its task, which then ends without that half
+    (bench_servo: the whole task with and without it). A target without an image, or settings
+    without a final registration, are left as they are. A planner's targets are not prepared:
+    its probes end on the evaluation criteria, which run no final registration."""
+    if settings.final_registration == "none" or target.image is None or target.camera is None:
+        return target
+    level = finest_level(target.camera.width, settings.max_width)
+    refs = target.__dict__.setdefault("_references", {})
+    if level not in refs:
+        refs[level] = Reference(registration_reference(target, level))
+    refs[level].prepare(FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA),
+                        None if settings.max_width is None else BOOTSTRAP_WIDTH)
+    return target
+
+
 def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings, restart: bool = False
                              ) -> tuple[np.ndarray | None, dict]:
     """The final registration's translation twist from ``frame`` to ``target`` and its decision (a
@@ -1412,11 +1442,12 @@ def _registration_twist(target: ServoTarget, frame, settings: ServoSettings, spe
     if target.image is None or target.camera is None or target.depth is None:
         return None, {"applied": False, "reason": "refused: the target has no image, camera or depth"}
     img, mask = frame
-    desired, camera = target.image, target.camera
+    camera = target.camera
     level = finest_level(camera.width, width)
+    desired = registration_reference(target, level)
     if level:
         lv = PyramidLevel(level)
-        desired, camera = lv.map(desired, np.isfinite(desired))[0], lv.camera(camera)
+        camera = lv.camera(camera)
         img, mask = lv.map(img, mask)
     current = np.where(mask, img, np.nan).astype(np.float32)
     twist, dec = bootstrap(desired, current, camera, target.depth,
