@@ -36,7 +36,7 @@ TESTS = ["tests/test_servo.py", "tests/test_lost_check.py", "tests/test_navigati
          "tests/test_robust.py", "tests/test_control.py",
          "tests/test_interaction.py", "tests/test_planning.py", "tests/test_planning_costs.py",
          "tests/test_attitude_hold.py", "tests/test_experiences.py", "tests/test_rate.py",
-         "tests/test_registration.py"]
+         "tests/test_registration.py", "tests/test_final_registration.py"]
 
 # name -> (file under src/servonav, the exact text, its mutant)
 MUTANTS: dict[str, tuple[str, str, str]] = {
@@ -105,6 +105,10 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "registration: box sums over the other image's overlap": (
         "registration.py", "    s = side * np.where(i <= p - h, i, i - p)",
         "    s = -side * np.where(i <= p - h, i, i - p)"),
+    "registration: a target's prepared reference half not read": (
+        "registration.py",
+        "        return _reference_spectra(spec, self.image, dtype) if hit is None else hit",
+        "        return _reference_spectra(spec, self.image, dtype)"),
     "registration: the pyramid search's fine peak without its parabola": (
         "registration.py", "    return float(c[0] + sx), float(c[1] + sy)",
         "    return float(c[0]), float(c[1])"),
