@@ -56,11 +56,13 @@ MUTANTS: dict[str, tuple[str, str, str]] = {
     "control: lost pixels kept in LᵀL": (
         "control.py", "            if lost.any():", "            if False:"),
     "features: ZN interaction matrix without the Ĩ·mean(Ĩ L) term": (
-        "features.py", "    L -= np.multiply.outer(s_zn, mean_sL)\n", "    pass\n"),
+        "features.py", "        row -= np.multiply(s, np.float32(mean_sL), out=tmp)\n", "        pass\n"),
     "features: ZN interaction matrix without the mean(L) term": (
-        "features.py", "    L -= mean_L\n", "    pass\n"),
+        "features.py", "        row -= np.float32(mean_L)\n", "        pass\n"),
     "features: ZN interaction matrix not divided by σ": (
-        "features.py", "    L /= std\n", "    pass\n"),
+        "features.py",
+        "    scale = np.where(mask, np.float32(1.0 / std), np.float32(0.0)).astype(np.float32)",
+        "    scale = np.where(mask, np.float32(1.0), np.float32(0.0)).astype(np.float32)"),
     "control: the command's sign flipped": (
         "control.py", "        u[self.dof] = -self.gain * (solver @ g)",
         "        u[self.dof] = self.gain * (solver @ g)"),
