@@ -282,3 +282,27 @@ def test_a_prepared_target_registers_as_an_unprepared_one_without_its_half(shipp
     assert "_references" in memory_targets(mem, cam, st)(0).__dict__
     bare = dataclasses.replace(st, final_registration="none")
     assert "_references" not in memory_targets(mem, cam, bare)(0).__dict__
+
+
+def test_a_prepared_reference_with_no_data_registers_as_the_plain_image():
+    """A desired image with a no-data border (part of the view off the map) takes the masked
+    transforms: a prepared Reference gives every search the plain array's result, to the bit."""
+    from servonav import registration
+
+    img = smooth_texture(320, 240, seed=5).astype(np.float32)
+    ref, moving = img.copy(), np.roll(img, (3, -5), axis=(0, 1))
+    ref[:, :20] = np.nan  # off the map
+    spec = FeatureSpec("cfog", 1.0)
+    prepared = registration.Reference(ref)
+    prepared.prepare(spec, 160)
+    small = registration.reduced(moving, 160)
+    for search, plain, kept in (
+            (lambda r: registration.pyramid_search(r, moving, spec, 160), ref, prepared),
+            (lambda r: registration.feature_search(r, small, spec), registration.reduced(ref, 160),
+             prepared.reduced(160))):
+        registration.clear_reference_cache()
+        expected = search(plain)
+        registration.clear_reference_cache()
+        assert search(kept) == expected
+        assert not registration._REFERENCE_SPECTRA  # the prepared half read, nothing derived again
+    assert registration.pyramid_search(prepared, moving, spec, 160).shift == pytest.approx((-5, 3), abs=0.3)
