@@ -367,9 +367,10 @@ def test_the_pyramid_search_finds_the_full_resolution_shift(masked):
         assert pyramid.psr == coarse.psr
     A, B = registration._spectra(spec, ref), registration._spectra(spec, mov)
     rho, valid = registration._surface(A, B, 0.6)
-    for s in ((round(du), round(dv)), (round(du) + 1, round(dv) - 1), (0, 0)):
-        assert registration._rho_at(A, B, s, 0.6) == pytest.approx(rho[s[1], s[0]], abs=1e-5)
+    shifts = [(round(du), round(dv)), (round(du) + 1, round(dv) - 1), (0, 0)]
+    for s, r in zip(shifts, registration._rho_many(A, B, shifts, 0.6), strict=True):
+        assert r == pytest.approx(rho[s[1], s[0]], abs=1e-5)
     far = (int(0.9 * 320), 0)  # an overlap under 60 %: not a shift
-    assert registration._rho_at(A, B, far, 0.6) == -np.inf and not valid[far[1], far[0]]
+    assert registration._rho_many(A, B, [far], 0.6)[0] == -np.inf and not valid[far[1], far[0]]
     small = registration.reduced(ref, 160), registration.reduced(mov, 160)
     assert registration.pyramid_search(*small, spec, 160) == registration.feature_search(*small, spec)

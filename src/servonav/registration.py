@@ -335,11 +335,10 @@ def _image(reference: np.ndarray | Reference) -> np.ndarray:
     return reference.image if isinstance(reference, Reference) else np.asarray(reference)
 
 
-def _spectra_of(reference: np.ndarray | Reference, spec: FeatureSpec, dtype: type) -> _Spectra:
-    """The reference's spectra: the :class:`Reference`'s, or the process cache's."""
-    if isinstance(reference, Reference):
-        return reference.spectra(spec, dtype)
-    return _reference_spectra(spec, reference, dtype)
+def _as_reference(reference: np.ndarray | Reference) -> Reference:
+    """``reference`` itself, or a plain array as an unprepared :class:`Reference` (its spectra the
+    process cache's)."""
+    return reference if isinstance(reference, Reference) else Reference(reference)
 
 
 def feature_search(
@@ -383,11 +382,10 @@ def feature_search(
     and bench_crossdate measure both on the NAIP series).
     Requiring ``min_overlap`` keeps small overlaps, whose correlation is noisy, from winning.
     """
-    moving = np.asarray(moving)
-    shape = _image(reference).shape
-    if shape != moving.shape or len(shape) != 2:
-        raise ValueError(f"need two 2-D images of one shape, got {shape} and {moving.shape}")
-    return _search(_spectra_of(reference, spec, dtype), _spectra(spec, moving, dtype), min_overlap)
+    reference, moving = _as_reference(reference), np.asarray(moving)
+    if reference.shape != moving.shape or len(reference.shape) != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
+    return _search(reference.spectra(spec, dtype), _spectra(spec, moving, dtype), min_overlap)
 
 
 def pyramid_search(
@@ -401,27 +399,20 @@ def pyramid_search(
     full-resolution peak is the one the coarse level found, at the cost of a search on a level with
     ``4^k`` times fewer pixels and one descriptor of each image. ``psr``, ``peak``, ``here`` and
     ``spread`` are the coarse surface's. Images no wider than ``width``: :func:`feature_search`."""
-    if not isinstance(reference, Reference):
-        reference = np.asarray(reference, np.float32)
-    moving, shape = np.asarray(moving, np.float32), _image(reference).shape
-    if shape != moving.shape or len(shape) != 2:
-        raise ValueError(f"need two 2-D images of one shape, got {shape} and {moving.shape}")
-    small = reference.reduced(width) if isinstance(reference, Reference) else reduced(reference, width)
-    if small.shape == shape:
+    reference, moving = _as_reference(reference), np.asarray(moving, np.float32)
+    if reference.shape != moving.shape or len(reference.shape) != 2:
+        raise ValueError(f"need two 2-D images of one shape, got {reference.shape} and {moving.shape}")
+    small = reference.reduced(width)
+    if small is reference:
         return feature_search(reference, moving, spec, min_overlap, dtype)
     coarse = feature_search(small, reduced(moving, width), spec, min_overlap, dtype)
-    k = 2.0 ** round(np.log2(shape[1] / small.shape[1]))  # pyrDown: pixel i on 2 i
+    k = 2.0 ** round(np.log2(reference.shape[1] / small.shape[1]))  # pyrDown: pixel i on 2 i
     guess = (coarse.shift[0] * k, coarse.shift[1] * k)
     if coarse.peak == 0.0 and coarse.psr == 0.0:  # no valid shift at the coarse level
         return coarse
-    shift = _refine(_spectra_of(reference, spec, dtype), _spectra(spec, moving, dtype),
+    shift = _refine(reference.spectra(spec, dtype), _spectra(spec, moving, dtype),
                     (int(round(guess[0])), int(round(guess[1]))), min_overlap, steps=int(k) + 2)
     return replace(coarse, shift=guess if shift is None else shift)
-
-
-def _rho_at(A: _Spectra, B: _Spectra, shift: tuple[int, int], min_overlap: float) -> float:
-    """ρ of :func:`_surface` at one integer ``shift = (du, dv)`` (``-inf`` where it is not valid)."""
-    return float(_rho_many(A, B, [shift], min_overlap)[0])
 
 
 def _rho_many(A: _Spectra, B: _Spectra, shifts: list[tuple[int, int]], min_overlap: float) -> np.ndarray:
@@ -457,7 +448,7 @@ def _box(rows: np.ndarray, box: tuple[slice, slice]) -> np.ndarray:
 
 def _refine(A: _Spectra, B: _Spectra, start: tuple[int, int], min_overlap: float, steps: int
             ) -> tuple[float, float] | None:
-    """The local maximum of ρ (:func:`_rho_at`) reached from the integer shift ``start`` by steps to
+    """The local maximum of ρ (:func:`_rho_many`) reached from the integer shift ``start`` by steps to
     the best of the 8 neighbours (at most ``steps``), and its sub-pixel vertex (the parabola of
     :func:`_correlation`); None where no shift near ``start`` is valid."""
     rho: dict[tuple[int, int], float] = {}
@@ -531,7 +522,7 @@ def _rho(n, sa, sb, saa, sbb, sab, A: _Spectra, B: _Spectra, min_overlap: float
     ``B``): the overlap's pixel count, either image's channel sums and squares' sums over it and the
     channels' products; ``-inf`` where a shift is not valid, and the valid mask. Valid: the overlap
     holds at least ``min_overlap`` of the smaller view and is not flat in either view. The one rule of
-    :func:`_surface` (every shift) and :func:`_rho_at` (one)."""
+    :func:`_surface` (every shift) and :func:`_rho_many` (a few)."""
     f64 = np.float64
     n_ch = len(A.centred)
     n = np.multiply(n, n_ch, out=np.empty(np.shape(n), f64))

@@ -1374,6 +1374,15 @@ FINAL_REGISTRATION_SIGMA = 1.0  # the final registration's feature σ [px] (its 
 BOOTSTRAP_WIDTH = 160
 
 
+def final_registration_search(settings: ServoSettings) -> tuple[FeatureSpec, int | None, int | None]:
+    """``(feature, width, search_width)`` of the final registration (:func:`_registration_twist`'s):
+    CFOG of :data:`FINAL_REGISTRATION_SIGMA` on the level at most ``max_width`` wide, every shift
+    searched at most :data:`BOOTSTRAP_WIDTH` wide (None, None: the images themselves); the one source
+    of the task's registration and of :func:`prepare_registrations`."""
+    spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
+    return spec, settings.max_width, None if settings.max_width is None else BOOTSTRAP_WIDTH
+
+
 def registration_reference(target: ServoTarget, level: int) -> Reference | np.ndarray:
     """The target's image on pyramid level ``level`` (0: itself): the
     :class:`~servonav.registration.Reference` :func:`prepare_registrations` made for it, else the
@@ -1395,12 +1404,12 @@ def prepare_registrations(target: ServoTarget, settings: ServoSettings) -> Servo
     its probes end on the evaluation criteria, which run no final registration."""
     if settings.final_registration == "none" or target.image is None or target.camera is None:
         return target
-    level = finest_level(target.camera.width, settings.max_width)
+    spec, width, search_width = final_registration_search(settings)
+    level = finest_level(target.camera.width, width)
     refs = target.__dict__.setdefault("_references", {})
     if level not in refs:
         refs[level] = Reference(registration_reference(target, level))
-    refs[level].prepare(FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA),
-                        None if settings.max_width is None else BOOTSTRAP_WIDTH)
+    refs[level].prepare(spec, search_width)
     return target
 
 
@@ -1410,14 +1419,13 @@ def final_registration_twist(target: ServoTarget, frame, settings: ServoSettings
     dict). Within ``final_registration_px`` it is applied; beyond, with ``restart``, it is applied
     when it is within ``bootstrap_max`` (if set), the decision then saying ``restart`` (the task
     servoes again from there, module doc); else None (refused)."""
-    spec = FeatureSpec(settings.final_registration, FINAL_REGISTRATION_SIGMA)
+    spec, width, search_width = final_registration_search(settings)
     if target.camera is None or target.depth is None:
         return _registration_twist(target, frame, settings, spec, False, 0.0, None, check_cost=False)
     bound = settings.final_registration_px * target.depth / target.camera.fx
     twist, dec = _registration_twist(target, frame, settings, spec, False, 0.0,
                                      None if restart else bound, check_cost=False,
-                                     width=settings.max_width,
-                                     search_width=None if settings.max_width is None else BOOTSTRAP_WIDTH)
+                                     width=width, search_width=search_width)
     if twist is None or dec["displacement_m"] <= bound:
         return twist, dec
     if settings.bootstrap_max is None or dec["displacement_m"] <= settings.bootstrap_max:
