@@ -138,6 +138,25 @@ def test_workers_map_stops_after_the_first_result_that_says_so_in_item_order(n):
         assert w.map(_echo, range(3), stop=lambda r: True) == [10, None, None]
 
 
+def _logged(path, item):
+    with open(path, "a") as f:
+        f.write(f"{item}\n")
+    if item:
+        time.sleep(0.3)
+    return item
+
+
+@pytest.mark.skipif(usable_cpus() < 2, reason="needs two CPUs for a pool")
+def test_a_stopping_map_keeps_one_task_per_worker_in_flight(tmp_path):
+    """With ``stop``, a map sends the next item only as one returns: when item 0 stops it, only the
+    item the other worker took has started (an executor fed every item at once starts a few more,
+    each run to no use, and the next map waits for them)."""
+    log = tmp_path / "started"
+    with Workers(str(log), 2) as w:
+        assert w.map(_logged, range(8), stop=lambda r: r == 0) == [0] + [None] * 7
+    assert sorted(int(x) for x in log.read_text().split()) == [0, 1]
+
+
 @pytest.mark.skipif(usable_cpus() < 2, reason="needs two CPUs for a pool")
 def test_a_stuck_worker_ends_at_the_deadline_with_a_reason():
     w = Workers(0, 2, deadline_s=0.5)

@@ -198,27 +198,34 @@ class Workers:
                 if halt(out[i]):
                     break
             return out
-        futures = [self._submit(key, fn, it) for it in items]
+        # with ``stop``, at most one task per worker in flight: a stop then leaves at most n - 1
+        # tasks running to no use (the executor's queue would have taken a few more)
+        window = self.n if stop is not None else len(items)
         results: dict[int, Any] = {}
-        index = {f: i for i, f in enumerate(futures)}
-        pending, nxt, first = set(futures), 0, len(items)
+        pending: dict[Future, int] = {}
+        sent, nxt, first = 0, 0, len(items)
         try:
-            while pending:
-                ready, pending = wait(pending, timeout=self.deadline_s, return_when=FIRST_COMPLETED)
+            while True:
+                while sent < first and len(pending) < window:
+                    pending[self._submit(key, fn, items[sent])] = sent
+                    sent += 1
+                if not pending:
+                    break
+                ready, _ = wait(pending, timeout=self.deadline_s, return_when=FIRST_COMPLETED)
                 if not ready:
                     raise WorkerError(
                         f"no result from the {self.n} worker processes for {self.deadline_s:.0f} s "
                         f"({len(pending)} of {len(items)} tasks pending): a worker is stuck, or a task "
                         "is slower than the deadline (planning.task_timeout_s)")
                 for f in ready:
-                    i = index[f]
+                    i = pending.pop(f)
                     if i < first:
                         results[i] = f.result()
                         if halt(results[i]):
                             first = i
-                for f in [f for f in pending if index[f] > first]:  # not needed: not run, or dropped
+                for f in [f for f, i in pending.items() if i > first]:  # not needed: not run, or dropped
                     f.cancel()
-                    pending.discard(f)
+                    del pending[f]
                 while nxt in results and nxt <= first:
                     tick(nxt)
                     nxt += 1
