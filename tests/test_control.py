@@ -53,3 +53,23 @@ def test_uncontrolled_dof_get_no_command():
 def test_an_unknown_law_is_refused():
     with pytest.raises(ValueError, match="unknown control law"):
         ControlLaw(np.ones((10, 6), np.float32), np.ones(10, bool), (0, 1), law="newton")
+
+
+def test_every_dof_of_a_targets_rows_reads_them_without_a_copy():
+    """make_target keeps ``L`` as the transpose of (6, N) rows: the normal equations of all six DoF
+    read those rows themselves (no second (6, N) array per target); a subset, or another layout, is
+    copied contiguous. Either way the same values and the same ``LᵀL``."""
+    from servonav.control import normal_equations
+
+    rng = np.random.default_rng(1)
+    LT = rng.normal(size=(6, 500)).astype(np.float32)
+    support = rng.random(500) > 0.2
+    LsT, H = normal_equations(LT.T, support, range(6))
+    assert np.shares_memory(LsT, LT) and LsT.flags.c_contiguous
+    copied, H2 = normal_equations(np.ascontiguousarray(LT.T), support, range(6))  # (N, 6) rows
+    assert not np.shares_memory(copied, LT) and copied.flags.c_contiguous
+    np.testing.assert_array_equal(LsT, copied)
+    np.testing.assert_array_equal(H, H2)
+    sub, _ = normal_equations(LT.T, support, (0, 1, 2, 5))
+    assert not np.shares_memory(sub, LT) and sub.flags.c_contiguous
+    np.testing.assert_array_equal(sub, LT[[0, 1, 2, 5]])

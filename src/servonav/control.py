@@ -97,7 +97,12 @@ def normal_equations(L: np.ndarray, support: np.ndarray, dof: Sequence[int]) -> 
     row-major matvec, 4x faster than ``L.T @ e``), and ``H = Lᵀ L`` over the support (k, k) float64.
     The desired feature's own: a target computes them once per DoF set
     (:meth:`servonav.servo.ServoTarget.normal_equations`)."""
-    LsT = np.ascontiguousarray(L.T[np.asarray(dof, dtype=int)], dtype=np.float32)
+    idx = np.asarray(dof, dtype=int)
+    LT = L.T
+    if LT.dtype == np.float32 and LT.flags.c_contiguous and np.array_equal(idx, np.arange(len(LT))):
+        LsT = LT  # every DoF of a target's (6, N) rows (make_target's layout): those rows, not a copy
+    else:
+        LsT = np.ascontiguousarray(LT[idx], dtype=np.float32)
     Lv = np.compress(support, LsT, axis=1).T.astype(np.float64)  # = LsT[:, support], 3x faster
     return LsT, Lv.T @ Lv
 
