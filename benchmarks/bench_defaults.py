@@ -142,7 +142,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="goals 165 mm apart, coarser δ (bench_missions')")
     ap.add_argument("--variants", default=",".join(VARIANTS), help="comma-separated names of VARIANTS")
-    ap.add_argument("--rounds", type=int, default=3, help="interleaved planning rounds of both profiles")
+    ap.add_argument("--rounds", type=int, default=5, help="interleaved planning rounds of both profiles")
     args = ap.parse_args()
     half, delta = (0.0825, 0.004) if args.quick else (HALF, 0.002)
     tifs = sorted(NAIP.glob("*.tif")) if NAIP.is_dir() else []
@@ -241,6 +241,16 @@ def interleaved_rows(half: float, delta: float, rounds: int) -> list[dict]:
     return out
 
 
+def round_ratios(rows: list[dict]) -> tuple[float, float]:
+    """The least and greatest ratio of the field's 4 + 6 DoF planning time to the thesis' within one
+    interleaved round (the two profiles seconds apart: the machine's drift between rounds
+    left out)."""
+    n = len(rows[0]["runs_s"])
+    per = [sum(r["runs_s"][i] for r in rows if r["profile"] == "field")
+           / max(sum(r["runs_s"][i] for r in rows if r["profile"] == "thesis"), 1e-9) for i in range(n)]
+    return min(per), max(per)
+
+
 def ablation_rows(tmp: Path, half: float, delta: float, dom: dict, naip, variant: str,
                   rules: tuple[str, ...]) -> list[dict]:
     """The field profile's 4- and 6-DoF missions planned with only the early exit's ``rules`` on a
@@ -272,9 +282,11 @@ def summary(rows: list[dict]) -> str:
             continue
         if variant == INTERLEAVED:
             tot = {p: sum(r["planning_s"] for r in rs if r["profile"] == p) for p in ("thesis", "field")}
+            lo, hi = round_ratios(rs)
             parts.append(f"4 + 6 DoF planning interleaved (median of {len(rs[0]['runs_s'])} rounds): field "
                          f"{tot['field']:.1f} s, thesis {tot['thesis']:.1f} s "
-                         f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x)")
+                         f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x; {lo:.2f}x to {hi:.2f}x round by "
+                         "round)")
             continue
         if variant in ABLATIONS:
             parts.append(f"{variant}: 4 + 6 DoF planning {sum(r['planning_s'] for r in rs):.1f} s, d_min "

@@ -112,9 +112,16 @@ def defaults_table(doc: dict) -> list[str]:
         naip = ("n/a" if u is None else f"reached, {u['final_error_m']:.2f} m" if u["reached"]
                 else "not reached: " + _short(u["reason"]))
         dem = "n/a" if demo is None else f"{demo['final_error_m'] * 1e3:.3g} mm"
+        spread = ""
+        if inter and variant != "thesis":  # each round's own ratio (bench_defaults.round_ratios)
+            both = [r for r in rows if r.get("variant") == "planning, interleaved"]
+            per = [sum(r["runs_s"][i] for r in both if r["profile"] == variant)
+                   / max(sum(r["runs_s"][i] for r in both if r["profile"] == "thesis"), 1e-9)
+                   for i in range(len(both[0]["runs_s"]))]
+            spread = f"; {min(per):.2f}x to {max(per):.2f}x round by round"
         out.append(f"| {variant} | {sum(bool(r['reached']) for r in rs)}/{len(rs)} | "
                    f"{sum(r['memory'] for r in rs)} | {secs:.0f} s ({secs / base:.2f}x) | "
-                   f"{high:.1f} s ({high / high0:.2f}x) | {naip} | {dem} |")
+                   f"{high:.1f} s ({high / high0:.2f}x{spread}) | {naip} | {dem} |")
     return out
 
 
