@@ -64,6 +64,15 @@ def machine() -> dict:
             "python": platform.python_version(), "numpy": np.__version__, "gpu": None}
 
 
+def round_ratios(rows: list[dict], profile: str, baseline: str = "thesis") -> list[float]:
+    """Per interleaved round, the ratio of ``profile``'s summed times (each row's ``runs_s``, one per
+    round) to ``baseline``'s: the two measured seconds apart, the machine's drift between rounds
+    left out (bench_defaults' interleaved planning)."""
+    n = len(rows[0]["runs_s"])
+    return [sum(r["runs_s"][i] for r in rows if r["profile"] == profile)
+            / max(sum(r["runs_s"][i] for r in rows if r["profile"] == baseline), 1e-9) for i in range(n)]
+
+
 def save(name: str, rows: list[dict], *, summary: str, what: str, meta: dict | None = None) -> Path:
     """Write ``results/NAME.json`` atomically and return its path.
 

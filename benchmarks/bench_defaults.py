@@ -32,7 +32,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _results import save
+from _results import round_ratios, save
 from bench_missions import HALF, NAIP, missions, run, write
 
 from servonav.apps.demo import install_demo
@@ -241,16 +241,6 @@ def interleaved_rows(half: float, delta: float, rounds: int) -> list[dict]:
     return out
 
 
-def round_ratios(rows: list[dict]) -> tuple[float, float]:
-    """The least and greatest ratio of the field's 4 + 6 DoF planning time to the thesis' within one
-    interleaved round (the two profiles seconds apart: the machine's drift between rounds
-    left out)."""
-    n = len(rows[0]["runs_s"])
-    per = [sum(r["runs_s"][i] for r in rows if r["profile"] == "field")
-           / max(sum(r["runs_s"][i] for r in rows if r["profile"] == "thesis"), 1e-9) for i in range(n)]
-    return min(per), max(per)
-
-
 def ablation_rows(tmp: Path, half: float, delta: float, dom: dict, naip, variant: str,
                   rules: tuple[str, ...]) -> list[dict]:
     """The field profile's 4- and 6-DoF missions planned with only the early exit's ``rules`` on a
@@ -282,11 +272,11 @@ def summary(rows: list[dict]) -> str:
             continue
         if variant == INTERLEAVED:
             tot = {p: sum(r["planning_s"] for r in rs if r["profile"] == p) for p in ("thesis", "field")}
-            lo, hi = round_ratios(rs)
+            per = round_ratios(rs, "field")
             parts.append(f"4 + 6 DoF planning interleaved (median of {len(rs[0]['runs_s'])} rounds): field "
                          f"{tot['field']:.1f} s, thesis {tot['thesis']:.1f} s "
-                         f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x; {lo:.2f}x to {hi:.2f}x round by "
-                         "round)")
+                         f"({tot['field'] / max(tot['thesis'], 1e-9):.2f}x; {min(per):.2f}x to "
+                         f"{max(per):.2f}x round by round)")
             continue
         if variant in ABLATIONS:
             parts.append(f"{variant}: 4 + 6 DoF planning {sum(r['planning_s'] for r in rs):.1f} s, d_min "

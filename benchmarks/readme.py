@@ -16,6 +16,8 @@ import json
 import sys
 from pathlib import Path
 
+from _results import round_ratios
+
 ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 README = ROOT / "README.md"
@@ -113,11 +115,8 @@ def defaults_table(doc: dict) -> list[str]:
                 else "not reached: " + _short(u["reason"]))
         dem = "n/a" if demo is None else f"{demo['final_error_m'] * 1e3:.3g} mm"
         spread = ""
-        if inter and variant != "thesis":  # each round's own ratio (bench_defaults.round_ratios)
-            both = [r for r in rows if r.get("variant") == "planning, interleaved"]
-            per = [sum(r["runs_s"][i] for r in both if r["profile"] == variant)
-                   / max(sum(r["runs_s"][i] for r in both if r["profile"] == "thesis"), 1e-9)
-                   for i in range(len(both[0]["runs_s"]))]
+        if inter and variant != "thesis":  # each round's own ratio
+            per = round_ratios([r for r in rows if r.get("variant") == "planning, interleaved"], variant)
             spread = f"; {min(per):.2f}x to {max(per):.2f}x round by round"
         out.append(f"| {variant} | {sum(bool(r['reached']) for r in rs)}/{len(rs)} | "
                    f"{sum(r['memory'] for r in rs)} | {secs:.0f} s ({secs / base:.2f}x) | "
